@@ -1,0 +1,45 @@
+"""Shared pieces of the CLI: consoles, the --verbose flag and one-line error reporting."""
+
+from __future__ import annotations
+
+import functools
+import traceback
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from dogm_pipeline.errors import DogmError
+from predictor.errors import PredictorError
+
+console = Console()
+err_console = Console(stderr=True)
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+class _State:
+    verbose: bool = False
+
+
+state = _State()
+
+#: Errors that mean bad input or bad state: reported in one line, exit code 1.
+USER_ERRORS: tuple[type[BaseException], ...] = (DogmError, PredictorError, FileNotFoundError)
+
+
+def handle_errors(fn: F) -> F:
+    """Turn user errors into one red line and exit code 1; a traceback only with --verbose."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except USER_ERRORS as exc:
+            if state.verbose:
+                err_console.print(traceback.format_exc(), markup=False, highlight=False)
+            err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+            raise typer.Exit(code=1) from None
+
+    return wrapper  # type: ignore[return-value]

@@ -1,0 +1,1 @@
+"""Flow-guided motion predictor (Asghar et al.) trained on dogm-flow stores."""

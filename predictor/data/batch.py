@@ -1,0 +1,51 @@
+"""The typed training batch that every predictor component consumes.
+
+Grids are the 240 x 240 allo-centric output grid of CONVENTIONS.md §2; vector fields have
+channel 0 along columns and channel 1 along rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import torch
+
+#: Input channel names in the stored order (CONVENTIONS.md §3).
+INPUT_CHANNELS: tuple[str, ...] = (
+    "unknown",
+    "dynamic",
+    "static",
+    "velocity_u",
+    "velocity_v",
+    "semantics",
+)
+
+
+@dataclass
+class WindowBatch:
+    """A batch of B windows (3 input keyframes t-2..t, 5 targets t..t+4).
+
+    Attributes:
+        inputs: (B, 3, C, H, W) float32, the selected input channels (default all 6 of
+            ``INPUT_CHANNELS``; velocities in m/s, grid axes (col, row)).
+        vehicle: (B, 5, H, W) float32 in [0, 1], box coverage at t..t+4 (>= 0.5 is positive).
+        flow: (B, 4, 2, H, W) float32, backward flow of t+1..t+4 in cells of the 240 grid,
+            grid axes (col, row): centroid(t+k-1) - centroid(t+k).
+        flow_valid: (B, 4, H, W) bool, where ``flow`` is defined.
+        instance: (B, 5, H, W) int64 instance id per cell at t..t+4, 0 = no vehicle.
+        instance_dynamic: (B, K) bool, indexed by instance id: dynamic (mean GT speed over
+            the horizon >= 0.5 m/s).
+        index: (B,) int64, window indices in the store.
+    """
+
+    inputs: torch.Tensor
+    vehicle: torch.Tensor
+    flow: torch.Tensor
+    flow_valid: torch.Tensor
+    instance: torch.Tensor
+    instance_dynamic: torch.Tensor
+    index: torch.Tensor
+
+    def to(self, device: torch.device | str) -> WindowBatch:
+        """The same batch with every tensor on ``device``."""
+        return WindowBatch(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})

@@ -22,6 +22,7 @@ def _root(
     verbose: bool = typer.Option(False, "--verbose", "-v", help="Show tracebacks on errors."),
 ) -> None:
     common.state.verbose = verbose
+    common.setup_logging(verbose)
 
 
 def _register_all() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import logging
 import traceback
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -25,6 +26,17 @@ class _State:
 
 state = _State()
 
+
+def setup_logging(verbose: bool) -> None:
+    """Send library log records (warnings, or everything with --verbose) to stderr via rich."""
+    from rich.logging import RichHandler
+
+    root = logging.getLogger()
+    if not any(isinstance(h, RichHandler) for h in root.handlers):
+        root.addHandler(RichHandler(console=err_console, show_path=False, show_time=False))
+    root.setLevel(logging.INFO if verbose else logging.WARNING)
+
+
 #: Errors that mean bad input or bad state: reported in one line, exit code 1.
 USER_ERRORS: tuple[type[BaseException], ...] = (DogmError, PredictorError, FileNotFoundError)
 
@@ -39,7 +51,7 @@ def handle_errors(fn: F) -> F:
         except USER_ERRORS as exc:
             if state.verbose:
                 err_console.print(traceback.format_exc(), markup=False, highlight=False)
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False)
+            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
             raise typer.Exit(code=1) from None
 
     return wrapper  # type: ignore[return-value]

@@ -1,0 +1,72 @@
+"""Evaluation metrics of the predictor (CONVENTIONS.md §6), on numpy arrays.
+
+Pure functions (one grid or batch at a time):
+    ``iou``, ``soft_iou``, ``pr_auc`` (Keras-exact), with their count helpers
+    ``iou_counts``, ``soft_iou_sums``, ``pr_counts``, ``pr_auc_from_counts``,
+    ``pr_thresholds``; ``flow_grounded_occupancy``.
+Streaming accumulators (``update``/``merge``/``compute``, float64 state):
+    ``IoUAccumulator``, ``PRAUCAccumulator``, ``SoftIoUAccumulator``, ``EPEAccumulator``,
+    ``FlowGroundedAccumulator``, ``RetentionAccumulator``.
+A whole evaluation: ``MetricSuite`` / ``MetricSuiteConfig``, and ``results_markdown`` /
+``comparison_markdown`` for tables laid out like the paper's Tables I and II.
+"""
+
+from predictor.metrics.accumulators import (
+    GRID_RESOLUTION_M,
+    EPEAccumulator,
+    FlowGroundedAccumulator,
+    IoUAccumulator,
+    PRAUCAccumulator,
+    SoftIoUAccumulator,
+    flow_grounded_occupancy,
+)
+from predictor.metrics.binary import (
+    ConfusionCounts,
+    PRCounts,
+    SoftIoUSums,
+    iou,
+    iou_counts,
+    iou_from_counts,
+    pr_auc,
+    pr_auc_from_counts,
+    pr_counts,
+    pr_thresholds,
+    soft_iou,
+    soft_iou_from_sums,
+    soft_iou_sums,
+)
+from predictor.metrics.inputs import MetricInputError
+from predictor.metrics.report import comparison_markdown, results_markdown
+from predictor.metrics.retention import RetentionAccumulator
+from predictor.metrics.suite import GRID_KINDS, MetricSuite, MetricSuiteConfig, step_keys
+
+__all__ = [
+    "GRID_KINDS",
+    "GRID_RESOLUTION_M",
+    "ConfusionCounts",
+    "EPEAccumulator",
+    "FlowGroundedAccumulator",
+    "IoUAccumulator",
+    "MetricInputError",
+    "MetricSuite",
+    "MetricSuiteConfig",
+    "PRAUCAccumulator",
+    "PRCounts",
+    "RetentionAccumulator",
+    "SoftIoUAccumulator",
+    "SoftIoUSums",
+    "comparison_markdown",
+    "flow_grounded_occupancy",
+    "iou",
+    "iou_counts",
+    "iou_from_counts",
+    "pr_auc",
+    "pr_auc_from_counts",
+    "pr_counts",
+    "pr_thresholds",
+    "results_markdown",
+    "soft_iou",
+    "soft_iou_from_sums",
+    "soft_iou_sums",
+    "step_keys",
+]

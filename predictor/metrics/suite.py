@@ -1,0 +1,358 @@
+"""Every metric of CONVENTIONS.md §6 for one evaluation run, per future step and in the mean.
+
+:class:`MetricSuite` takes numpy batches of the model's probabilities (semantic grids
+Y_hat, warped grids W, present grid Y_hat_t, flows) and of the ground truth, accumulates
+IoU, PR-AUC (streaming and per-batch mean), soft IoU, EPE, flow-grounded occupancy and
+vehicle retention, and returns one nested dict (JSON-serialisable, NaN where a metric is
+undefined). Future steps are keyed ``"t+1"``..``"t+P"``; ``"mean"`` is the plain mean of
+the per-step values over t+1..t+P; the present step t is reported on its own and never
+enters the mean (FIERY's IoU includes it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from predictor.metrics.accumulators import (
+    GRID_RESOLUTION_M,
+    EPEAccumulator,
+    FlowGroundedAccumulator,
+    IoUAccumulator,
+    PRAUCAccumulator,
+    SoftIoUAccumulator,
+)
+from predictor.metrics.inputs import MetricInputError
+from predictor.metrics.retention import RetentionAccumulator
+
+#: The two kinds of predicted future grids: the semantic head Y_hat and the warped W.
+GRID_KINDS = ("semantic", "warped")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MetricSuiteConfig:
+    """Settings of an evaluation; written into the results under ``"settings"``.
+
+    Attributes:
+        num_future_steps: P, future keyframes t+1..t+P (the paper: 4).
+        step_s: seconds between keyframes (nuScenes keyframes: 0.5 s).
+        iou_threshold: a cell is predicted positive for IoU when ``pred > iou_threshold``.
+        num_thresholds: PR-AUC thresholds, as ``keras.metrics.AUC(num_thresholds=...)``.
+        soft_iou_target_threshold: soft IoU target ``g = target >= this``; None uses the
+            raw coverage as a soft target (Waymo's literal form).
+        resolution_m: grid cell size in metres, for EPE in metres.
+        retention_min_cells: footprint / overlap size in cells of the retention metric.
+        retention_prob_threshold: overlap cells need ``pred > this``.
+        two_wheelers_as_vehicles: whether the ground truth counted bicycles and motorcycles
+            as vehicles (CONVENTIONS.md §4: stated in every results table).
+    """
+
+    num_future_steps: int = 4
+    step_s: float = 0.5
+    iou_threshold: float = 0.5
+    num_thresholds: int = 100
+    soft_iou_target_threshold: float | None = 0.5
+    resolution_m: float = GRID_RESOLUTION_M
+    retention_min_cells: int = 10
+    retention_prob_threshold: float = 0.3
+    two_wheelers_as_vehicles: bool = False
+
+    def __post_init__(self) -> None:
+        if self.num_future_steps < 1:
+            raise ValueError(f"num_future_steps must be >= 1, got {self.num_future_steps}")
+        if not self.step_s > 0:
+            raise ValueError(f"step_s must be > 0, got {self.step_s}")
+        if not 0.0 <= self.iou_threshold <= 1.0:
+            raise ValueError(f"iou_threshold must be in [0, 1], got {self.iou_threshold}")
+        if self.num_thresholds < 3:
+            raise ValueError(f"num_thresholds must be >= 3, got {self.num_thresholds}")
+        if self.soft_iou_target_threshold is not None and not (
+            0.0 < self.soft_iou_target_threshold <= 1.0
+        ):
+            raise ValueError(
+                "soft_iou_target_threshold must be in (0, 1] or None, got "
+                f"{self.soft_iou_target_threshold}"
+            )
+        if not self.resolution_m > 0:
+            raise ValueError(f"resolution_m must be > 0, got {self.resolution_m}")
+        if self.retention_min_cells < 1:
+            raise ValueError(f"retention_min_cells must be >= 1, got {self.retention_min_cells}")
+        if not 0.0 <= self.retention_prob_threshold < 1.0:
+            raise ValueError(
+                f"retention_prob_threshold must be in [0, 1), got {self.retention_prob_threshold}"
+            )
+
+
+def step_keys(num_future_steps: int) -> list[str]:
+    """``["t+1", ..., "t+P"]``, the per-step keys of the results."""
+    return [f"t+{k}" for k in range(1, num_future_steps + 1)]
+
+
+class _GridMetrics:
+    """IoU, PR-AUC and soft IoU of one sequence of grids (one accumulator set per step)."""
+
+    def __init__(self, config: MetricSuiteConfig, num_steps: int) -> None:
+        self.iou = [IoUAccumulator(config.iou_threshold) for _ in range(num_steps)]
+        self.auc = [PRAUCAccumulator(config.num_thresholds) for _ in range(num_steps)]
+        self.soft = [SoftIoUAccumulator(config.soft_iou_target_threshold) for _ in range(num_steps)]
+
+    def update(self, step: int, pred: np.ndarray, target: np.ndarray) -> None:
+        self.iou[step].update(pred, target)
+        self.auc[step].update(pred, target)
+        self.soft[step].update(pred, target)
+
+    def merge(self, other: _GridMetrics) -> None:
+        for iou_acc, other_iou in zip(self.iou, other.iou, strict=True):
+            iou_acc.merge(other_iou)
+        for auc_acc, other_auc in zip(self.auc, other.auc, strict=True):
+            auc_acc.merge(other_auc)
+        for soft_acc, other_soft in zip(self.soft, other.soft, strict=True):
+            soft_acc.merge(other_soft)
+
+    def step_values(self, step: int) -> dict[str, float]:
+        return {
+            "iou": self.iou[step].compute(),
+            "pr_auc": self.auc[step].compute(),
+            "pr_auc_batch_mean": self.auc[step].compute_batch_mean(),
+            "soft_iou": self.soft[step].compute(),
+            "soft_iou_batch_mean": self.soft[step].compute_batch_mean(),
+        }
+
+
+def _mean_of_steps(steps: dict[str, dict[str, float]]) -> dict[str, float]:
+    """Plain mean over steps of every numeric entry (counts are summed instead)."""
+    values = list(steps.values())
+    out: dict[str, float] = {}
+    for key in values[0]:
+        column = [float(v[key]) for v in values]
+        out[key] = float(np.sum(column)) if key.startswith("num_") else float(np.mean(column))
+    return out
+
+
+def _sequence(per_step: list[dict[str, float]], num_steps: int) -> dict[str, Any]:
+    steps = dict(zip(step_keys(num_steps), per_step, strict=True))
+    return {"steps": steps, "mean": _mean_of_steps(steps)}
+
+
+class MetricSuite:
+    """Accumulates every metric of an evaluation run; mergeable across workers.
+
+    Call :meth:`update` once per batch with what the model produced (any of the optional
+    predictions may be None: semantics-only runs have no warped grids or flows, flow-only
+    runs no semantic future grids), then :meth:`compute`.
+    """
+
+    def __init__(self, config: MetricSuiteConfig | None = None) -> None:
+        self.config = MetricSuiteConfig() if config is None else config
+        p = self.config.num_future_steps
+        self.present = _GridMetrics(self.config, 1)
+        self.grids = {kind: _GridMetrics(self.config, p) for kind in GRID_KINDS}
+        self.epe = [EPEAccumulator(self.config.resolution_m) for _ in range(p)]
+        self.flow_grounded = [
+            FlowGroundedAccumulator(
+                self.config.num_thresholds, self.config.soft_iou_target_threshold
+            )
+            for _ in range(p)
+        ]
+        self.retention = {
+            kind: RetentionAccumulator(
+                self.config.retention_min_cells, self.config.retention_prob_threshold
+            )
+            for kind in GRID_KINDS
+        }
+        self.num_windows = 0
+        self.seen: set[str] = set()
+        self.flow_grounded_source: str | None = None
+
+    def update(
+        self,
+        *,
+        target_vehicle: np.ndarray,
+        pred_present: np.ndarray | None = None,
+        pred_semantic: np.ndarray | None = None,
+        pred_warped: np.ndarray | None = None,
+        pred_flow_cells: np.ndarray | None = None,
+        target_flow_cells: np.ndarray | None = None,
+        flow_valid: np.ndarray | None = None,
+        warped_origin_occupancy: np.ndarray | None = None,
+        instance: np.ndarray | None = None,
+        instance_dynamic: np.ndarray | None = None,
+    ) -> None:
+        """Add one batch of B windows. All arrays numpy, probabilities in [0, 1].
+
+        Args:
+            target_vehicle: (B, P + 1, H, W) GT box coverage of t..t+P (>= 0.5 positive).
+            pred_present: (B, H, W) Y_hat_t.
+            pred_semantic: (B, P, H, W) Y_hat_{t+1..t+P}.
+            pred_warped: (B, P, H, W) W_{t+1..t+P}.
+            pred_flow_cells: (B, P, 2, H, W) predicted backward flow, cells, (col, row).
+            target_flow_cells: (B, P, 2, H, W) GT backward flow, cells, (col, row).
+            flow_valid: (B, P, H, W) bool, where the GT flow is defined.
+            warped_origin_occupancy: (B, P, H, W) GT coverage of t+k-1 warped by the
+                predicted flow of t+k; computed here with the numpy warp from
+                ``target_vehicle`` and ``pred_flow_cells`` when None.
+            instance: (B, P + 1, H, W) int GT instance ids of t..t+P, 0 = none.
+            instance_dynamic: (B, K) bool per instance id.
+        """
+        p = self.config.num_future_steps
+        target = np.asarray(target_vehicle)
+        if target.ndim != 4 or target.shape[1] != p + 1:
+            raise MetricInputError(
+                f"target_vehicle must be (B, P + 1, H, W) with P = {p}, got shape {target.shape}"
+            )
+        b, _, h, w = target.shape
+        future_shape = (b, p, h, w)
+        for name, arr in (("pred_semantic", pred_semantic), ("pred_warped", pred_warped)):
+            if arr is not None and np.shape(arr) != future_shape:
+                raise MetricInputError(f"{name} must be {future_shape}, got {np.shape(arr)}")
+        if pred_present is not None:
+            if np.shape(pred_present) != (b, h, w):
+                raise MetricInputError(
+                    f"pred_present must be {(b, h, w)}, got {np.shape(pred_present)}"
+                )
+            self.present.update(0, pred_present, target[:, 0])
+            self.seen.add("present")
+        for kind, arr in (("semantic", pred_semantic), ("warped", pred_warped)):
+            if arr is None:
+                continue
+            for k in range(p):
+                self.grids[kind].update(k, arr[:, k], target[:, k + 1])
+            self.seen.add(kind)
+            if instance is not None and instance_dynamic is not None:
+                self.retention[kind].update(arr, instance, instance_dynamic)
+                self.seen.add(f"retention_{kind}")
+        if pred_flow_cells is not None:
+            self._update_flow(
+                target,
+                pred_semantic,
+                pred_warped,
+                pred_flow_cells,
+                target_flow_cells,
+                flow_valid,
+                warped_origin_occupancy,
+            )
+        self.num_windows += b
+
+    def _update_flow(
+        self,
+        target: np.ndarray,
+        pred_semantic: np.ndarray | None,
+        pred_warped: np.ndarray | None,
+        pred_flow_cells: np.ndarray,
+        target_flow_cells: np.ndarray | None,
+        flow_valid: np.ndarray | None,
+        warped_origin_occupancy: np.ndarray | None,
+    ) -> None:
+        b, _, h, w = target.shape
+        p = self.config.num_future_steps
+        if np.shape(pred_flow_cells) != (b, p, 2, h, w):
+            raise MetricInputError(
+                f"pred_flow_cells must be {(b, p, 2, h, w)}, got {np.shape(pred_flow_cells)}"
+            )
+        if target_flow_cells is not None:
+            for k in range(p):
+                valid = None if flow_valid is None else np.asarray(flow_valid)[:, k]
+                self.epe[k].update(pred_flow_cells[:, k], target_flow_cells[:, k], valid)
+            self.seen.add("epe")
+        occupancy = pred_semantic if pred_semantic is not None else pred_warped
+        if occupancy is None:
+            return
+        source = "semantic" if pred_semantic is not None else "warped"
+        if self.flow_grounded_source not in (None, source):
+            raise MetricInputError(
+                f"flow-grounded occupancy came from {self.flow_grounded_source} grids before "
+                f"and from {source} grids now; feed one kind of run to one suite"
+            )
+        self.flow_grounded_source = source
+        if warped_origin_occupancy is None:
+            warped_origin_occupancy = _warp_origins(target, np.asarray(pred_flow_cells))
+        elif np.shape(warped_origin_occupancy) != (b, p, h, w):
+            raise MetricInputError(
+                f"warped_origin_occupancy must be {(b, p, h, w)}, got "
+                f"{np.shape(warped_origin_occupancy)}"
+            )
+        for k in range(p):
+            self.flow_grounded[k].update(
+                pred_occupancy=occupancy[:, k],
+                warped_origin_occupancy=warped_origin_occupancy[:, k],
+                target_occupancy=target[:, k + 1],
+            )
+        self.seen.add("flow_grounded")
+
+    def merge(self, other: MetricSuite) -> MetricSuite:
+        """Add another worker's suite (same config) into this one; returns self."""
+        if other.config != self.config:
+            raise MetricInputError("cannot merge metric suites with different configs")
+        if None not in (self.flow_grounded_source, other.flow_grounded_source) and (
+            self.flow_grounded_source != other.flow_grounded_source
+        ):
+            raise MetricInputError("cannot merge suites whose flow-grounded sources differ")
+        self.present.merge(other.present)
+        for kind in GRID_KINDS:
+            self.grids[kind].merge(other.grids[kind])
+            self.retention[kind].merge(other.retention[kind])
+        for mine, theirs in zip(self.epe, other.epe, strict=True):
+            mine.merge(theirs)
+        for fg_mine, fg_theirs in zip(self.flow_grounded, other.flow_grounded, strict=True):
+            fg_mine.merge(fg_theirs)
+        self.num_windows += other.num_windows
+        self.seen |= other.seen
+        self.flow_grounded_source = self.flow_grounded_source or other.flow_grounded_source
+        return self
+
+    def compute(self) -> dict[str, Any]:
+        """The nested results dict; sections never fed are None.
+
+        Keys: ``settings`` (the config), ``num_windows``, ``present`` (iou, pr_auc,
+        pr_auc_batch_mean, soft_iou, soft_iou_batch_mean of Y_hat_t), ``semantic`` and
+        ``warped`` (``{"steps": {"t+1": {...}, ...}, "mean": {...}}`` of the same five),
+        ``epe`` (per step and mean: epe_cells, epe_m, epe_moving_cells, epe_moving_m,
+        num_cells, num_moving_cells), ``flow_grounded`` (``source`` plus per step and mean:
+        pr_auc, pr_auc_batch_mean, soft_iou, soft_iou_batch_mean), ``retention``
+        (``{"semantic": ..., "warped": ...}``, each dynamic / static counts).
+        """
+        p = self.config.num_future_steps
+        results: dict[str, Any] = {
+            "settings": dataclasses.asdict(self.config),
+            "num_windows": self.num_windows,
+            "present": self.present.step_values(0) if "present" in self.seen else None,
+        }
+        for kind in GRID_KINDS:
+            results[kind] = (
+                _sequence([self.grids[kind].step_values(k) for k in range(p)], p)
+                if kind in self.seen
+                else None
+            )
+        results["epe"] = (
+            _sequence([acc.compute() for acc in self.epe], p) if "epe" in self.seen else None
+        )
+        if "flow_grounded" in self.seen:
+            results["flow_grounded"] = {
+                "source": self.flow_grounded_source,
+                **_sequence([acc.compute() for acc in self.flow_grounded], p),
+            }
+        else:
+            results["flow_grounded"] = None
+        retention = {
+            kind: self.retention[kind].compute()
+            for kind in GRID_KINDS
+            if f"retention_{kind}" in self.seen
+        }
+        results["retention"] = retention or None
+        return results
+
+
+def _warp_origins(target: np.ndarray, pred_flow_cells: np.ndarray) -> np.ndarray:
+    """(B, P, H, W): GT coverage of t+k-1 warped by the predicted flow of t+k (numpy)."""
+    from predictor.warp import backward_warp_numpy, flow_cells_to_normalised
+
+    b, steps_plus_one, h, w = target.shape
+    p = steps_plus_one - 1
+    src = target[:, :p].reshape(b * p, 1, h, w)
+    flow = flow_cells_to_normalised(pred_flow_cells.reshape(b * p, 2, h, w))
+    warped = backward_warp_numpy(src, flow).reshape(b, p, h, w)
+    # Bilinear weights sum to at most 1, but float rounding may step just outside [0, 1].
+    return np.clip(warped, 0.0, 1.0)

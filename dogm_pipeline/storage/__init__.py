@@ -1,0 +1,40 @@
+"""Stores of schema v1 (zarr v3): the only package of the pipeline that imports zarr."""
+
+from dogm_pipeline.storage.inspect import summarize_store, validate_store
+from dogm_pipeline.storage.records import SceneArrays, ScenePlan, WindowArrays
+from dogm_pipeline.storage.zarr_store import (
+    begin_scene,
+    check_compatible,
+    commit_scene,
+    create_store,
+    open_windows,
+    read_root_attributes,
+    read_window_arrays,
+    remove_stale_partials,
+    scene_is_committed,
+    scene_is_finished,
+    update_root_attributes,
+    window_flags,
+    write_window,
+)
+
+__all__ = [
+    "SceneArrays",
+    "ScenePlan",
+    "WindowArrays",
+    "begin_scene",
+    "check_compatible",
+    "commit_scene",
+    "create_store",
+    "open_windows",
+    "read_root_attributes",
+    "read_window_arrays",
+    "remove_stale_partials",
+    "scene_is_committed",
+    "scene_is_finished",
+    "summarize_store",
+    "update_root_attributes",
+    "validate_store",
+    "window_flags",
+    "write_window",
+]

@@ -1,0 +1,337 @@
+"""The zarr v3 store of schema v1: creation, per-scene atomic commits, resume checks.
+
+Layout and every array are declared in :mod:`data_schemas.v1`; this module is the only
+importer of zarr in the pipeline.
+
+Commit protocol of a scene (each scene writes only its own chunks, so scenes may run in
+parallel processes):
+    1. clear ``window_complete`` of its windows and remove any earlier copy of the scene;
+    2. write its window chunks;
+    3. write ``scenes/<name>.partial/`` (arrays and attributes, ``complete`` = true);
+    4. rename ``scenes/<name>.partial`` to ``scenes/<name>`` (atomic on a local filesystem);
+    5. set ``window_complete`` of its windows.
+A scene is finished when its group exists and all its windows are complete; anything else is
+redone on resume. Readers use only windows with ``window_complete``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zarr
+from numpy.typing import NDArray
+
+from data_schemas import v1
+from dogm_pipeline.errors import StoreError
+from dogm_pipeline.storage.codecs import compressor
+from dogm_pipeline.storage.records import SceneArrays, ScenePlan, WindowArrays
+
+_WINDOW_SHAPES: dict[str, tuple[int, ...]] = {
+    d.name: (d.size,) for d in v1.WINDOW_DIMENSIONS if d.size is not None
+}
+
+
+def _jsonable(value: Any) -> Any:
+    return json.loads(json.dumps(value))
+
+
+def _fill(spec: v1.ArraySpec) -> Any:
+    return spec.fill_value
+
+
+def _create(
+    group: zarr.Group,
+    spec: v1.ArraySpec,
+    shape: tuple[int, ...],
+    extra: Mapping[str, Any] | None = None,
+) -> zarr.Array:
+    dtype: Any = str if spec.dtype == "string" else spec.dtype
+    attrs: dict[str, Any] = {
+        "units": spec.units,
+        "description": spec.description,
+        "sentinel": spec.sentinel,
+    }
+    if extra:
+        attrs.update(extra)
+    return group.create_array(
+        spec.name,
+        shape=shape,
+        chunks=spec.chunk_shape(shape),
+        dtype=dtype,
+        compressors=[compressor()],
+        fill_value=_fill(spec),
+        dimension_names=spec.dims,
+        attributes=attrs,
+        overwrite=True,
+    )
+
+
+def _extra_window_attrs(name: str) -> dict[str, Any]:
+    if name == "inputs":
+        return {
+            "channel_names": list(v1.INPUT_CHANNELS),
+            "channel_units": list(v1.INPUT_CHANNEL_UNITS),
+            "input_time_offsets": [-2, -1, 0],
+        }
+    if name in ("vehicle", "instance"):
+        return {"target_time_offsets": [0, 1, 2, 3, 4]}
+    if name in ("flow", "flow_valid"):
+        return {"flow_time_offsets": [1, 2, 3, 4], "vector_axes": ["col", "row"]}
+    if name in ("sample_token", "timestamp_us", "frame_pose"):
+        return {"frame_offsets": [-2, -1, 0, 1, 2, 3, 4]}
+    return {}
+
+
+def _object(values: Sequence[str]) -> NDArray[np.object_]:
+    out = np.empty(len(values), dtype=object)
+    out[:] = list(values)
+    return out
+
+
+def create_store(
+    path: Path,
+    plans: Sequence[ScenePlan],
+    attributes: Mapping[str, Any],
+) -> None:
+    """Create an empty store for these scenes (overwrites whatever is at ``path``).
+
+    ``attributes`` holds the root attributes except ``schema_version``, ``counts`` and
+    ``scenes``, which follow from the plan.
+    """
+    if path.exists():
+        shutil.rmtree(path)
+    n = plans[-1].window_stop if plans else 0
+    per_split: dict[str, int] = {}
+    for p in plans:
+        per_split[p.split] = per_split.get(p.split, 0) + p.num_windows
+    root = zarr.open_group(str(path), mode="w", zarr_format=3)
+    attrs = dict(_jsonable(dict(attributes)))
+    attrs.update(
+        schema_version=v1.SCHEMA_VERSION,
+        counts={"scenes": len(plans), "windows": n, "windows_per_split": per_split},
+        scenes=[p.to_dict() for p in plans],
+    )
+    root.attrs.update(attrs)
+    root.create_group(v1.SCENES_GROUP)
+    windows = root.create_group(
+        v1.WINDOWS_GROUP, attributes={"description": "training windows, one per chunk"}
+    )
+    arrays = {}
+    for spec in v1.WINDOW_ARRAYS:
+        shape = (n,) + tuple(_WINDOW_SHAPES[d][0] for d in spec.dims[1:])
+        arrays[spec.name] = _create(windows, spec, shape, _extra_window_attrs(spec.name))
+    if n:
+        arrays["scene_name"][:] = _object([p.name for p in plans for _ in range(p.num_windows)])
+        arrays["split"][:] = _object([p.split for p in plans for _ in range(p.num_windows)])
+        arrays["present_keyframe"][:] = np.array(
+            [2 + i for p in plans for i in range(p.num_windows)], dtype=np.int32
+        )
+
+
+def read_root_attributes(path: Path) -> dict[str, Any]:
+    """Root attributes of an existing store.
+
+    Raises:
+        StoreError: no zarr v3 store at ``path``.
+    """
+    meta = path / "zarr.json"
+    if not meta.is_file():
+        raise StoreError(f"{path} is not a dogm-flow store (no zarr.json); check the path")
+    try:
+        doc = json.loads(meta.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise StoreError(
+            f"{meta} is unreadable ({exc}); remove the store or pass --overwrite"
+        ) from None
+    return dict(doc.get("attributes") or {})
+
+
+def check_compatible(path: Path, attributes: Mapping[str, Any], plans: Sequence[ScenePlan]) -> None:
+    """Refuse to resume a store made with another schema version, config, source or scenes.
+
+    Raises:
+        StoreError: naming the store and what differs; the fix is --overwrite or another --out.
+    """
+    found = read_root_attributes(path)
+    hint = "pass --overwrite to replace it, or choose another --out"
+    version = found.get("schema_version")
+    if str(version) != v1.SCHEMA_VERSION:
+        raise StoreError(
+            f"store {path} has schema version {version!r}, this code writes {v1.SCHEMA_VERSION!r}; {hint}"
+        )
+    want = _jsonable(dict(attributes))
+    if found.get("config") != want.get("config"):
+        diff = _dict_diff(found.get("config") or {}, want.get("config") or {})
+        raise StoreError(f"store {path} was made with another config (differs in {diff}); {hint}")
+    if found.get("source") != want.get("source"):
+        raise StoreError(
+            f"store {path} was made from source {found.get('source')}, not {want.get('source')}; {hint}"
+        )
+    if found.get("scenes") != [p.to_dict() for p in plans]:
+        raise StoreError(f"store {path} was made for other scenes or windows; {hint}")
+
+
+def _dict_diff(a: Mapping[str, Any], b: Mapping[str, Any], prefix: str = "") -> list[str]:
+    out = []
+    for key in sorted(set(a) | set(b)):
+        va, vb = a.get(key), b.get(key)
+        if isinstance(va, Mapping) and isinstance(vb, Mapping):
+            out += _dict_diff(va, vb, f"{prefix}{key}.")
+        elif va != vb:
+            out.append(f"{prefix}{key}")
+    return out
+
+
+def _scene_dir(path: Path, name: str) -> Path:
+    return path / v1.SCENES_GROUP / name
+
+
+def _partial_dir(path: Path, name: str) -> Path:
+    return path / v1.SCENES_GROUP / f"{name}{v1.PARTIAL_SUFFIX}"
+
+
+def window_flags(path: Path) -> NDArray[np.bool_]:
+    """(N,) bool ``window_complete`` of the store."""
+    arr = zarr.open_array(str(path / v1.WINDOWS_GROUP / "window_complete"), mode="r")
+    return np.asarray(arr[:], dtype=bool)
+
+
+def scene_is_committed(path: Path, plan: ScenePlan) -> bool:
+    """The scene's group is in place and marked complete (its windows may still be pending)."""
+    meta = _scene_dir(path, plan.name) / "zarr.json"
+    if not meta.is_file():
+        return False
+    try:
+        attrs = json.loads(meta.read_text()).get("attributes") or {}
+    except (OSError, json.JSONDecodeError):
+        return False
+    return attrs.get("complete") is True
+
+
+def scene_is_finished(path: Path, plan: ScenePlan, flags: NDArray[np.bool_] | None = None) -> bool:
+    """Committed and every window of it complete: a resume skips it."""
+    if not scene_is_committed(path, plan):
+        return False
+    if plan.num_windows == 0:
+        return True
+    try:
+        f = window_flags(path) if flags is None else flags
+    except Exception:  # a chunk torn by a kill reads as not finished
+        return False
+    return bool(f[plan.window_start : plan.window_stop].all())
+
+
+def remove_stale_partials(path: Path) -> list[str]:
+    """Delete ``*.partial`` scene groups left by an interrupted run; returns their names."""
+    scenes = path / v1.SCENES_GROUP
+    removed = []
+    for d in sorted(scenes.glob(f"*{v1.PARTIAL_SUFFIX}")) if scenes.is_dir() else []:
+        shutil.rmtree(d)
+        removed.append(d.name)
+    return removed
+
+
+def begin_scene(path: Path, plan: ScenePlan) -> None:
+    """Step 1: mark the scene's windows incomplete and drop any earlier copy of it."""
+    if plan.num_windows:
+        flags = zarr.open_array(str(path / v1.WINDOWS_GROUP / "window_complete"), mode="r+")
+        flags[plan.window_start : plan.window_stop] = False
+    for d in (_partial_dir(path, plan.name), _scene_dir(path, plan.name)):
+        if d.exists():
+            shutil.rmtree(d)
+
+
+def open_windows(path: Path, mode: str = "r+") -> zarr.Group:
+    """The ``windows`` group."""
+    return zarr.open_group(str(path / v1.WINDOWS_GROUP), mode=mode)  # type: ignore[arg-type]
+
+
+def write_window(
+    group: zarr.Group, index: int, window: WindowArrays, fields: Sequence[str] | None = None
+) -> None:
+    """Step 2: write window ``index`` (every array, or only ``fields``)."""
+    values: dict[str, Any] = {
+        "inputs": window.inputs.astype(np.float16),
+        "vehicle": window.vehicle.astype(np.float16),
+        "flow": window.flow.astype(np.float16),
+        "flow_valid": window.flow_valid.astype(bool),
+        "instance": window.instance.astype(np.int32),
+        "instance_dynamic": window.instance_dynamic.astype(bool),
+        "instance_token": window.instance_token,
+        "sample_token": window.sample_token,
+        "timestamp_us": window.timestamp_us.astype(np.int64),
+        "frame_pose": window.frame_pose.astype(np.float64),
+    }
+    for name in fields if fields is not None else values:
+        arr = group[name]
+        assert isinstance(arr, zarr.Array)
+        arr[index : index + 1] = values[name][None]
+
+
+def commit_scene(path: Path, plan: ScenePlan, scene: SceneArrays) -> None:
+    """Steps 3-5: stage the scene group, rename it into place, mark its windows complete."""
+    staging = _partial_dir(path, plan.name)
+    if staging.exists():
+        shutil.rmtree(staging)
+    group = zarr.open_group(str(staging), mode="w", zarr_format=3)
+    values: dict[str, Any] = {
+        "states": scene.states.astype(np.float16),
+        "velocity": scene.velocity.astype(np.float16),
+        "velocity_cov": scene.velocity_cov.astype(np.float16),
+        "velocity_valid": scene.velocity_valid.astype(bool),
+        "vehicle": scene.vehicle.astype(np.float16),
+        "instance": scene.instance.astype(np.int32),
+        "instance_token": scene.instance_token,
+        "grid_pose": scene.grid_pose.astype(np.float64),
+        "ego_pose": scene.ego_pose.astype(np.float64),
+        "timestamp_us": scene.timestamp_us.astype(np.int64),
+        "sample_token": scene.sample_token,
+    }
+    for spec in v1.SCENE_ARRAYS:
+        data = values[spec.name]
+        arr = _create(group, spec, tuple(data.shape))
+        if data.size:
+            arr[...] = data
+    group.attrs.update(
+        _jsonable(
+            {
+                **scene.attributes,
+                "complete": True,
+                "window_start": plan.window_start,
+                "window_stop": plan.window_stop,
+            }
+        )
+    )
+    os.replace(staging, _scene_dir(path, plan.name))
+    if plan.num_windows:
+        flags = zarr.open_array(str(path / v1.WINDOWS_GROUP / "window_complete"), mode="r+")
+        flags[plan.window_start : plan.window_stop] = True
+
+
+def update_root_attributes(path: Path, values: Mapping[str, Any]) -> None:
+    """Merge ``values`` into the root attributes (main process only)."""
+    root = zarr.open_group(str(path), mode="r+")
+    root.attrs.update(_jsonable(dict(values)))
+
+
+def read_scene_keyframe_tokens(path: Path, name: str) -> list[str]:
+    """Sample tokens stored for a committed scene."""
+    arr = zarr.open_array(str(_scene_dir(path, name) / "sample_token"), mode="r")
+    return [str(t) for t in np.asarray(arr[:], dtype=object)]
+
+
+def read_window_arrays(path: Path, index: int, names: Sequence[str]) -> dict[str, NDArray[Any]]:
+    """Arrays of window ``index`` (leading axis removed)."""
+    group = open_windows(path, mode="r")
+    out = {}
+    for n in names:
+        arr = group[n]
+        assert isinstance(arr, zarr.Array)
+        out[n] = np.asarray(arr[index])
+    return out

@@ -1,9 +1,287 @@
-"""Commands of this module (filled in by its stage)."""
+"""Store commands: ``dogm preprocess``, ``dogm validate``, ``dogm regen-flow``, ``dogm bench loader``.
+
+Exit codes: 0 success; 1 an error (bad input, refused store, a failed scene without
+--keep-going); 2 with --keep-going when some scenes failed and were skipped (the others are
+written; the summary lists why each one failed).
+"""
 
 from __future__ import annotations
 
+import json
+import tempfile
+from pathlib import Path
+from typing import Any
+
 import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from cli.common import console, err_console, handle_errors
+from dogm_pipeline.errors import ConfigError
+
+#: exit code of a --keep-going run in which scenes failed
+EXIT_SCENES_FAILED = 2
+
+
+def _build_config(
+    config_file: Path | None, semantics: str | None, flow: str | None, lidar_rate: str | None
+) -> Any:
+    from dogm_pipeline.pipeline import PreprocessConfig
+
+    base = PreprocessConfig.from_file(config_file) if config_file else PreprocessConfig()
+    data = base.to_dict()
+    if semantics is not None:
+        data["semantics"] = semantics
+    if flow is not None:
+        data["ground_truth"]["flow_mode"] = flow
+    if lidar_rate is not None:
+        data["lidar_rate"] = lidar_rate
+    return PreprocessConfig.from_dict(data)
+
+
+def print_store_summary(path: Path) -> dict[str, Any]:
+    """Print a table of :func:`dogm_pipeline.storage.summarize_store` and return it (for demo)."""
+    from dogm_pipeline.storage import summarize_store
+
+    s = summarize_store(path)
+    table = Table(title=f"store {s['path']}", show_header=False)
+    table.add_column("key")
+    table.add_column("value")
+    src = s["source"] or {}
+    rows = [
+        ("schema version", s["schema_version"]),
+        ("source", f"{src.get('dataroot')} ({src.get('version')})"),
+        ("code version", s["code_version"]),
+        ("scenes committed", f"{s['scenes_committed']} / {s['scenes']}"),
+        ("windows complete", f"{s['windows_complete']} / {s['windows']}"),
+        ("per split", ", ".join(f"{k}: {v}" for k, v in s["windows_complete_per_split"].items())),
+        ("semantics / flow", f"{s['semantics']} / {s['flow_mode']}"),
+        ("size on disk", f"{s['bytes_total'] / 1e6:.1f} MB"),
+        (
+            "bytes per window",
+            f"{s['bytes_per_window'] / 1e3:.0f} kB" if s["bytes_per_window"] else "-",
+        ),
+    ]
+    for k, v in rows:
+        table.add_row(k, str(v))
+    console.print(table)
+    return s
+
+
+@handle_errors
+def preprocess_cmd(
+    dataroot: Path = typer.Argument(
+        ..., help="nuScenes dataroot (holds <version>/, samples/, sweeps/)."
+    ),
+    version: str = typer.Option(..., "--version", help="Table folder, e.g. v1.0-trainval."),
+    out: Path = typer.Option(
+        ..., "--out", help="Store to write (zarr v3 directory); resumed when it exists."
+    ),
+    scenes: list[str] | None = typer.Option(
+        None, "--scenes", help="Scene names (repeat or comma-separate); default all."
+    ),
+    semantics: str | None = typer.Option(
+        None, "--semantics", help="Semantics source: gt (oracle) or none."
+    ),
+    config_file: Path | None = typer.Option(
+        None, "--config", help="JSON preprocess config (see PreprocessConfig)."
+    ),
+    keep_going: bool = typer.Option(
+        False, "--keep-going", help="Skip and report failing scenes (exit code 2)."
+    ),
+    overwrite: bool = typer.Option(
+        False, "--overwrite", help="Replace a store made with another config."
+    ),
+    workers: int = typer.Option(1, "--workers", help="Scenes processed in parallel processes."),
+    flow: str | None = typer.Option(
+        None, "--flow", help="Ground-truth flow: centroid (paper) or rigid."
+    ),
+    lidar_rate: str | None = typer.Option(None, "--lidar-rate", help="auto, sweeps or keyframes."),
+    as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+) -> None:
+    """Filter every scene, make ground truth and windows, write a resumable store."""
+    from dogm_pipeline.pipeline import ProgressHooks, preprocess
+
+    config = _build_config(config_file, semantics, flow, lidar_rate)
+    names = [n for s in scenes or [] for n in s.split(",") if n] or None
+    progress = Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=err_console,
+        disable=as_json,
+    )
+    tasks: dict[str, Any] = {}
+
+    def on_plan(plans: list[Any], todo: list[str]) -> None:
+        tasks["scenes"] = progress.add_task(
+            "scenes", total=len(plans), completed=len(plans) - len(todo)
+        )
+
+    def on_start(name: str, sweeps: int) -> None:
+        tasks[name] = progress.add_task(f"  {name} sweeps", total=sweeps)
+
+    def on_sweep(name: str, i: int, n: int) -> None:
+        if name in tasks:
+            progress.update(tasks[name], completed=i)
+
+    def on_done(result: Any) -> None:
+        progress.advance(tasks["scenes"])
+        if result.name in tasks:
+            progress.remove_task(tasks.pop(result.name))
+
+    hooks = ProgressHooks(
+        on_plan=on_plan, on_scene_start=on_start, on_sweep=on_sweep, on_scene_done=on_done
+    )
+    with progress:
+        summary = preprocess(
+            dataroot,
+            version,
+            out,
+            config,
+            scenes=names,
+            keep_going=keep_going,
+            overwrite=overwrite,
+            workers=workers,
+            hooks=hooks,
+        )
+    report = summary.to_dict()
+    written = [r for r in summary.results if r.status == "written"]
+    scene_s = sum(r.scene_seconds for r in written)
+    work_s = sum(r.seconds for r in written)
+    report["seconds_per_scene_second"] = work_s / scene_s if scene_s else None
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+    else:
+        table = Table(title=f"preprocess -> {summary.store} ({summary.seconds:.1f} s)")
+        for col in ("scene", "status", "windows", "sweeps", "seconds", "reason"):
+            table.add_column(col)
+        for r in summary.results:
+            style = {"written": "green", "skipped": "yellow", "failed": "red"}[r.status]
+            table.add_row(
+                r.name,
+                f"[{style}]{r.status}[/]",
+                str(r.windows),
+                str(r.sweeps),
+                f"{r.seconds:.1f}",
+                r.reason,
+            )
+        console.print(table)
+        if report["seconds_per_scene_second"] is not None:
+            console.print(
+                f"{report['seconds_per_scene_second']:.2f} s of processing per second of scene"
+            )
+    if summary.failed:
+        err_console.print(f"[bold red]{len(summary.failed)} scene(s) failed and were skipped[/]")
+        raise typer.Exit(code=EXIT_SCENES_FAILED)
+
+
+@handle_errors
+def validate_cmd(
+    store: Path = typer.Argument(..., help="Store to check against its schema."),
+    max_windows: int | None = typer.Option(
+        None, "--max-windows", help="Check values of at most N windows."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print the problems as JSON."),
+) -> None:
+    """List every problem of a store (schema v1); exit code 1 when there is one."""
+    from dogm_pipeline.storage import validate_store
+
+    problems = validate_store(store, max_windows=max_windows)
+    if as_json:
+        typer.echo(
+            json.dumps([{"location": p.location, "message": p.message} for p in problems], indent=2)
+        )
+    else:
+        for p in problems:
+            console.print(f"[red]{p.location}[/]: {p.message}", highlight=False)
+        if not problems:
+            console.print(f"[green]{store}: valid (schema v1)[/]")
+        else:
+            err_console.print(f"[bold red]{len(problems)} problem(s)[/] in {store}")
+    if problems:
+        raise typer.Exit(code=1)
+
+
+@handle_errors
+def regen_flow_cmd(
+    store: Path = typer.Argument(..., help="Store whose ground truth to recompute."),
+    dataroot: Path = typer.Option(
+        ..., "--dataroot", help="nuScenes dataroot the store was made from."
+    ),
+    version: str = typer.Option(..., "--version", help="Table folder."),
+    flow: str | None = typer.Option(
+        None, "--flow", help="centroid or rigid (default: the store's)."
+    ),
+) -> None:
+    """Recompute vehicle grids, instances, flows, validity and dynamic flags (no filter)."""
+    from dogm_pipeline.pipeline import regen_flow
+
+    if flow is not None and flow not in ("centroid", "rigid"):
+        raise ConfigError(f"--flow must be centroid or rigid, got {flow!r}")
+    with Progress(
+        TextColumn("windows"), BarColumn(), MofNCompleteColumn(), console=err_console
+    ) as progress:
+        task = progress.add_task("windows", total=None)
+        s = regen_flow(
+            store,
+            dataroot,
+            version,
+            flow_mode=flow,
+            on_window=lambda i, n: progress.update(task, completed=i, total=n),
+        )
+    console.print(
+        f"regenerated {s.windows} windows of {s.scenes} scenes ({s.flow_mode} flow) in {s.seconds:.1f} s"
+    )
+
+
+def _demo_store(tmp: Path) -> Path:
+    """A small store from a synthetic world (small filter preset) for the loader benchmark."""
+    from dogm_pipeline.filter import FilterConfig
+    from dogm_pipeline.pipeline import PreprocessConfig, preprocess
+    from dogm_pipeline.synthetic import SynthConfig, write_world
+
+    world = tmp / "world"
+    write_world(world, SynthConfig(num_scenes=1, duration_s=8.0, seed=1, camera_scale=0.05))
+    out = tmp / "store.zarr"
+    preprocess(
+        world,
+        "v1.0-synthetic",
+        out,
+        PreprocessConfig(filter=FilterConfig.small(), lidar_rate="keyframes"),
+    )
+    return out
+
+
+@handle_errors
+def bench_loader_cmd(
+    store: Path | None = typer.Option(
+        None, "--store", help="Store to read (default: make one in a temp dir)."
+    ),
+    batch_size: int = typer.Option(4, "--batch-size"),
+    workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+    epochs: int = typer.Option(2, "--epochs"),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Windows per second read from a store on disk through a DataLoader."""
+    from predictor.data.bench import bench_loader
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = store if store is not None else _demo_store(Path(tmp))
+        report = bench_loader(path, batch_size=batch_size, num_workers=workers, epochs=epochs)
+    if as_json:
+        typer.echo(json.dumps(report, indent=2))
+    else:
+        console.print(
+            f"{report['windows_per_s']:.1f} windows/s ({report['windows_read']} windows, batch {batch_size}, "
+            f"{workers} workers) from {report['store']}"
+        )
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the app."""
+    app.command("preprocess")(preprocess_cmd)
+    app.command("validate")(validate_cmd)
+    app.command("regen-flow")(regen_flow_cmd)
+    bench_app.command("loader")(bench_loader_cmd)

@@ -536,3 +536,100 @@ def scene_status(out: Path, plans: Sequence[ScenePlan]) -> dict[str, str]:
         else "missing"
         for p in plans
     }
+
+
+@dataclass(frozen=True, kw_only=True)
+class RegenSummary:
+    """Outcome of :func:`regen_flow`."""
+
+    store: str
+    windows: int
+    scenes: int
+    flow_mode: str
+    seconds: float
+
+
+def regen_flow(
+    store: Path,
+    dataroot: Path,
+    version: str,
+    *,
+    flow_mode: str | None = None,
+    on_window: Callable[[int, int], None] | None = None,
+) -> RegenSummary:
+    """Recompute the ground truth of every complete window from the annotations (no filter)
+    and swap the arrays in atomically (see :mod:`dogm_pipeline.storage.regen`).
+
+    Raises:
+        StoreError: not a store of this schema version.
+        PreprocessError: the dataroot's tables no longer match the store's windows.
+    """
+    from data_schemas import v1
+    from dogm_pipeline.storage import read_root_attributes
+    from dogm_pipeline.storage.regen import begin_staging, commit_staging, write_staged
+
+    t0 = time.perf_counter()
+    store = Path(store)
+    attrs = read_root_attributes(store)
+    if str(attrs.get("schema_version")) != v1.SCHEMA_VERSION:
+        from dogm_pipeline.errors import StoreError
+
+        raise StoreError(
+            f"store {store} has schema version {attrs.get('schema_version')!r}, this code reads {v1.SCHEMA_VERSION!r}"
+        )
+    config = PreprocessConfig.from_dict(attrs.get("config") or {})
+    gt_cfg = config.ground_truth
+    if flow_mode is not None:
+        gt_cfg = GroundTruthConfig.from_dict({**gt_cfg.to_dict(), "flow_mode": flow_mode})
+    reader = _reader(str(Path(dataroot).expanduser().resolve()), version)
+    plans = [ScenePlan.from_dict(s) for s in attrs.get("scenes") or []]
+    flags = window_flags(store)
+    n_windows = int(flags.size)
+    staging = begin_staging(store, n_windows)
+    done = 0
+    total = int(flags.sum())
+    for p in plans:
+        if not flags[p.window_start : p.window_stop].any():
+            continue
+        tokens = reader.sample_tokens(p.name)
+        if len(tokens) != p.keyframes:
+            raise PreprocessError(
+                f"scene {p.name} has {len(tokens)} keyframes in {dataroot}, the store {p.keyframes}"
+            )
+        scene = reader.scene(p.name, lidar_rate="keyframes")
+        for w in range(p.num_windows):
+            index = p.window_start + w
+            if not flags[index]:
+                continue
+            gt = window_ground_truth(scene.keyframes[w : w + 7], OUTPUT_GRID, gt_cfg)
+            write_staged(
+                staging,
+                index,
+                {
+                    "vehicle": gt.vehicle,
+                    "flow": gt.flow,
+                    "flow_valid": gt.flow_valid,
+                    "instance": gt.instance,
+                    "instance_dynamic": gt.instance_dynamic,
+                    "instance_token": gt.instance_tokens,
+                },
+            )
+            done += 1
+            if on_window:
+                on_window(done, total)
+    commit_staging(store)
+    new_config = PreprocessConfig(
+        filter=config.filter,
+        ground_truth=gt_cfg,
+        allocentric=config.allocentric,
+        semantics=config.semantics,
+        lidar_rate=config.lidar_rate,
+    )
+    update_root_attributes(store, {"config": new_config.to_dict()})
+    return RegenSummary(
+        store=str(store),
+        windows=done,
+        scenes=len(plans),
+        flow_mode=gt_cfg.flow_mode,
+        seconds=time.perf_counter() - t0,
+    )

@@ -1,0 +1,123 @@
+"""A torch Dataset over the ``windows/`` group of a schema-v1 store.
+
+Only complete windows are served (``window_complete``); the split and the input channels
+can be selected. The zarr store is opened lazily in each process, so the dataset pickles
+into DataLoader workers.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import zarr
+
+from data_schemas import v1
+from predictor.data.batch import INPUT_CHANNELS, WindowBatch
+from predictor.data.chunks import WindowChunkReader
+from predictor.errors import PredictorError
+
+_READ = ("inputs", "vehicle", "flow", "flow_valid", "instance", "instance_dynamic")
+
+
+class StoreReadError(PredictorError):
+    """A store is missing, of another schema version, or has no window to serve."""
+
+
+class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
+    """Complete windows of a store as dicts of tensors (see :func:`collate_windows`).
+
+    Args:
+        store: path of the zarr store.
+        splits: splits to serve (e.g. ``("train",)``); None = all.
+        channels: input channel names to keep, in this order (default all of
+            ``INPUT_CHANNELS``, e.g. drop ``velocity_u``/``velocity_v``).
+
+    Each item: ``inputs (3, C, H, W) float32``, ``vehicle (5, H, W) float32``,
+    ``flow (4, 2, H, W) float32`` cells, ``flow_valid (4, H, W) bool``,
+    ``instance (5, H, W) int64``, ``instance_dynamic (K,) bool``, ``index () int64``.
+
+    Raises:
+        StoreReadError: no store, another schema version, unknown channel or split.
+    """
+
+    def __init__(
+        self,
+        store: Path | str,
+        *,
+        splits: Sequence[str] | None = None,
+        channels: Sequence[str] | None = None,
+    ) -> None:
+        self.store = str(store)
+        meta = Path(self.store) / "zarr.json"
+        if not meta.is_file():
+            raise StoreReadError(
+                f"{self.store} is not a dogm-flow store (no zarr.json); run dogm preprocess"
+            )
+        root = zarr.open_group(self.store, mode="r")
+        version = root.attrs.get("schema_version")
+        if str(version) != v1.SCHEMA_VERSION:
+            raise StoreReadError(
+                f"store {self.store} has schema version {version!r}; this reader needs {v1.SCHEMA_VERSION!r}"
+            )
+        names = tuple(channels) if channels is not None else INPUT_CHANNELS
+        unknown = [c for c in names if c not in v1.INPUT_CHANNELS]
+        if unknown or not names:
+            raise StoreReadError(f"channels {unknown or names} not among {list(v1.INPUT_CHANNELS)}")
+        self.channels = names
+        self._channel_index = [v1.INPUT_CHANNELS.index(c) for c in names]
+        self._all_channels = list(self._channel_index) == list(range(len(v1.INPUT_CHANNELS)))
+        windows = root[v1.WINDOWS_GROUP]
+        complete = np.asarray(windows["window_complete"][:], dtype=bool)  # type: ignore[index]
+        split = np.asarray(windows["split"][:], dtype=object)  # type: ignore[index]
+        keep = complete.copy()
+        if splits is not None:
+            known = set(split.tolist())
+            bad = [s for s in splits if s not in known]
+            if bad:
+                raise StoreReadError(
+                    f"splits {bad} not in store {self.store} (it has {sorted(known)})"
+                )
+            keep &= np.isin(split, list(splits))
+        self.indices = np.flatnonzero(keep).astype(np.int64)
+        self._arrays: dict[str, Any] | None = None
+
+    def __len__(self) -> int:
+        return int(self.indices.size)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state["_arrays"] = None  # reopened in the worker
+        return state
+
+    def _open(self) -> dict[str, Any]:
+        if self._arrays is None:
+            base = Path(self.store) / v1.WINDOWS_GROUP
+            self._arrays = {n: WindowChunkReader(base / n) for n in _READ}
+        return self._arrays
+
+    def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
+        index = int(self.indices[item])
+        arrays = self._open()
+        inputs = arrays["inputs"].read(index)
+        if not self._all_channels:
+            inputs = inputs[:, self._channel_index]
+        return {
+            "inputs": torch.from_numpy(inputs.astype(np.float32)),
+            "vehicle": torch.from_numpy(arrays["vehicle"].read(index).astype(np.float32)),
+            "flow": torch.from_numpy(arrays["flow"].read(index).astype(np.float32)),
+            "flow_valid": torch.from_numpy(arrays["flow_valid"].read(index).astype(bool)),
+            "instance": torch.from_numpy(arrays["instance"].read(index).astype(np.int64)),
+            "instance_dynamic": torch.from_numpy(
+                arrays["instance_dynamic"].read(index).astype(bool)
+            ),
+            "index": torch.tensor(index, dtype=torch.int64),
+        }
+
+
+def collate_windows(samples: Sequence[dict[str, torch.Tensor]]) -> WindowBatch:
+    """Stack dataset items into a :class:`WindowBatch`."""
+    return WindowBatch(**{k: torch.stack([s[k] for s in samples]) for k in samples[0]})

@@ -1,0 +1,207 @@
+"""Configuration of the inverse sensor model and the particle DOGM filter.
+
+Rates follow the MATLAB ``trackerGridRFS`` convention (ANCHORS.md): the survival probability
+and the free-space discount are given per ``RATE_REFERENCE_S`` (0.1 s) and raised to
+``dt / 0.1`` for a cycle of ``dt`` seconds, so the same config runs on 20 Hz sweeps and on
+2 Hz keyframes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from dogm_pipeline.errors import ConfigError
+from dogm_pipeline.geometry import GridSpec
+
+#: Time base of the per-step rates (survival, free discount, process noise), seconds.
+RATE_REFERENCE_S = 0.1
+
+
+def _check_range(name: str, value: float, lo: float, hi: float, *, open_lo: bool = False) -> None:
+    ok = (value > lo if open_lo else value >= lo) and value <= hi
+    if not (ok and math.isfinite(value)):
+        bracket = "(" if open_lo else "["
+        raise ConfigError(f"{name} must be in {bracket}{lo}, {hi}], got {value}")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorModelConfig:
+    """Inverse sensor model: LiDAR points -> Dempster-Shafer masses (m_occ, m_free) per cell."""
+
+    #: polar bin sizes
+    azimuth_resolution_deg: float = 0.25
+    range_resolution_m: float = 0.1
+    #: empty azimuth bins borrow the nearest returns of up to this many neighbours on each
+    #: side (the HDL-32E fires every ~0.33 deg at 20 Hz, coarser than the 0.25 deg bins)
+    azimuth_fill_bins: int = 1
+    #: occupied mass at the nearest obstacle return, spread by a Gaussian in range
+    occupied_mass: float = 0.95
+    occupied_sigma_m: float = 0.12
+    #: free mass between the sensor and the first obstacle / the farthest ground return
+    free_mass: float = 0.8
+    #: observed masses are clipped to [mass_clip, 1 - mass_clip]
+    mass_clip: float = 1e-4
+    #: coarse ground grid: cell size, the low percentile of z taken as ground, and the
+    #: fewest points a coarse cell needs to estimate its own ground
+    ground_cell_m: float = 2.0
+    ground_percentile: float = 10.0
+    ground_min_points: int = 3
+    #: a coarse cell whose ground is more than this above its neighbourhood's lowest
+    #: ground (plus ``ground_slope`` per metre) is replaced by the neighbourhood estimate
+    ground_max_step_m: float = 0.4
+    #: obstacles are points this far above the local ground; below ``-below_ground_m``
+    #: points are dropped as noise / reflections
+    obstacle_min_height_m: float = 0.25
+    obstacle_max_height_m: float = 3.0
+    below_ground_m: float = 0.5
+    #: the ego vehicle's footprint in the ego frame (origin at the rear axle, x forward):
+    #: returns inside it (plus margin) are dropped. nuScenes' Renault Zoe: ~4.1 m x 1.9 m.
+    ego_length_m: float = 4.1
+    ego_width_m: float = 1.9
+    ego_center_x_m: float = 1.4
+    ego_margin_m: float = 0.2
+    #: returns closer than this to the sensor (horizontal) are dropped
+    min_range_m: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_range("azimuth_resolution_deg", self.azimuth_resolution_deg, 0.0, 10.0, open_lo=True)
+        _check_range("range_resolution_m", self.range_resolution_m, 0.0, 2.0, open_lo=True)
+        if self.azimuth_fill_bins < 0:
+            raise ConfigError(f"azimuth_fill_bins must be >= 0, got {self.azimuth_fill_bins}")
+        _check_range("occupied_mass", self.occupied_mass, 0.0, 1.0, open_lo=True)
+        _check_range("occupied_sigma_m", self.occupied_sigma_m, 0.0, 5.0, open_lo=True)
+        _check_range("free_mass", self.free_mass, 0.0, 1.0)
+        _check_range("mass_clip", self.mass_clip, 0.0, 0.1)
+        _check_range("ground_cell_m", self.ground_cell_m, 0.0, 50.0, open_lo=True)
+        _check_range("ground_percentile", self.ground_percentile, 0.0, 100.0)
+        if self.ground_min_points < 1:
+            raise ConfigError(f"ground_min_points must be >= 1, got {self.ground_min_points}")
+        _check_range("ground_max_step_m", self.ground_max_step_m, 0.0, 10.0, open_lo=True)
+        if not 0.0 <= self.obstacle_min_height_m < self.obstacle_max_height_m:
+            raise ConfigError(
+                "need 0 <= obstacle_min_height_m < obstacle_max_height_m, got "
+                f"{self.obstacle_min_height_m} and {self.obstacle_max_height_m}"
+            )
+        _check_range("below_ground_m", self.below_ground_m, 0.0, 10.0)
+        _check_range("ego_length_m", self.ego_length_m, 0.0, 30.0)
+        _check_range("ego_width_m", self.ego_width_m, 0.0, 10.0)
+        _check_range("ego_margin_m", self.ego_margin_m, 0.0, 5.0)
+        _check_range("min_range_m", self.min_range_m, 0.0, 20.0)
+
+    @property
+    def num_azimuth_bins(self) -> int:
+        return int(round(360.0 / self.azimuth_resolution_deg))
+
+
+@dataclass(frozen=True, kw_only=True)
+class FilterConfig:
+    """The particle DOGM filter (Nuss et al. 2018) with its documented defaults.
+
+    Grid: world-aligned, ego-centred, ``size_cells`` x ``size_cells`` cells of
+    ``resolution_m`` (default 80 m x 80 m at 0.1 m). Particles live in metres relative to the
+    grid centre with world velocities.
+    """
+
+    resolution_m: float = 0.1
+    size_cells: int = 800
+    #: particles kept after resampling / new-born particles drawn per cycle
+    num_persistent: int = 2_000_000
+    num_birth: int = 200_000
+    #: survival probability p_S and free-space discount alpha per 0.1 s
+    survival_prob: float = 0.99
+    free_discount: float = 0.9
+    #: birth probability p_B of the persistent/new-born split
+    birth_prob: float = 0.02
+    #: white-acceleration process noise: spectral density q = accel_noise_mps2**2 * 0.1 s,
+    #: i.e. a velocity random walk of accel_noise_mps2 * 0.1 m/s per 0.1 s (at any rate)
+    accel_noise_mps2: float = 2.0
+    #: particle speeds are clamped to this
+    max_speed_mps: float = 25.0
+    #: birth velocity prior (world frame): a mixture of a narrow static-like zero-mean
+    #: Gaussian (weight, std) and a broad component: uniform in the disk of radius
+    #: birth_broad_std_mps (birth_broad_uniform) or a zero-mean Gaussian of that std
+    birth_narrow_weight: float = 0.05
+    birth_narrow_std_mps: float = 0.3
+    birth_broad_std_mps: float = 20.0
+    birth_broad_uniform: bool = True
+    #: a cell's dynamic share pi_dyn is the persistent weight faster than dynamic_speed_mps,
+    #: counted only when the mean velocity passes mu^T Sigma^-1 mu >= dynamic_mahalanobis_sq
+    dynamic_speed_mps: float = 0.5
+    dynamic_mahalanobis_sq: float = 4.0
+    #: added to the velocity covariance diagonal in the Mahalanobis gate, (m/s)^2
+    velocity_cov_floor_mps2: float = 0.01
+    #: seed of the counter-based random numbers
+    seed: int = 0
+    sensor: SensorModelConfig = field(default_factory=SensorModelConfig)
+
+    def __post_init__(self) -> None:
+        _check_range("resolution_m", self.resolution_m, 0.0, 10.0, open_lo=True)
+        if not 8 <= self.size_cells <= 8192 or self.size_cells % 2:
+            raise ConfigError(f"size_cells must be even and in [8, 8192], got {self.size_cells}")
+        if not 1 <= self.num_persistent <= 2**30:
+            raise ConfigError(f"num_persistent must be in [1, 2**30], got {self.num_persistent}")
+        if not 1 <= self.num_birth <= 2**28:
+            raise ConfigError(f"num_birth must be in [1, 2**28], got {self.num_birth}")
+        _check_range("survival_prob", self.survival_prob, 0.0, 1.0, open_lo=True)
+        if self.survival_prob >= 1.0:
+            raise ConfigError(f"survival_prob must be < 1, got {self.survival_prob}")
+        _check_range("free_discount", self.free_discount, 0.0, 1.0)
+        _check_range("birth_prob", self.birth_prob, 0.0, 1.0, open_lo=True)
+        _check_range("accel_noise_mps2", self.accel_noise_mps2, 0.0, 100.0)
+        _check_range("max_speed_mps", self.max_speed_mps, 0.0, 200.0, open_lo=True)
+        _check_range("birth_narrow_weight", self.birth_narrow_weight, 0.0, 1.0)
+        _check_range("birth_narrow_std_mps", self.birth_narrow_std_mps, 0.0, 100.0)
+        _check_range("birth_broad_std_mps", self.birth_broad_std_mps, 0.0, 100.0)
+        _check_range("dynamic_speed_mps", self.dynamic_speed_mps, 0.0, 100.0)
+        _check_range("dynamic_mahalanobis_sq", self.dynamic_mahalanobis_sq, 0.0, 1e6)
+        _check_range("velocity_cov_floor_mps2", self.velocity_cov_floor_mps2, 0.0, 100.0)
+        if not 0 <= self.seed < 2**63:
+            raise ConfigError(f"seed must be in [0, 2**63), got {self.seed}")
+        if not isinstance(self.sensor, SensorModelConfig):
+            raise ConfigError("sensor must be a SensorModelConfig")
+
+    @property
+    def grid(self) -> GridSpec:
+        return GridSpec(size_cells=self.size_cells, resolution_m=self.resolution_m)
+
+    @property
+    def num_cells(self) -> int:
+        return self.size_cells * self.size_cells
+
+    @staticmethod
+    def small(**overrides: Any) -> FilterConfig:
+        """A fast preset for tests: 80 m at 0.2 m (400 x 400), 2e5 + 2e4 particles."""
+        kwargs: dict[str, Any] = dict(
+            resolution_m=0.2, size_cells=400, num_persistent=200_000, num_birth=20_000
+        )
+        kwargs.update(overrides)
+        return FilterConfig(**kwargs)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-serialisable dict (nested ``sensor``), the inverse of :meth:`from_dict`."""
+        return dataclasses.asdict(self)
+
+    @staticmethod
+    def from_dict(data: dict[str, Any]) -> FilterConfig:
+        """Build a config from :meth:`to_dict` output; unknown keys raise ConfigError."""
+        known = {f.name for f in dataclasses.fields(FilterConfig)}
+        unknown = set(data) - known
+        if unknown:
+            raise ConfigError(
+                f"unknown FilterConfig keys {sorted(unknown)}; known: {sorted(known)}"
+            )
+        kwargs = dict(data)
+        sensor = kwargs.pop("sensor", None)
+        if sensor is not None:
+            if isinstance(sensor, SensorModelConfig):
+                kwargs["sensor"] = sensor
+            else:
+                sknown = {f.name for f in dataclasses.fields(SensorModelConfig)}
+                sunknown = set(sensor) - sknown
+                if sunknown:
+                    raise ConfigError(f"unknown sensor keys {sorted(sunknown)}")
+                kwargs["sensor"] = SensorModelConfig(**sensor)
+        return FilterConfig(**kwargs)

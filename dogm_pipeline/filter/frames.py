@@ -1,0 +1,120 @@
+"""DOGM output frames (CONVENTIONS.md §3) and the scene runner.
+
+Four states per cell (float32, sum 1): P_F = m_F, P_U = 1 - m_O - m_F,
+P_D = m_O * pi_dyn, P_S = m_O * (1 - pi_dyn).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dogm_pipeline.filter.config import FilterConfig
+from dogm_pipeline.filter.errors import FilterError
+from dogm_pipeline.filter.particle_filter import ParticleFilter
+from dogm_pipeline.filter.sensor_model import InverseSensorModel
+from dogm_pipeline.geometry import FlatPose, GridSpec
+from dogm_pipeline.sensors.records import LidarSweep, SceneRecord
+
+#: state channel order of DogmFrame.states
+STATE_NAMES = ("free", "static", "dynamic", "unknown")
+
+
+@dataclass(frozen=True, kw_only=True)
+class DogmFrame:
+    """The filter's output at one keyframe, on its world-aligned grid (yaw 0)."""
+
+    timestamp_us: int
+    sample_token: str
+    grid: GridSpec
+    #: world pose of the grid centre; yaw is 0 (the grid is world-aligned)
+    grid_pose: FlatPose
+    #: (4, H, W) float32 free, static, dynamic, unknown; sums to 1
+    states: NDArray[np.float32] = field(repr=False)
+    #: (2, H, W) float32 world-referenced velocity in grid channels (along col, along row), m/s
+    velocity: NDArray[np.float32] = field(repr=False)
+    #: (3, H, W) float32 (var along col, var along row, cov), (m/s)^2
+    velocity_cov: NDArray[np.float32] = field(repr=False)
+    #: (H, W) bool: the cell had >= 2 persistent particles
+    velocity_valid: NDArray[np.bool_] = field(repr=False)
+
+
+def frame_from_filter(pf: ParticleFilter, timestamp_us: int, sample_token: str) -> DogmFrame:
+    """Build a DogmFrame from the filter's last cycle (computes the moments if needed)."""
+    cfg = pf.config
+    size = cfg.size_cells
+    mom = pf.moments if pf.moments is not None else pf.compute_moments()
+    mo = pf.m_occ.astype(np.float64)
+    mf = pf.m_free.astype(np.float64)
+    pi = mom.pi_dyn.astype(np.float64)
+    states = np.empty((4, pf.ncells), np.float32)
+    states[0] = mf
+    states[1] = mo * (1.0 - pi)
+    states[2] = mo * pi
+    states[3] = np.clip(1.0 - mo - mf, 0.0, 1.0)
+    mean = mom.mean_world_mps
+    cov = mom.cov_world_mps2
+    # world (vx, vy) -> grid channels of a yaw-0 grid: (along col, along row) = (-vy, -vx)
+    velocity = np.stack([-mean[1], -mean[0]]).astype(np.float32)
+    velocity_cov = np.stack([cov[1], cov[0], cov[2]]).astype(np.float32)
+    return DogmFrame(
+        timestamp_us=int(timestamp_us),
+        sample_token=sample_token,
+        grid=cfg.grid,
+        grid_pose=pf.grid_pose(),
+        states=states.reshape(4, size, size),
+        velocity=velocity.reshape(2, size, size),
+        velocity_cov=velocity_cov.reshape(3, size, size),
+        velocity_valid=(mom.count >= 2).reshape(size, size),
+    )
+
+
+def _load_default(sweep: LidarSweep) -> NDArray[np.float32]:
+    from dogm_pipeline.sensors.points import load_lidar_points
+
+    return load_lidar_points(sweep)
+
+
+def run_scene(
+    scene: SceneRecord,
+    config: FilterConfig,
+    *,
+    load_points: Callable[[LidarSweep], NDArray[np.float32]] | None = None,
+    on_sweep: Callable[[int, int], None] | None = None,
+) -> list[DogmFrame]:
+    """Filter every LiDAR record of the scene in time order; one DogmFrame per keyframe.
+
+    Args:
+        scene: the reader's record; ``scene.lidar`` is filtered in order.
+        config: the filter configuration.
+        load_points: sweep -> (N, >=3) float32 sensor-frame points (default: the reader's
+            ``load_lidar_points``, which raises SensorDataError on bad files).
+        on_sweep: progress callback ``(i, n)`` after sweep ``i`` of ``n``.
+    """
+    load = load_points if load_points is not None else _load_default
+    if not scene.lidar:
+        raise FilterError(f"scene {scene.name} has no LiDAR records")
+    stamps = [s.timestamp_us for s in scene.lidar]
+    if any(b <= a for a, b in zip(stamps, stamps[1:], strict=False)):
+        raise FilterError(f"scene {scene.name}: LiDAR timestamps are not strictly increasing")
+    pf = ParticleFilter(config)
+    ism = InverseSensorModel(config)
+    frames: list[DogmFrame] = []
+    n = len(scene.lidar)
+    for i, sweep in enumerate(scene.lidar):
+        pts = load(sweep)
+        ego_x, ego_y = float(sweep.world_from_ego[0, 3]), float(sweep.world_from_ego[1, 3])
+        pf.place_grid(ego_x, ego_y)
+        pose = pf.grid_pose()
+        z_occ, z_free = ism.measure(
+            pts, sweep.world_from_ego, sweep.ego_from_lidar, (pose.x_m, pose.y_m)
+        )
+        pf.step(z_occ, z_free, sweep.timestamp_us, compute_moments=sweep.is_key_frame)
+        if sweep.is_key_frame:
+            frames.append(frame_from_filter(pf, sweep.timestamp_us, sweep.sample_token))
+        if on_sweep is not None:
+            on_sweep(i, n)
+    return frames

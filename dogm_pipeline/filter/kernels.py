@@ -1,0 +1,483 @@
+"""numba kernels of the particle DOGM filter (one cycle = predict, sort, update, birth,
+moments, resample). Plain-numpy twins live in :mod:`dogm_pipeline.filter.kernels_reference`.
+
+Conventions shared by every kernel:
+    particles: structure of arrays, float32, positions (x, y) in metres relative to the grid
+    centre along the world axes, velocities (vx, vy) in m/s in the world frame, weights w;
+    cells: flat index ``row * W + col`` of the GridSpec layout (row grows along -x, col
+    along -y); ``cell_start`` (ncells + 1,) int64 marks each cell's particles in a
+    cell-ordered array.
+
+Random numbers are counter based, so no result depends on thread scheduling: a uniform is
+a hash of (key, index); normals are read from a fixed table at an offset hashed from
+(key, particle block). Only per-particle / per-cell independent work runs in ``prange``;
+every floating-point sum is taken in a fixed order (cells sequentially, global scans in
+fixed blocks of ``SCAN_BLOCK`` cells), so 1 and 2 threads give bit-identical output.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+#: normals table: 2**20 float32 plus a pad so a particle block never wraps
+NORMAL_TABLE_BITS = 20
+NORMAL_TABLE_SIZE = 1 << NORMAL_TABLE_BITS
+#: particles share one hashed table offset per block of this many (4 normals each)
+PARTICLE_BLOCK = 16
+NORMAL_TABLE_PAD = 4 * PARTICLE_BLOCK
+#: fixed block size of the deterministic scans over cells
+SCAN_BLOCK = 4096
+
+_M1 = np.uint64(0xBF58476D1CE4E5B9)
+_M2 = np.uint64(0x94D049BB133111EB)
+_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+_S30 = np.uint64(30)
+_S27 = np.uint64(27)
+_S31 = np.uint64(31)
+_S11 = np.uint64(11)
+_TABLE_MASK = np.uint64(NORMAL_TABLE_SIZE - 1)
+_INV53 = 1.0 / 9007199254740992.0
+
+
+def make_normal_table(seed: int) -> np.ndarray:
+    """(NORMAL_TABLE_SIZE + NORMAL_TABLE_PAD,) float32 standard normals from ``seed``."""
+    rng = np.random.Generator(np.random.PCG64(seed))
+    return rng.standard_normal(NORMAL_TABLE_SIZE + NORMAL_TABLE_PAD).astype(np.float32)
+
+
+def stream_key(seed: int, cycle: int, stream: int) -> np.uint64:
+    """The 64-bit key of one random stream of one cycle (numpy, used by kernels and twins)."""
+    with np.errstate(over="ignore"):
+        k = np.uint64(seed) * _GOLDEN + np.uint64(cycle) * _M1 + np.uint64(stream) * _M2
+    return np.uint64(_mix64_py(int(k)))
+
+
+def counter_uniform_scalar(key: np.uint64, index: int = 0) -> float:
+    """The uniform in [0, 1) of (key, index), as the kernels compute it."""
+    with np.errstate(over="ignore"):
+        h = int(key) ^ ((index * int(_GOLDEN)) & ((1 << 64) - 1))
+    return float(_mix64_py(h) >> 11) * _INV53
+
+
+def _mix64_py(x: int) -> int:
+    m = (1 << 64) - 1
+    x &= m
+    x ^= x >> 30
+    x = (x * 0xBF58476D1CE4E5B9) & m
+    x ^= x >> 27
+    x = (x * 0x94D049BB133111EB) & m
+    x ^= x >> 31
+    return x
+
+
+@njit(cache=True, inline="always")
+def _mix64(x):  # type: ignore[no-untyped-def]
+    x ^= x >> _S30
+    x *= _M1
+    x ^= x >> _S27
+    x *= _M2
+    x ^= x >> _S31
+    return x
+
+
+@njit(cache=True, inline="always")
+def _hash(key, index):  # type: ignore[no-untyped-def]
+    return _mix64(key ^ (np.uint64(index) * _GOLDEN))
+
+
+@njit(cache=True, inline="always")
+def _uniform(key, index):  # type: ignore[no-untyped-def]
+    return float(_hash(key, index) >> _S11) * _INV53
+
+
+@njit(cache=True, inline="always")
+def _cell_of(px: float, py: float, half_m: float, inv_res: float, size: int) -> int:
+    r = math.floor((half_m - px) * inv_res)
+    c = math.floor((half_m - py) * inv_res)
+    if r < 0 or r >= size or c < 0 or c >= size:
+        return -1
+    return int(r) * size + int(c)
+
+
+@njit(parallel=True, cache=True)
+def predict_kernel(
+    x, y, vx, vy, w, n, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
+    max_speed, normals, key, half_m, inv_res, size, cell_out, hist,
+):  # fmt: skip
+    """Constant velocity + white-acceleration noise, in place on the first ``n`` particles.
+
+    Also moves particles into the shifted grid (``shift_*_m``: new centre - old centre,
+    metres), multiplies weights by ``survival``, writes each particle's new cell (-1 when it
+    left the grid) to ``cell_out`` and per-chunk cell histograms to ``hist``
+    (nchunks, ncells) int64 for the counting sort.
+    """
+    nchunks = hist.shape[0]
+    for ch in prange(nchunks):
+        lo = n * ch // nchunks
+        hi = n * (ch + 1) // nchunks
+        h = hist[ch]
+        h[:] = 0
+        for i in range(lo, hi):
+            base = np.int64(_hash(key, i // PARTICLE_BLOCK) & _TABLE_MASK)
+            j = base + 4 * (i % PARTICLE_BLOCK)
+            n0 = float(normals[j])
+            n1 = float(normals[j + 1])
+            n2 = float(normals[j + 2])
+            n3 = float(normals[j + 3])
+            ovx = float(vx[i])
+            ovy = float(vy[i])
+            px = float(x[i]) - shift_x_m + ovx * dt_s + pos_corr * n0 + pos_std * n2
+            py = float(y[i]) - shift_y_m + ovy * dt_s + pos_corr * n1 + pos_std * n3
+            nvx = ovx + vel_std * n0
+            nvy = ovy + vel_std * n1
+            sp2 = nvx * nvx + nvy * nvy
+            if sp2 > max_speed * max_speed:
+                s = max_speed / math.sqrt(sp2)
+                nvx *= s
+                nvy *= s
+            x[i] = px
+            y[i] = py
+            vx[i] = nvx
+            vy[i] = nvy
+            w[i] = float(w[i]) * survival
+            c = _cell_of(float(x[i]), float(y[i]), half_m, inv_res, size)
+            cell_out[i] = c
+            if c >= 0:
+                h[c] += 1
+
+
+@njit(parallel=True, cache=True)
+def sort_offsets_kernel(hist, cell_start, block_tot):
+    """Turn per-chunk histograms (nchunks, ncells) into scatter offsets, in place.
+
+    ``cell_start`` (ncells + 1,) int64 receives each cell's first slot; ``block_tot`` is
+    scratch of (ceil(ncells / SCAN_BLOCK),) int64. After the call ``hist[ch, c]`` is the slot
+    where chunk ``ch`` writes its first particle of cell ``c`` (a stable counting sort).
+    """
+    nchunks, ncells = hist.shape
+    nblocks = block_tot.shape[0]
+    for b in prange(nblocks):
+        lo = b * SCAN_BLOCK
+        hi = min(lo + SCAN_BLOCK, ncells)
+        s = 0
+        for c in range(lo, hi):
+            for ch in range(nchunks):
+                s += hist[ch, c]
+        block_tot[b] = s
+    run = 0
+    for b in range(nblocks):
+        t = block_tot[b]
+        block_tot[b] = run
+        run += t
+    cell_start[ncells] = run
+    for b in prange(nblocks):
+        lo = b * SCAN_BLOCK
+        hi = min(lo + SCAN_BLOCK, ncells)
+        s = block_tot[b]
+        for c in range(lo, hi):
+            cell_start[c] = s
+            for ch in range(nchunks):
+                t = hist[ch, c]
+                hist[ch, c] = s
+                s += t
+
+
+@njit(parallel=True, cache=True)
+def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow):
+    """Stable scatter of the first ``n`` particles into cell order (``offsets`` from
+    :func:`sort_offsets_kernel`, consumed). Particles with cell -1 are dropped."""
+    nchunks = offsets.shape[0]
+    for ch in prange(nchunks):
+        lo = n * ch // nchunks
+        hi = n * (ch + 1) // nchunks
+        off = offsets[ch]
+        for i in range(lo, hi):
+            c = cell[i]
+            if c < 0:
+                continue
+            k = off[c]
+            off[c] = k + 1
+            ox[k] = x[i]
+            oy[k] = y[i]
+            ovx[k] = vx[i]
+            ovy[k] = vy[i]
+            ow[k] = w[i]
+
+
+@njit(cache=True, inline="always")
+def ds_combine(mo_p: float, mf_p: float, mo_z: float, mf_z: float) -> tuple[float, float]:
+    """Dempster's rule on the frame {occupied, free}: (m_O, m_F) of prediction (+) measurement."""
+    k = mo_p * mf_z + mf_p * mo_z
+    norm = 1.0 - k
+    if norm <= 1e-12:
+        return mo_p, mf_p
+    mu_p = 1.0 - mo_p - mf_p
+    mo = (mo_p * (1.0 - mf_z) + mu_p * mo_z) / norm
+    mf = (mf_p * (1.0 - mo_z) + mu_p * mf_z) / norm
+    return mo, mf
+
+
+@njit(parallel=True, cache=True)
+def update_kernel(
+    cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob,
+    m_occ_out, m_free_out, m_occ_pred_out, rho_b_out, rho_p_out,
+):  # fmt: skip
+    """Occupancy prediction, Dempster update and persistent/new-born split in every cell.
+
+    Every cell is updated, also those where no particle was predicted. Per-cell weight sums
+    are float64. Persistent weights are rescaled in place so that they sum to rho_p.
+    Grids are flat (ncells,) float32.
+    """
+    ncells = m_free_prev.shape[0]
+    for c in prange(ncells):
+        lo = cell_start[c]
+        hi = cell_start[c + 1]
+        s = 0.0
+        for k in range(lo, hi):
+            s += float(w[k])
+        mo_p = min(s, survival)
+        mf_p = min(alpha * float(m_free_prev[c]), 1.0 - mo_p)
+        mo, mf = ds_combine(mo_p, mf_p, float(z_occ[c]), float(z_free[c]))
+        den = mo_p + birth_prob * (1.0 - mo_p)
+        rho_b = mo * birth_prob * (1.0 - mo_p) / den
+        rho_p = max(mo - rho_b, 0.0)
+        if s > 0.0:
+            ratio = rho_p / s
+            for k in range(lo, hi):
+                w[k] = float(w[k]) * ratio
+        m_occ_out[c] = mo
+        m_free_out[c] = mf
+        m_occ_pred_out[c] = mo_p
+        rho_b_out[c] = rho_b
+        rho_p_out[c] = rho_p
+
+
+@njit(parallel=True, cache=True)
+def allocate_kernel(mass, total, u0, starts, block_tot):
+    """Systematic allocation of ``total`` items over cells in proportion to ``mass``.
+
+    ``starts`` (ncells + 1,) int64: first item of each cell, ``starts[-1] == total`` (0 when
+    all mass is 0). Exclusive float64 scan in fixed blocks of SCAN_BLOCK cells.
+    """
+    ncells = mass.shape[0]
+    nblocks = block_tot.shape[0]
+    for b in prange(nblocks):
+        lo = b * SCAN_BLOCK
+        hi = min(lo + SCAN_BLOCK, ncells)
+        s = 0.0
+        for c in range(lo, hi):
+            s += float(mass[c])
+        block_tot[b] = s
+    run = 0.0
+    for b in range(nblocks):
+        t = block_tot[b]
+        block_tot[b] = run
+        run += t
+    if run <= 0.0:
+        starts[:] = 0
+        return
+    scale = total / run
+    for b in prange(nblocks):
+        lo = b * SCAN_BLOCK
+        hi = min(lo + SCAN_BLOCK, ncells)
+        s = block_tot[b]
+        for c in range(lo, hi):
+            starts[c] = min(np.int64(math.floor(s * scale + u0)), total)
+            s += float(mass[c])
+    starts[ncells] = total
+
+
+@njit(parallel=True, cache=True)
+def birth_kernel(
+    rho_b, born_start, normals, key, half_m, res_m, size, narrow_weight, narrow_std,
+    broad_std, broad_uniform, max_speed, bx, by, bvx, bvy, bw,
+):  # fmt: skip
+    """New-born particles: ``born_start[c]..born_start[c+1]`` in cell c, uniformly jittered
+    inside the cell, velocity from the narrow/broad mixture prior, weights rho_b / count."""
+    ncells = rho_b.shape[0]
+    for c in prange(ncells):
+        lo = born_start[c]
+        hi = born_start[c + 1]
+        if hi <= lo:
+            continue
+        wc = float(rho_b[c]) / (hi - lo)
+        r = c // size
+        col = c % size
+        for j in range(lo, hi):
+            h = _hash(key, j)
+            u1 = float(h >> np.uint64(40)) * (1.0 / 16777216.0)
+            u2 = float((h >> np.uint64(16)) & np.uint64(0xFFFFFF)) * (1.0 / 16777216.0)
+            u3 = float(h & np.uint64(0xFFFF)) * (1.0 / 65536.0)
+            h2 = _hash(key ^ _M2, j)
+            if u3 < narrow_weight:
+                t = np.int64(h2 & _TABLE_MASK)
+                v0 = narrow_std * float(normals[t])
+                v1 = narrow_std * float(normals[t + 1])
+            elif broad_uniform:
+                # uniform in the disk of radius broad_std
+                rad = broad_std * math.sqrt(float(h2 >> np.uint64(40)) * (1.0 / 16777216.0))
+                ang = (
+                    2.0
+                    * math.pi
+                    * float((h2 >> np.uint64(16)) & np.uint64(0xFFFFFF))
+                    * (1.0 / 16777216.0)
+                )
+                v0 = rad * math.cos(ang)
+                v1 = rad * math.sin(ang)
+            else:
+                t = np.int64(h2 & _TABLE_MASK)
+                v0 = broad_std * float(normals[t])
+                v1 = broad_std * float(normals[t + 1])
+            sp2 = v0 * v0 + v1 * v1
+            if sp2 > max_speed * max_speed:
+                s = max_speed / math.sqrt(sp2)
+                v0 *= s
+                v1 *= s
+            bx[j] = half_m - (r + u1) * res_m
+            by[j] = half_m - (col + u2) * res_m
+            bvx[j] = v0
+            bvy[j] = v1
+            bw[j] = wc
+
+
+@njit(parallel=True, cache=True)
+def moments_kernel(
+    cell_start, vx, vy, w, dyn_speed, maha_sq, cov_floor,
+    mean_out, cov_out, count_out, pi_dyn_out,
+):  # fmt: skip
+    """Per-cell velocity moments of the persistent particles (after the weight update).
+
+    mean_out (2, ncells) world (vx, vy) m/s; cov_out (3, ncells) (var_x, var_y, cov_xy)
+    (m/s)^2, weighted and biased; count_out (ncells,) int32; pi_dyn_out (ncells,) the weight
+    fraction faster than ``dyn_speed`` when mu^T (Sigma + floor I)^-1 mu >= ``maha_sq``, else
+    0. Cells with < 2 particles or zero weight get zeros.
+    """
+    ncells = count_out.shape[0]
+    vmin2 = dyn_speed * dyn_speed
+    for c in prange(ncells):
+        lo = cell_start[c]
+        hi = cell_start[c + 1]
+        count_out[c] = hi - lo
+        sw = 0.0
+        sx = 0.0
+        sy = 0.0
+        sf = 0.0
+        for k in range(lo, hi):
+            wk = float(w[k])
+            a = float(vx[k])
+            b = float(vy[k])
+            sw += wk
+            sx += wk * a
+            sy += wk * b
+            if a * a + b * b > vmin2:
+                sf += wk
+        if hi - lo < 2 or sw <= 0.0:
+            mean_out[0, c] = 0.0
+            mean_out[1, c] = 0.0
+            cov_out[0, c] = 0.0
+            cov_out[1, c] = 0.0
+            cov_out[2, c] = 0.0
+            pi_dyn_out[c] = 0.0
+            continue
+        mx = sx / sw
+        my = sy / sw
+        cxx = 0.0
+        cyy = 0.0
+        cxy = 0.0
+        for k in range(lo, hi):
+            wk = float(w[k])
+            a = float(vx[k]) - mx
+            b = float(vy[k]) - my
+            cxx += wk * a * a
+            cyy += wk * b * b
+            cxy += wk * a * b
+        cxx /= sw
+        cyy /= sw
+        cxy /= sw
+        mean_out[0, c] = mx
+        mean_out[1, c] = my
+        cov_out[0, c] = cxx
+        cov_out[1, c] = cyy
+        cov_out[2, c] = cxy
+        a11 = cxx + cov_floor
+        a22 = cyy + cov_floor
+        det = a11 * a22 - cxy * cxy
+        num = a22 * mx * mx - 2.0 * cxy * mx * my + a11 * my * my
+        d2 = num / det if det > 0.0 else (math.inf if num > 0.0 else 0.0)
+        pi_dyn_out[c] = sf / sw if d2 >= maha_sq else 0.0
+
+
+@njit(parallel=True, cache=True)
+def resample_mass_kernel(cell_start, born_start, m_occ, rho_p, mass_out):
+    """Mass that drives the allocation of resampled particles: m_occ where the cell has a
+    persistent particle with weight (rho_p > 0) or a new-born particle, else 0."""
+    ncells = m_occ.shape[0]
+    for c in prange(ncells):
+        has_p = cell_start[c + 1] > cell_start[c] and rho_p[c] > 0.0
+        has_b = born_start[c + 1] > born_start[c]
+        mass_out[c] = m_occ[c] if (has_p or has_b) else 0.0
+
+
+@njit(parallel=True, cache=True)
+def resample_kernel(
+    cell_start, x, y, vx, vy, w, born_start, bx, by, bvx, bvy, bw, m_occ, out_start, key,
+    ox, oy, ovx, ovy, ow,
+):  # fmt: skip
+    """Order-preserving systematic resampling per cell from persistent + new-born particles.
+
+    Cell c receives ``out_start[c+1] - out_start[c]`` particles drawn systematically (offset
+    hashed from the cell) from its persistent then its new-born particles, in order, so the
+    output stays in cell order. Each gets weight m_occ[c] / count.
+    """
+    ncells = m_occ.shape[0]
+    for c in prange(ncells):
+        olo = out_start[c]
+        ohi = out_start[c + 1]
+        nout = ohi - olo
+        if nout <= 0:
+            continue
+        plo = cell_start[c]
+        phi = cell_start[c + 1]
+        blo = born_start[c]
+        bhi = born_start[c + 1]
+        tot = 0.0
+        for k in range(plo, phi):
+            tot += float(w[k])
+        for k in range(blo, bhi):
+            tot += float(bw[k])
+        wout = float(m_occ[c]) / nout
+        step = tot / nout
+        u = _uniform(key, c)
+        target = (u * step) if tot > 0.0 else 0.0
+        j = 0
+        cum = 0.0
+        npers = phi - plo
+        ncand = npers + (bhi - blo)
+        for k in range(ncand):
+            if k < npers:
+                wk = float(w[plo + k])
+            else:
+                wk = float(bw[blo + k - npers])
+            cum += wk
+            if k == ncand - 1:
+                cum = math.inf
+            while j < nout and target < cum:
+                o = olo + j
+                if k < npers:
+                    src = plo + k
+                    ox[o] = x[src]
+                    oy[o] = y[src]
+                    ovx[o] = vx[src]
+                    ovy[o] = vy[src]
+                else:
+                    src = blo + k - npers
+                    ox[o] = bx[src]
+                    oy[o] = by[src]
+                    ovx[o] = bvx[src]
+                    ovy[o] = bvy[src]
+                ow[o] = wout
+                j += 1
+                target = (u + j) * step

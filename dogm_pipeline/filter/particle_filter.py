@@ -1,0 +1,287 @@
+"""The particle DOGM filter state and its cycle (Nuss et al. 2018, ANCHORS.md).
+
+The grid is world-aligned (yaw 0) and ego-centred: its centre sits at
+``anchor + resolution_m * (kx, ky)`` with integer (kx, ky) = floor((ego - anchor) / res), so
+it moves by whole cells and the sub-cell remainder is kept (never rounded away). Particles
+are in metres relative to the current grid centre, velocities in the world frame.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from dogm_pipeline.filter import kernels as K
+from dogm_pipeline.filter.config import RATE_REFERENCE_S, FilterConfig
+from dogm_pipeline.filter.errors import FilterError
+from dogm_pipeline.geometry import FlatPose
+
+#: random streams (one key per stream and cycle)
+STREAM_PREDICT = 1
+STREAM_BIRTH_ALLOC = 2
+STREAM_BIRTH = 3
+STREAM_RESAMPLE_ALLOC = 4
+STREAM_RESAMPLE = 5
+
+STAGES = ("sensor_model", "predict", "sort", "update", "birth", "moments", "resample")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GridAnchor:
+    """World position of the grid's cell lattice: centre = origin + res * (kx, ky)."""
+
+    origin_x_m: float
+    origin_y_m: float
+    resolution_m: float
+
+    def cells_for(self, ego_x_m: float, ego_y_m: float) -> tuple[int, int]:
+        """Integer lattice offset (kx, ky) of the grid centred on the ego (floor)."""
+        kx = math.floor((ego_x_m - self.origin_x_m) / self.resolution_m)
+        ky = math.floor((ego_y_m - self.origin_y_m) / self.resolution_m)
+        return int(kx), int(ky)
+
+    def center(self, kx: int, ky: int) -> tuple[float, float]:
+        return (self.origin_x_m + kx * self.resolution_m, self.origin_y_m + ky * self.resolution_m)
+
+
+def shift_grid(grid: NDArray[np.float32], dkx: int, dky: int) -> NDArray[np.float32]:
+    """Move an (H, W) grid into a grid whose centre moved by (dkx, dky) cells along world
+    (+x, +y): new[r, c] = old[r - dkx, c - dky]; cells entering the grid are 0. Exact."""
+    h, w = grid.shape
+    out = np.zeros_like(grid)
+    if abs(dkx) >= h or abs(dky) >= w:
+        return out
+    r0, r1 = max(0, dkx), min(h, h + dkx)
+    c0, c1 = max(0, dky), min(w, w + dky)
+    out[r0:r1, c0:c1] = grid[r0 - dkx : r1 - dkx, c0 - dky : c1 - dky]
+    return out
+
+
+@dataclass(frozen=True, kw_only=True)
+class CellMoments:
+    """Per-cell output of the moments stage, flat (ncells,) arrays in the GridSpec layout."""
+
+    #: (2, ncells) float32, world (vx, vy), m/s
+    mean_world_mps: NDArray[np.float32]
+    #: (3, ncells) float32 (var_x, var_y, cov_xy) world, (m/s)^2
+    cov_world_mps2: NDArray[np.float32]
+    #: (ncells,) int32 persistent particles per cell
+    count: NDArray[np.int32]
+    #: (ncells,) float32 dynamic share of the occupied mass
+    pi_dyn: NDArray[np.float32]
+
+
+class ParticleFilter:
+    """State and cycle of the particle DOGM filter; all buffers allocated once."""
+
+    def __init__(self, config: FilterConfig) -> None:
+        self.config = config
+        size = config.size_cells
+        self.ncells = size * size
+        cap = config.num_persistent
+        nb = config.num_birth
+        f32 = np.float32
+        self._p = [np.zeros(cap, f32) for _ in range(5)]  # x, y, vx, vy, w (cell order)
+        self._s = [np.zeros(cap, f32) for _ in range(5)]  # sorted scratch
+        self._b = [np.zeros(nb, f32) for _ in range(5)]  # new-born
+        self._cell = np.zeros(cap, np.int32)
+        self._nchunks = max(1, numba.get_num_threads())
+        self._hist = np.zeros((self._nchunks, self.ncells), np.int32)
+        self._nblocks = (self.ncells + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK
+        self._block_i = np.zeros(self._nblocks, np.int64)
+        self._block_f = np.zeros(self._nblocks, np.float64)
+        self.cell_start = np.zeros(self.ncells + 1, np.int64)
+        self.born_start = np.zeros(self.ncells + 1, np.int64)
+        self._out_start = np.zeros(self.ncells + 1, np.int64)
+        self.m_occ = np.zeros(self.ncells, f32)
+        self.m_free = np.zeros(self.ncells, f32)
+        self.m_occ_pred = np.zeros(self.ncells, f32)
+        self.rho_b = np.zeros(self.ncells, f32)
+        self.rho_p = np.zeros(self.ncells, f32)
+        self._res_mass = np.zeros(self.ncells, f32)
+        self._mean = np.zeros((2, self.ncells), f32)
+        self._cov = np.zeros((3, self.ncells), f32)
+        self._count = np.zeros(self.ncells, np.int32)
+        self._pi = np.zeros(self.ncells, f32)
+        self.normals = K.make_normal_table(config.seed)
+        self.n = 0
+        self.cycle = 0
+        self.anchor: GridAnchor | None = None
+        self.kx = 0
+        self.ky = 0
+        self.last_timestamp_us: int | None = None
+        self.timings_ms: dict[str, float] = {}
+        self.moments: CellMoments | None = None
+        self._pending_shift = (0, 0)
+
+    # -- grid placement -------------------------------------------------------------------
+    def grid_pose(self) -> FlatPose:
+        """World pose of the current grid centre (yaw 0)."""
+        if self.anchor is None:
+            raise FilterError("grid_pose() before the first place_grid(): no ego pose seen yet")
+        cx, cy = self.anchor.center(self.kx, self.ky)
+        return FlatPose(x_m=cx, y_m=cy, yaw_rad=0.0)
+
+    def place_grid(self, ego_x_m: float, ego_y_m: float) -> tuple[int, int]:
+        """Centre the grid on the ego for the next cycle; returns the shift in cells."""
+        if self.anchor is None:
+            self.anchor = GridAnchor(
+                origin_x_m=float(ego_x_m),
+                origin_y_m=float(ego_y_m),
+                resolution_m=self.config.resolution_m,
+            )
+        kx, ky = self.anchor.cells_for(ego_x_m, ego_y_m)
+        d = (kx - self.kx, ky - self.ky)
+        self._pending_shift = (self._pending_shift[0] + d[0], self._pending_shift[1] + d[1])
+        self.kx, self.ky = kx, ky
+        return d
+
+    # -- the cycle ------------------------------------------------------------------------
+    def step(
+        self,
+        z_occ: NDArray[np.float32],
+        z_free: NDArray[np.float32],
+        timestamp_us: int,
+        *,
+        compute_moments: bool = True,
+    ) -> None:
+        """One filter cycle with a measurement (H, W) float32 m_occ, m_free on the current grid."""
+        cfg = self.config
+        size = cfg.size_cells
+        if z_occ.shape != (size, size) or z_free.shape != (size, size):
+            raise FilterError(
+                f"measurement grids must be ({size}, {size}), got {z_occ.shape} and {z_free.shape}"
+            )
+        if self.anchor is None:
+            raise FilterError("step() before place_grid(): call place_grid(ego_x, ego_y) first")
+        zo = np.ascontiguousarray(z_occ, dtype=np.float32).reshape(-1)
+        zf = np.ascontiguousarray(z_free, dtype=np.float32).reshape(-1)
+        if self.last_timestamp_us is None:
+            dt = 0.0
+        else:
+            dt = (timestamp_us - self.last_timestamp_us) * 1e-6
+            if dt <= 0.0:
+                raise FilterError(
+                    f"timestamps must increase: {timestamp_us} after {self.last_timestamp_us} us"
+                )
+        self.last_timestamp_us = int(timestamp_us)
+        scale = dt / RATE_REFERENCE_S
+        survival = cfg.survival_prob**scale
+        alpha = cfg.free_discount**scale
+        dkx, dky = self._pending_shift
+        self._pending_shift = (0, 0)
+        res = cfg.resolution_m
+        half = 0.5 * size * res
+        t: dict[str, float] = {}
+        seed, cyc = cfg.seed, self.cycle
+
+        # predict + histogram (also moves particles into the shifted grid)
+        t0 = time.perf_counter()
+        q = cfg.accel_noise_mps2**2 * RATE_REFERENCE_S  # m^2 / s^3
+        vel_std = math.sqrt(q * dt)
+        pos_corr = 0.5 * dt * vel_std
+        pos_std = math.sqrt(q * dt**3 / 12.0)
+        m_free_prev = shift_grid(self.m_free.reshape(size, size), dkx, dky).reshape(-1)
+        x, y, vx, vy, w = self._p
+        K.predict_kernel(
+            x, y, vx, vy, w, self.n, dkx * res, dky * res, dt, survival, vel_std, pos_corr,
+            pos_std, cfg.max_speed_mps, self.normals, K.stream_key(seed, cyc, STREAM_PREDICT),
+            half, 1.0 / res, size, self._cell, self._hist,
+        )  # fmt: skip
+        t1 = time.perf_counter()
+        t["predict"] = t1 - t0
+
+        # counting sort into cell order
+        K.sort_offsets_kernel(self._hist, self.cell_start, self._block_i)
+        sx, sy, svx, svy, sw = self._s
+        K.scatter_kernel(x, y, vx, vy, w, self._cell, self.n, self._hist, sx, sy, svx, svy, sw)
+        t2 = time.perf_counter()
+        t["sort"] = t2 - t1
+
+        # occupancy prediction, Dempster update, birth/persistent split (every cell)
+        K.update_kernel(
+            self.cell_start, sw, m_free_prev, zo, zf, alpha, survival, cfg.birth_prob,
+            self.m_occ, self.m_free, self.m_occ_pred, self.rho_b, self.rho_p,
+        )  # fmt: skip
+        t3 = time.perf_counter()
+        t["update"] = t3 - t2
+
+        # births: exact total, systematic allocation over rho_b
+        u0 = float(K.counter_uniform_scalar(K.stream_key(seed, cyc, STREAM_BIRTH_ALLOC)))
+        K.allocate_kernel(self.rho_b, cfg.num_birth, u0, self.born_start, self._block_f)
+        bx, by, bvx, bvy, bw = self._b
+        K.birth_kernel(
+            self.rho_b, self.born_start, self.normals, K.stream_key(seed, cyc, STREAM_BIRTH),
+            half, res, size, cfg.birth_narrow_weight, cfg.birth_narrow_std_mps,
+            cfg.birth_broad_std_mps, cfg.birth_broad_uniform, cfg.max_speed_mps,
+            bx, by, bvx, bvy, bw,
+        )  # fmt: skip
+        t4 = time.perf_counter()
+        t["birth"] = t4 - t3
+
+        # velocity moments of the persistent particles
+        if compute_moments:
+            self.compute_moments()
+        else:
+            self.moments = None
+        t5 = time.perf_counter()
+        t["moments"] = t5 - t4
+
+        # order-preserving resampling; weight = cell mass / particles in the cell
+        K.resample_mass_kernel(
+            self.cell_start, self.born_start, self.m_occ, self.rho_p, self._res_mass
+        )
+        u1 = float(K.counter_uniform_scalar(K.stream_key(seed, cyc, STREAM_RESAMPLE_ALLOC)))
+        K.allocate_kernel(self._res_mass, cfg.num_persistent, u1, self._out_start, self._block_f)
+        K.resample_kernel(
+            self.cell_start, sx, sy, svx, svy, sw, self.born_start, bx, by, bvx, bvy, bw,
+            self.m_occ, self._out_start, K.stream_key(seed, cyc, STREAM_RESAMPLE),
+            x, y, vx, vy, w,
+        )  # fmt: skip
+        self.n = int(self._out_start[-1])
+        t6 = time.perf_counter()
+        t["resample"] = t6 - t5
+        self.timings_ms = {k: v * 1e3 for k, v in t.items()}
+        self.cycle += 1
+
+    def compute_moments(self) -> CellMoments:
+        """Velocity moments of the persistent particles of the last update."""
+        cfg = self.config
+        K.moments_kernel(
+            self.cell_start, self._s[2], self._s[3], self._s[4], cfg.dynamic_speed_mps,
+            cfg.dynamic_mahalanobis_sq, cfg.velocity_cov_floor_mps2,
+            self._mean, self._cov, self._count, self._pi,
+        )  # fmt: skip
+        self.moments = CellMoments(
+            mean_world_mps=self._mean, cov_world_mps2=self._cov, count=self._count, pi_dyn=self._pi
+        )
+        return self.moments
+
+    # -- views for tests and output -------------------------------------------------------
+    def particles(self) -> tuple[NDArray[np.float32], ...]:
+        """(x, y, vx, vy, w) views of the resampled particles (cell order)."""
+        return tuple(a[: self.n] for a in self._p)
+
+    def persistent(self) -> tuple[NDArray[np.float32], ...]:
+        """(x, y, vx, vy, w) of the sorted, updated persistent particles of the last cycle."""
+        n = int(self.cell_start[-1])
+        return tuple(a[:n] for a in self._s)
+
+    def born(self) -> tuple[NDArray[np.float32], ...]:
+        """(x, y, vx, vy, w) of the new-born particles of the last cycle."""
+        n = int(self.born_start[-1])
+        return tuple(a[:n] for a in self._b)
+
+    def set_particles(self, x, y, vx, vy, w) -> None:  # type: ignore[no-untyped-def]
+        """Replace the particle set (tests). Arrays are (n,) float32 in metres / m/s."""
+        n = len(x)
+        if n > self.config.num_persistent:
+            raise FilterError(f"{n} particles exceed num_persistent={self.config.num_persistent}")
+        for dst, src in zip(self._p, (x, y, vx, vy, w), strict=True):
+            dst[:n] = src
+        self.n = n

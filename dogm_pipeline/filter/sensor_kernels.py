@@ -1,0 +1,253 @@
+"""numba kernels of the inverse sensor model (LiDAR points -> m_occ, m_free per cell).
+
+Frames: "rel" is the world-aligned frame centred on the virtual sensor (a grid-cell corner
+next to the LiDAR), z relative to the ego origin (on the ground for nuScenes). Plain-numpy
+twins live in :mod:`dogm_pipeline.filter.sensor_kernels_reference`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True)
+def points_kernel(points, ego_from_lidar, rel_from_lidar, ego_box, min_range_m, out_rel, keep):
+    """Transform (N, >=3) float32 sensor-frame points; drop ego-vehicle and too-close returns.
+
+    ego_from_lidar, rel_from_lidar: (3, 4) float64. ego_box: (4,) x_min, x_max, y_min, y_max
+    in the ego frame. Writes out_rel (N, 3) float64 and keep (N,) bool.
+    """
+    n = points.shape[0]
+    for i in range(n):
+        px = float(points[i, 0])
+        py = float(points[i, 1])
+        pz = float(points[i, 2])
+        ex = (
+            ego_from_lidar[0, 0] * px
+            + ego_from_lidar[0, 1] * py
+            + ego_from_lidar[0, 2] * pz
+            + ego_from_lidar[0, 3]
+        )
+        ey = (
+            ego_from_lidar[1, 0] * px
+            + ego_from_lidar[1, 1] * py
+            + ego_from_lidar[1, 2] * pz
+            + ego_from_lidar[1, 3]
+        )
+        for k in range(3):
+            out_rel[i, k] = (
+                rel_from_lidar[k, 0] * px
+                + rel_from_lidar[k, 1] * py
+                + rel_from_lidar[k, 2] * pz
+                + rel_from_lidar[k, 3]
+            )
+        inside = ego_box[0] <= ex <= ego_box[1] and ego_box[2] <= ey <= ego_box[3]
+        close = px * px + py * py < min_range_m * min_range_m
+        ok = (
+            math.isfinite(out_rel[i, 0])
+            and math.isfinite(out_rel[i, 1])
+            and math.isfinite(out_rel[i, 2])
+        )
+        keep[i] = ok and not inside and not close
+
+
+@njit(cache=True)
+def ground_kernel(rel, keep, ng, cell_m, percentile, min_points, max_step_m, ground):
+    """Coarse ground height (ng, ng) float64 around the virtual sensor (cell (i, j) covers
+    x in [-ng/2 + i, ...) * cell_m, y likewise): the ``percentile`` of z per cell with at least
+    ``min_points`` points, cells far above their neighbourhood's lowest replaced by it,
+    empty cells filled from neighbours (0 where nothing is known), then a 3x3 mean."""
+    n = rel.shape[0]
+    half = 0.5 * ng * cell_m
+    ncell = ng * ng
+    cidx = np.full(n, -1, np.int64)
+    counts = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        if not keep[i]:
+            continue
+        gi = math.floor((rel[i, 0] + half) / cell_m)
+        gj = math.floor((rel[i, 1] + half) / cell_m)
+        if 0 <= gi < ng and 0 <= gj < ng:
+            c = gi * ng + gj
+            cidx[i] = c
+            counts[c + 1] += 1
+    for c in range(ncell):
+        counts[c + 1] += counts[c]
+    zs = np.empty(counts[ncell], np.float64)
+    fill = counts[:ncell].copy()
+    for i in range(n):
+        c = cidx[i]
+        if c >= 0:
+            zs[fill[c]] = rel[i, 2]
+            fill[c] += 1
+    raw = np.full(ncell, np.nan)
+    for c in range(ncell):
+        lo = counts[c]
+        hi = counts[c + 1]
+        if hi - lo >= min_points:
+            zsorted = np.sort(zs[lo:hi])
+            k = int(math.floor(percentile / 100.0 * (hi - lo - 1) + 0.5))
+            raw[c] = zsorted[k]
+    g = raw.reshape(ng, ng)
+    clean = g.copy()
+    for i in range(ng):
+        for j in range(ng):
+            if math.isnan(g[i, j]):
+                continue
+            lowest = g[i, j]
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    a = i + di
+                    b = j + dj
+                    if 0 <= a < ng and 0 <= b < ng and not math.isnan(g[a, b]):
+                        lowest = min(lowest, g[a, b])
+            if g[i, j] > lowest + max_step_m:
+                clean[i, j] = lowest
+    for _ in range(ng):
+        changed = False
+        nxt = clean.copy()
+        for i in range(ng):
+            for j in range(ng):
+                if not math.isnan(clean[i, j]):
+                    continue
+                s = 0.0
+                m = 0
+                for di in range(-1, 2):
+                    for dj in range(-1, 2):
+                        a = i + di
+                        b = j + dj
+                        if 0 <= a < ng and 0 <= b < ng and not math.isnan(clean[a, b]):
+                            s += clean[a, b]
+                            m += 1
+                if m > 0:
+                    nxt[i, j] = s / m
+                    changed = True
+        clean = nxt
+        if not changed:
+            break
+    for i in range(ng):
+        for j in range(ng):
+            if math.isnan(clean[i, j]):
+                clean[i, j] = 0.0
+    for i in range(ng):
+        for j in range(ng):
+            s = 0.0
+            m = 0
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    a = i + di
+                    b = j + dj
+                    if 0 <= a < ng and 0 <= b < ng:
+                        s += clean[a, b]
+                        m += 1
+            ground[i, j] = s / m
+
+
+@njit(cache=True, inline="always")
+def _ground_at(ground, ng, cell_m, x, y):
+    half = 0.5 * ng * cell_m
+    fi = (x + half) / cell_m - 0.5
+    fj = (y + half) / cell_m - 0.5
+    fi = min(max(fi, 0.0), ng - 1.0)
+    fj = min(max(fj, 0.0), ng - 1.0)
+    i0 = min(int(math.floor(fi)), ng - 2) if ng > 1 else 0
+    j0 = min(int(math.floor(fj)), ng - 2) if ng > 1 else 0
+    if ng == 1:
+        return ground[0, 0]
+    ti = fi - i0
+    tj = fj - j0
+    return (
+        ground[i0, j0] * (1 - ti) * (1 - tj)
+        + ground[i0 + 1, j0] * ti * (1 - tj)
+        + ground[i0, j0 + 1] * (1 - ti) * tj
+        + ground[i0 + 1, j0 + 1] * ti * tj
+    )
+
+
+@njit(cache=True)
+def polar_extremes_kernel(
+    rel, keep, ground, cell_m, min_h, max_h, below_m, az_res_rad, fill_bins, r_obs, r_gnd
+):
+    """Per azimuth bin (NA,) float64: nearest obstacle range r_obs (inf: none) and farthest
+    ground range r_gnd (-1: none), horizontal metres from the virtual sensor. Obstacles are
+    points ``min_h``..``max_h`` above the local ground; bins without any return borrow the
+    extremes of up to ``fill_bins`` neighbours on each side."""
+    na = r_obs.shape[0]
+    ng = ground.shape[0]
+    r_obs[:] = math.inf
+    r_gnd[:] = -1.0
+    for i in range(rel.shape[0]):
+        if not keep[i]:
+            continue
+        x = rel[i, 0]
+        y = rel[i, 1]
+        h = rel[i, 2] - _ground_at(ground, ng, cell_m, x, y)
+        if h < -below_m or h > max_h:
+            continue
+        a = int(math.floor((math.atan2(y, x) + math.pi) / az_res_rad)) % na
+        r = math.sqrt(x * x + y * y)
+        if h >= min_h:
+            if r < r_obs[a]:
+                r_obs[a] = r
+        elif r > r_gnd[a]:
+            r_gnd[a] = r
+    if fill_bins > 0:
+        src_o = r_obs.copy()
+        src_g = r_gnd.copy()
+        for a in range(na):
+            if src_o[a] < math.inf or src_g[a] >= 0.0:
+                continue
+            for d in range(1, fill_bins + 1):
+                for b in ((a - d) % na, (a + d) % na):
+                    r_obs[a] = min(r_obs[a], src_o[b])
+                    r_gnd[a] = max(r_gnd[a], src_g[b])
+
+
+@njit(parallel=True, cache=True)
+def polar_masses_kernel(r_obs, r_gnd, dr_m, occ_mass, sigma_m, free_mass, clip, out):
+    """(NR, NA, 2) float32 (m_occ, m_free) of the polar bins; range bin k has its centre at
+    (k + 0.5) * dr_m. The Gaussian is evaluated within 5 sigma (exp(-12.5) ~ 4e-6 beyond)."""
+    nr, na, _ = out.shape
+    inv2s2 = 0.5 / (sigma_m * sigma_m)
+    reach = 5.0 * sigma_m
+    for k in prange(nr):
+        r = (k + 0.5) * dr_m
+        for a in range(na):
+            ro = r_obs[a]
+            rg = r_gnd[a]
+            mo = 0.0
+            mf = 0.0
+            if ro < math.inf:
+                d = r - ro
+                g = math.exp(-d * d * inv2s2) if abs(d) < reach else 0.0
+                mo = occ_mass * g
+                if r < ro:
+                    mf = free_mass * (1.0 - g)
+            elif rg >= 0.0 and r <= rg:
+                mf = free_mass
+            mo = min(max(mo, clip), 1.0 - clip)
+            mf = max(clip, min(mf, 1.0 - mo - clip))
+            out[k, a, 0] = mo
+            out[k, a, 1] = mf
+
+
+@njit(parallel=True, cache=True)
+def cartesian_kernel(lut, off_r, off_c, polar, z_occ, z_free):
+    """Gather polar masses into the (H, W) grid through the lookup table.
+
+    lut (S, S) int32: flat polar bin (k * NA + a) of each LUT cell (-1: out of range); grid
+    cell (r, c) reads lut[r + off_r, c + off_c]. polar: (NR * NA, 2) float32.
+    """
+    h, w = z_occ.shape
+    for r in prange(h):
+        for c in range(w):
+            k = lut[r + off_r, c + off_c]
+            if k >= 0:
+                z_occ[r, c] = polar[k, 0]
+                z_free[r, c] = polar[k, 1]
+            else:
+                z_occ[r, c] = 0.0
+                z_free[r, c] = 0.0

@@ -1,0 +1,328 @@
+"""Every filter kernel against its numpy twin, and the per-step identities of the filter."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from dogm_pipeline.filter import kernels as K
+from dogm_pipeline.filter import kernels_reference as R
+from dogm_pipeline.filter.config import FilterConfig
+from dogm_pipeline.filter.particle_filter import ParticleFilter
+
+SIZE = 64
+RES = 0.2
+HALF = 0.5 * SIZE * RES
+NCELLS = SIZE * SIZE
+
+
+def _particles(n: int, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(-HALF - 1, HALF + 1, n).astype(np.float32)
+    y = rng.uniform(-HALF - 1, HALF + 1, n).astype(np.float32)
+    vx = rng.normal(0, 5, n).astype(np.float32)
+    vy = rng.normal(0, 5, n).astype(np.float32)
+    w = rng.uniform(0, 0.01, n).astype(np.float32)
+    return [x, y, vx, vy, w]
+
+
+@pytest.fixture(scope="module")
+def normals() -> np.ndarray:
+    return K.make_normal_table(3)
+
+
+def _sorted_state(n: int = 20000, seed: int = 1):
+    x, y, vx, vy, w = _particles(n, seed)
+    cell = R.cell_of(x, y, HALF, 1 / RES, SIZE)
+    order, cell_start = R.sort_reference(cell, NCELLS)
+    return [a[order].copy() for a in (x, y, vx, vy, w)], cell_start
+
+
+def test_predict_kernel_matches_twin(normals):
+    p = _particles(5000)
+    args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, survival=0.995, vel_std=0.3,
+                pos_corr=0.01, pos_std=0.002, max_speed=12.0)  # fmt: skip
+    key = K.stream_key(5, 7, 1)
+    ref = R.predict_reference(
+        *[a.copy() for a in p], *args.values(), normals, key, HALF, 1 / RES, SIZE
+    )
+    cell = np.zeros(5000, np.int32)
+    hist = np.zeros((3, NCELLS), np.int32)
+    work = [a.copy() for a in p]
+    K.predict_kernel(*work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist)
+    for got, want in zip(work, ref[:5], strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(cell, ref[5])
+    np.testing.assert_array_equal(hist.sum(0), np.bincount(ref[5][ref[5] >= 0], minlength=NCELLS))
+    assert np.hypot(work[2], work[3]).max() <= 12.0 + 1e-4
+
+
+def test_zero_noise_prediction_is_exact_constant_velocity(normals):
+    x, y, vx, vy, w = _particles(1000)
+    work = [a.copy() for a in (x, y, vx, vy, w)]
+    cell = np.zeros(1000, np.int32)
+    hist = np.zeros((1, NCELLS), np.int32)
+    K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, normals,
+                     K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist)  # fmt: skip
+    np.testing.assert_array_equal(
+        work[0], (x.astype(np.float64) + vx.astype(np.float64) * 0.1).astype(np.float32)
+    )
+    np.testing.assert_array_equal(
+        work[1], (y.astype(np.float64) + vy.astype(np.float64) * 0.1).astype(np.float32)
+    )
+    np.testing.assert_array_equal(work[2], vx)
+    np.testing.assert_array_equal(work[3], vy)
+    np.testing.assert_array_equal(work[4], w)
+
+
+@pytest.mark.parametrize("nchunks", [1, 2, 5])
+def test_counting_sort_matches_stable_argsort(nchunks, normals):
+    x, y, vx, vy, w = _particles(30000, seed=4)
+    cell = R.cell_of(x, y, HALF, 1 / RES, SIZE).astype(np.int32)
+    n = cell.size
+    hist = np.zeros((nchunks, NCELLS), np.int32)
+    for ch in range(nchunks):
+        lo, hi = n * ch // nchunks, n * (ch + 1) // nchunks
+        c = cell[lo:hi]
+        hist[ch] = np.bincount(c[c >= 0], minlength=NCELLS)
+    cell_start = np.zeros(NCELLS + 1, np.int64)
+    blocks = np.zeros((NCELLS + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK, np.int64)
+    K.sort_offsets_kernel(hist, cell_start, blocks)
+    out = [np.zeros(n, np.float32) for _ in range(5)]
+    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist, *out)
+    order, ref_start = R.sort_reference(cell.astype(np.int64), NCELLS)
+    np.testing.assert_array_equal(cell_start, ref_start)
+    m = order.size
+    for got, src in zip(out, (x, y, vx, vy, w), strict=True):
+        np.testing.assert_array_equal(got[:m], src[order])
+
+
+def _update_inputs(seed: int = 2):
+    rng = np.random.default_rng(seed)
+    (x, y, vx, vy, w), cell_start = _sorted_state(seed=seed)
+    m_free_prev = rng.uniform(0, 1, NCELLS).astype(np.float32)
+    z_occ = rng.uniform(1e-4, 0.95, NCELLS).astype(np.float32)
+    z_free = (rng.uniform(0, 1, NCELLS) * (1 - z_occ)).astype(np.float32)
+    empty = rng.random(NCELLS) < 0.3
+    z_occ[empty] = 0.0
+    z_free[empty] = 0.0
+    return (x, y, vx, vy, w), cell_start, m_free_prev, z_occ, z_free
+
+
+def _run_update(w, cell_start, m_free_prev, z_occ, z_free, alpha=0.9, ps=0.99, pb=0.02):
+    outs = [np.zeros(NCELLS, np.float32) for _ in range(5)]
+    wk = w.copy()
+    K.update_kernel(cell_start, wk, m_free_prev, z_occ, z_free, alpha, ps, pb, *outs)
+    return wk, outs
+
+
+def test_update_kernel_matches_twin():
+    (_, _, _, _, w), cs, mfp, zo, zf = _update_inputs()
+    wk, outs = _run_update(w, cs, mfp, zo, zf)
+    ref = R.update_reference(cs, w, mfp, zo, zf, 0.9, 0.99, 0.02)
+    np.testing.assert_allclose(wk, ref[0], rtol=1e-6, atol=1e-9)
+    for got, want in zip(outs, ref[1:], strict=True):
+        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
+
+
+def test_update_bookkeeping_and_split_identities():
+    (_, _, _, _, w), cs, mfp, zo, zf = _update_inputs(seed=5)
+    wk, (mo, mf, mo_pred, rho_b, rho_p) = _run_update(w, cs, mfp, zo, zf)
+    counts = np.diff(cs)
+    cid = np.repeat(np.arange(NCELLS), counts)
+    sums = np.bincount(cid, weights=wk.astype(np.float64), minlength=NCELLS)
+    has = counts > 0
+    # persistent weights of each cell sum to rho_p (1e-6)
+    np.testing.assert_allclose(sums[has], rho_p[has], atol=1e-6)
+    # rho_b + rho_p = m_O; both non-negative
+    np.testing.assert_allclose(rho_b + rho_p, mo, atol=1e-6)
+    assert (rho_b >= 0).all() and (rho_p >= 0).all()
+    # no prediction: everything is new-born
+    np.testing.assert_allclose(rho_b[~has], mo[~has], atol=1e-7)
+    # m_O,pred limited to p_S; masses valid
+    assert mo_pred.max() <= 0.99 + 1e-7
+    assert (mo >= 0).all() and (mf >= 0).all() and (mo + mf <= 1 + 1e-6).all()
+    # the update ran in cells without predicted particles too (measurement alone)
+    obs = ~has & (zo > 0.5)
+    want, _ = R.ds_combine_reference(
+        0.0,
+        np.minimum(0.9 * mfp[obs].astype(np.float64), 1.0),
+        zo[obs].astype(np.float64),
+        zf[obs].astype(np.float64),
+    )
+    assert obs.any() and (mo[obs] > 0.1).all()
+    np.testing.assert_allclose(mo[obs], want, rtol=1e-6)
+
+
+prob = st.floats(0.0, 1.0, allow_nan=False)
+
+
+@st.composite
+def masses(draw):
+    a = draw(prob)
+    b = draw(prob) * (1.0 - a)
+    return a, b
+
+
+@given(masses(), masses())
+@settings(max_examples=300, deadline=None)
+def test_dempster_combination_properties(pred, meas):
+    mo, mf = K.ds_combine(pred[0], pred[1], meas[0], meas[1])
+    mo2, mf2 = K.ds_combine(meas[0], meas[1], pred[0], pred[1])
+    if 1.0 - (pred[0] * meas[1] + pred[1] * meas[0]) > 1e-6:
+        assert math.isclose(mo, mo2, abs_tol=1e-9) and math.isclose(mf, mf2, abs_tol=1e-9)
+    assert -1e-12 <= mo <= 1 + 1e-12 and -1e-12 <= mf <= 1 + 1e-12 and mo + mf <= 1 + 1e-9
+    vo, vf = K.ds_combine(pred[0], pred[1], 0.0, 0.0)
+    assert vo == pred[0] and vf == pred[1]
+    r = R.ds_combine_reference(
+        np.array([pred[0]]), np.array([pred[1]]), np.array([meas[0]]), np.array([meas[1]])
+    )
+    if 1.0 - (pred[0] * meas[1] + pred[1] * meas[0]) > 1e-12:
+        assert math.isclose(r[0][0], mo, abs_tol=1e-12) and math.isclose(r[1][0], mf, abs_tol=1e-12)
+
+
+@given(st.floats(0, 1), st.floats(0, 0.99), st.floats(1e-3, 1))
+@settings(max_examples=200, deadline=None)
+def test_birth_persistent_split_identities(m_o, m_pred, p_b):
+    w = np.array([m_pred], np.float32) if m_pred > 0 else np.zeros(0, np.float32)
+    cs = np.array([0, w.size], np.int64)
+    outs = [np.zeros(1, np.float32) for _ in range(5)]
+    # a measurement that gives m_O exactly m_o when nothing else is known
+    K.update_kernel(cs, w, np.zeros(1, np.float32), np.array([m_o], np.float32),
+                    np.zeros(1, np.float32), 1.0, 0.99, p_b, *outs)  # fmt: skip
+    mo, _, mo_pred, rho_b, rho_p = (float(o[0]) for o in outs)
+    assert math.isclose(rho_b + rho_p, mo, abs_tol=1e-6)
+    want_b = mo * p_b * (1 - mo_pred) / (mo_pred + p_b * (1 - mo_pred))
+    assert math.isclose(rho_b, want_b, rel_tol=1e-5, abs_tol=1e-7)
+    if m_pred == 0:
+        assert math.isclose(rho_b, mo, abs_tol=1e-7)
+
+
+def test_allocate_kernel_exact_totals_and_twin():
+    rng = np.random.default_rng(0)
+    mass = rng.uniform(0, 1, NCELLS).astype(np.float32)
+    mass[rng.random(NCELLS) < 0.5] = 0
+    starts = np.zeros(NCELLS + 1, np.int64)
+    blocks = np.zeros((NCELLS + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK, np.float64)
+    K.allocate_kernel(mass, 12345, 0.37, starts, blocks)
+    ref = R.allocate_reference(mass, 12345, 0.37)
+    assert np.abs(starts - ref).max() <= 1  # float64 scans in different block order
+    assert starts[-1] == 12345 and (np.diff(starts) >= 0).all()
+    assert (np.diff(starts)[mass == 0] == 0).all()
+    expect = mass / mass.sum() * 12345
+    assert np.abs(np.diff(starts) - expect).max() < 1.0 + 1e-9
+
+
+def test_birth_kernel_matches_twin_and_bookkeeping(normals):
+    rng = np.random.default_rng(1)
+    rho_b = np.where(rng.random(NCELLS) < 0.2, rng.uniform(0, 1, NCELLS), 0).astype(np.float32)
+    starts = R.allocate_reference(rho_b, 5000, 0.5)
+    out = [np.zeros(5000, np.float32) for _ in range(5)]
+    key = K.stream_key(1, 2, 3)
+    K.birth_kernel(rho_b, starts, normals, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, True, 20.0, *out)
+    for uniform in (True, False):
+        got = [np.zeros(5000, np.float32) for _ in range(5)]
+        K.birth_kernel(
+            rho_b, starts, normals, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, uniform, 20.0, *got
+        )
+        ref = R.birth_reference(
+            rho_b, starts, normals, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, uniform, 20.0
+        )
+        for g, r in zip(got, ref, strict=True):
+            np.testing.assert_allclose(g, r, rtol=1e-5, atol=1e-5)
+    bx, by, bvx, bvy, bw = out
+    cell = R.cell_of(bx, by, HALF, 1 / RES, SIZE)
+    counts = np.diff(starts)
+    np.testing.assert_array_equal(
+        cell, np.repeat(np.arange(NCELLS), counts)
+    )  # jitter stays in cell
+    sums = np.bincount(cell, weights=bw.astype(np.float64), minlength=NCELLS)
+    has = counts > 0
+    np.testing.assert_allclose(sums[has], rho_b[has], atol=1e-6)
+    assert np.hypot(bvx, bvy).max() <= 20.0 + 1e-4
+
+
+def test_moments_kernel_matches_numpy():
+    (x, y, vx, vy, w), cs = _sorted_state(seed=7)
+    mean = np.zeros((2, NCELLS), np.float32)
+    cov = np.zeros((3, NCELLS), np.float32)
+    cnt = np.zeros(NCELLS, np.int32)
+    pi = np.zeros(NCELLS, np.float32)
+    K.moments_kernel(cs, vx, vy, w, 0.5, 4.0, 0.01, mean, cov, cnt, pi)
+    rm, rc, rn, rp = R.moments_reference(cs, vx, vy, w, 0.5, 4.0, 0.01)
+    np.testing.assert_allclose(mean, rm, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(cov, rc, rtol=1e-4, atol=1e-4)
+    np.testing.assert_array_equal(cnt, rn)
+    np.testing.assert_allclose(pi, rp, atol=1e-5)
+    # against np.average / np.cov on one well-filled cell
+    c = int(np.argmax(np.diff(cs)))
+    sl = slice(cs[c], cs[c + 1])
+    v = np.stack([vx[sl], vy[sl]]).astype(np.float64)
+    ww = w[sl].astype(np.float64)
+    np.testing.assert_allclose(mean[:, c], np.average(v, axis=1, weights=ww), rtol=1e-5)
+    full = np.cov(v, aweights=ww, bias=True)
+    np.testing.assert_allclose(cov[:, c], [full[0, 0], full[1, 1], full[0, 1]], rtol=1e-4)
+
+
+def test_resample_kernel_matches_twin_and_cell_mass(normals):
+    (x, y, vx, vy, w), cs = _sorted_state(seed=9)
+    rng = np.random.default_rng(3)
+    rho_b = np.where(rng.random(NCELLS) < 0.2, rng.uniform(0, 0.5, NCELLS), 0).astype(np.float32)
+    bs = R.allocate_reference(rho_b, 3000, 0.25)
+    born = R.birth_reference(
+        rho_b, bs, normals, K.stream_key(0, 0, 3), HALF, RES, SIZE, 0.3, 0.3, 8.0, True, 20.0
+    )
+    counts = np.diff(cs)
+    cid = np.repeat(np.arange(NCELLS), counts)
+    rho_p = np.bincount(cid, weights=w.astype(np.float64), minlength=NCELLS).astype(np.float32)
+    m_occ = (rho_p + rho_b).astype(np.float32)
+    mass = np.zeros(NCELLS, np.float32)
+    K.resample_mass_kernel(cs, bs, m_occ, rho_p, mass)
+    out_start = R.allocate_reference(mass, 15000, 0.6)
+    out = [np.zeros(15000, np.float32) for _ in range(5)]
+    key = K.stream_key(0, 0, 5)
+    K.resample_kernel(cs, x, y, vx, vy, w, bs, *born, m_occ, out_start, key, *out)
+    ref = R.resample_reference(cs, x, y, vx, vy, w, bs, *born, m_occ, out_start, key)
+    for g, r in zip(out, ref, strict=True):
+        np.testing.assert_array_equal(g, r)
+    # cell order kept; every cell with particles carries exactly its mass (1e-6)
+    cell = R.cell_of(out[0], out[1], HALF, 1 / RES, SIZE)
+    assert (np.diff(cell) >= 0).all()
+    sums = np.bincount(cell, weights=out[4].astype(np.float64), minlength=NCELLS)
+    got = np.diff(out_start) > 0
+    np.testing.assert_allclose(sums[got], m_occ[got], atol=1e-6)
+
+
+def test_free_space_decays_as_alpha_power_k_on_unobserved_cells():
+    cfg = FilterConfig.small(size_cells=16, num_persistent=1000, num_birth=100, free_discount=0.8)
+    pf = ParticleFilter(cfg)
+    pf.place_grid(0.0, 0.0)
+    z_occ = np.zeros((16, 16), np.float32)
+    z_free = np.full((16, 16), 0.7, np.float32)
+    pf.step(z_occ, z_free, 0)
+    m0 = pf.m_free.copy()
+    vac = np.zeros((16, 16), np.float32)
+    for k in range(1, 6):
+        pf.place_grid(0.0, 0.0)
+        pf.step(vac, vac, k * 200_000)  # 0.2 s per cycle: alpha^(0.2 / 0.1) per cycle
+        np.testing.assert_allclose(pf.m_free, m0 * (0.8 ** (2 * k)), rtol=1e-6)
+
+
+def test_birth_in_a_cell_where_no_particle_was_predicted():
+    cfg = FilterConfig.small(size_cells=16, num_persistent=1000, num_birth=100)
+    pf = ParticleFilter(cfg)
+    pf.place_grid(0.0, 0.0)
+    z_occ = np.zeros((16, 16), np.float32)
+    z_occ[3, 5] = 0.9
+    pf.step(z_occ, np.zeros((16, 16), np.float32), 0)
+    assert pf.n == 1000 and pf.born_start[-1] == 100
+    c = 3 * 16 + 5
+    assert pf.born_start[c + 1] - pf.born_start[c] == 100
+    assert math.isclose(float(pf.m_occ[c]), 0.9, rel_tol=1e-6)
+    x, y, _, _, w = pf.particles()
+    cells = R.cell_of(x, y, 0.5 * 16 * cfg.resolution_m, 1 / cfg.resolution_m, 16)
+    assert (cells == c).all() and math.isclose(float(w.astype(np.float64).sum()), 0.9, rel_tol=1e-6)

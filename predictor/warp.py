@@ -186,22 +186,25 @@ def backward_warp_numpy(src: np.ndarray, flow_normalised: np.ndarray) -> np.ndar
     # Same arithmetic as grid_sample: normalised sample coordinate, then unnormalise.
     x_norm = (2.0 * np.arange(w) + 1.0) / w - 1.0 + 2.0 * flow[:, 0]
     y_norm = (2.0 * np.arange(h)[:, None] + 1.0) / h - 1.0 + 2.0 * flow[:, 1]
-    x = ((x_norm + 1.0) * w - 1.0) / 2.0  # (B, H, W), column coordinate
-    y = ((y_norm + 1.0) * h - 1.0) / 2.0  # (B, H, W), row coordinate
+    x = (((x_norm + 1.0) * w - 1.0) / 2.0).reshape(b, h * w)  # column coordinate
+    y = (((y_norm + 1.0) * h - 1.0) / 2.0).reshape(b, h * w)  # row coordinate
     x0 = np.floor(x)
     y0 = np.floor(y)
     wx1 = x - x0
     wy1 = y - y0
     x0i = x0.astype(np.int64)
     y0i = y0.astype(np.int64)
-    out = np.zeros((b, c, h, w), dtype=np.float64)
-    batch = np.arange(b)[:, None, None]
+    src_flat = src.reshape(b, c, h * w)
+    out = np.zeros((b, c, h * w), dtype=np.float64)
     for dy, wy in ((0, 1.0 - wy1), (1, wy1)):
+        yi = y0i + dy
+        row_inside = (yi >= 0) & (yi < h)
+        row_offset = np.clip(yi, 0, h - 1) * w
         for dx, wx in ((0, 1.0 - wx1), (1, wx1)):
             xi = x0i + dx
-            yi = y0i + dy
-            inside = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
-            tap = src[batch, :, np.clip(yi, 0, h - 1), np.clip(xi, 0, w - 1)]  # (B, H, W, C)
+            inside = row_inside & (xi >= 0) & (xi < w)
+            flat = row_offset + np.clip(xi, 0, w - 1)  # (B, H*W) source cell of this tap
             weight = np.where(inside, wx * wy, 0.0)
-            out += np.moveaxis(tap * weight[..., None], -1, 1)
-    return out
+            tap = np.take_along_axis(src_flat, np.broadcast_to(flat[:, None, :], out.shape), 2)
+            out += tap * weight[:, None, :]
+    return out.reshape(b, c, h, w)

@@ -214,13 +214,16 @@ def pr_counts(
 ) -> PRCounts:
     """Confusion counts at every Keras threshold, from one histogram of the predictions.
 
-    Each prediction (cast to float32 like Keras) goes to the bucket ``k - 1`` where
-    ``k = #{i : thresholds[i] < pred}``, so ``tp[i]`` is the reversed cumulative sum of
-    the positives' bucket histogram (one ``bincount``, no loop over thresholds). This is exactly
-    "``pred > threshold``" in float32 for every threshold; Keras' own fast path,
-    ``ceil(pred * (n - 1)) - 1``, agrees except for predictions within one float32 ulp
-    of a threshold. Counts are float64 (Keras' float32 counters stop being exact past
-    2^24 cells, a few hundred windows of 240 x 240).
+    Keras' own arithmetic (``_update_confusion_matrix_variables_optimized``, the path
+    ``AUC(num_thresholds=n)`` takes): each prediction, cast to float32, goes to bucket
+    ``max(ceil(pred * (n - 1)) - 1, 0)``, and ``tp[i]`` is the reversed cumulative sum of
+    the positives' bucket histogram (one ``bincount``, no loop over thresholds). This is
+    "``pred > thresholds[i]``" evaluated as ``pred * (n - 1) > i`` in float32: it differs
+    from comparing with the float32 threshold ``i / (n - 1)`` only for predictions within
+    an ulp of a threshold (about 1 in 10^6 uniform values), where it follows Keras.
+    Counts are float64 (Keras' float32 counters stop being exact past 2^24 cells, a few
+    hundred windows of 240 x 240); Keras clips predictions into [0, 1], here values
+    outside raise.
 
     Args:
         pred: probabilities in [0, 1], any shape.
@@ -228,10 +231,11 @@ def pr_counts(
         num_thresholds: n, as in ``keras.metrics.AUC(num_thresholds=n)``.
         valid: optional bool mask, same shape.
     """
-    thresholds = pr_thresholds(num_thresholds)
+    if num_thresholds < 3:
+        raise MetricInputError(f"num_thresholds must be >= 3, got {num_thresholds}")
     p, g = _prepare(pred, target, valid)
     label = positives(g, TARGET_POSITIVE_THRESHOLD)
-    bucket = _threshold_buckets(p.astype(np.float32, copy=False), thresholds)
+    bucket = _keras_buckets(p.astype(np.float32, copy=False), num_thresholds)
     hist = np.bincount(2 * bucket + label.astype(np.int64), minlength=2 * num_thresholds).reshape(
         num_thresholds, 2
     )
@@ -242,21 +246,16 @@ def pr_counts(
     return PRCounts(tp=tp, fp=fp, fn=pos_per_bucket.sum() - tp)
 
 
-def _threshold_buckets(p32: np.ndarray, thresholds: np.ndarray) -> np.ndarray:
-    """Bucket ``b`` of each prediction with ``thresholds[b] < p <= thresholds[b + 1]``.
+def _keras_buckets(p32: np.ndarray, num_thresholds: int) -> np.ndarray:
+    """Keras' bucket of each prediction: float32 ``ceil(p * (n - 1)) - 1``, at least 0.
 
-    Equal to ``searchsorted(thresholds, p, "left") - 1`` (about 3x slower on unsorted
-    keys): the float32 candidate ``ceil(p * (n - 1)) - 1`` is off by at most one next to
-    a threshold, and one exact comparison on each side corrects it. Every probability
-    exceeds the first threshold (-eps) and none the last (1 + eps), so b is in [0, n - 2].
+    Bucket b means predicted positive at thresholds 0..b, i.e. ``p * (n - 1) > i`` in
+    float32 for i >= 1 (and always at the -eps threshold, never at 1 + eps).
     """
-    last = thresholds.shape[0] - 2
-    bucket = np.ceil(p32 * np.float32(last + 1)).astype(np.int32)
+    bucket = np.ceil(p32 * np.float32(num_thresholds - 1)).astype(np.int32)
     bucket -= 1
-    np.clip(bucket, 0, last, out=bucket)
-    above = p32 > np.take(thresholds, bucket + 1)
-    at_or_below = p32 <= np.take(thresholds, bucket)
-    return bucket + above.astype(np.int32) - at_or_below
+    np.maximum(bucket, 0, out=bucket)
+    return bucket
 
 
 def _divide_no_nan(num: np.ndarray, den: np.ndarray) -> np.ndarray:

@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 import pytest
-import torch
 
 from predictor.metrics import (
     MetricInputError,
@@ -19,7 +18,7 @@ from predictor.metrics import (
     results_markdown,
     soft_iou,
 )
-from predictor.warp import backward_warp, flow_cells_to_normalised
+from predictor.warp import backward_warp_numpy, flow_cells_to_normalised
 
 P, H, W = 4, 32, 32
 
@@ -120,21 +119,27 @@ def test_steps_match_the_functions_and_mean_is_over_future_steps() -> None:
     )
 
 
-def test_internal_numpy_warp_equals_torch_warp_of_the_origins() -> None:
+def test_internal_warp_equals_numpy_twin_of_the_origins() -> None:
+    """The suite warps GT(t+k-1) by the predicted flow of t+k; the same grids made by the
+    numpy twin and passed in give the same flow-grounded numbers."""
     gt = _windows(seed=3)
     pred = _noisy(gt, seed=4)
     a = MetricSuite()
     a.update(**gt, **pred)
-    src = torch.from_numpy(gt["target_vehicle"][:, :P].reshape(-1, 1, H, W)).double()
-    flow = flow_cells_to_normalised(
-        torch.from_numpy(pred["pred_flow_cells"].reshape(-1, 2, H, W)).double()
-    )
-    warped = backward_warp(src, flow).reshape(-1, P, H, W).clamp(0, 1).numpy()
+    src = gt["target_vehicle"][:, :P].reshape(-1, 1, H, W)
+    flow = flow_cells_to_normalised(pred["pred_flow_cells"].reshape(-1, 2, H, W))
+    warped = np.clip(backward_warp_numpy(src, flow).reshape(-1, P, H, W), 0, 1)
     b = MetricSuite()
     b.update(**gt, **pred, warped_origin_occupancy=warped)
     fa, fb = a.compute()["flow_grounded"], b.compute()["flow_grounded"]
     for key in ("pr_auc", "soft_iou"):
-        assert fa["mean"][key] == pytest.approx(fb["mean"][key], abs=1e-6)
+        assert fa["mean"][key] == pytest.approx(fb["mean"][key], abs=1e-9)
+    # Against the GT at t+k-1 itself (flow ignored), the numbers change: the warp matters.
+    c = MetricSuite()
+    c.update(**gt, **pred, warped_origin_occupancy=gt["target_vehicle"][:, :P])
+    assert c.compute()["flow_grounded"]["mean"]["soft_iou"] != pytest.approx(
+        fa["mean"]["soft_iou"], abs=1e-3
+    )
 
 
 def test_modes_semantics_only_and_flow_only() -> None:

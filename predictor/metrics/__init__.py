@@ -6,9 +6,11 @@ Pure functions (one grid or batch at a time):
     ``pr_thresholds``; ``flow_grounded_occupancy``.
 Streaming accumulators (``update``/``merge``/``compute``, float64 state):
     ``IoUAccumulator``, ``PRAUCAccumulator``, ``SoftIoUAccumulator``, ``EPEAccumulator``,
-    ``FlowGroundedAccumulator``, ``RetentionAccumulator``.
-A whole evaluation: ``MetricSuite`` / ``MetricSuiteConfig``, and ``results_markdown`` /
-``comparison_markdown`` for tables laid out like the paper's Tables I and II.
+    ``FlowGroundedAccumulator``, ``RetentionAccumulator``, ``DiversityAccumulator``
+    (``sample_diversity``: mean pairwise L1 between multimodal samples).
+A whole evaluation: ``MetricSuite`` / ``MetricSuiteConfig``; ``results_markdown`` /
+``comparison_markdown`` for tables laid out like the paper's Tables I and II, and
+``json_safe`` for strict JSON (NaN -> null).
 """
 
 from predictor.metrics.accumulators import (
@@ -35,8 +37,9 @@ from predictor.metrics.binary import (
     soft_iou_from_sums,
     soft_iou_sums,
 )
+from predictor.metrics.diversity import DiversityAccumulator, sample_diversity
 from predictor.metrics.inputs import MetricInputError
-from predictor.metrics.report import comparison_markdown, results_markdown
+from predictor.metrics.report import comparison_markdown, json_safe, results_markdown
 from predictor.metrics.retention import RetentionAccumulator
 from predictor.metrics.suite import GRID_KINDS, MetricSuite, MetricSuiteConfig, step_keys
 
@@ -44,6 +47,7 @@ __all__ = [
     "GRID_KINDS",
     "GRID_RESOLUTION_M",
     "ConfusionCounts",
+    "DiversityAccumulator",
     "EPEAccumulator",
     "FlowGroundedAccumulator",
     "IoUAccumulator",
@@ -60,11 +64,13 @@ __all__ = [
     "iou",
     "iou_counts",
     "iou_from_counts",
+    "json_safe",
     "pr_auc",
     "pr_auc_from_counts",
     "pr_counts",
     "pr_thresholds",
     "results_markdown",
+    "sample_diversity",
     "soft_iou",
     "soft_iou_from_sums",
     "soft_iou_sums",

@@ -11,15 +11,23 @@ class MetricInputError(PredictorError, ValueError):
     """A metric got arrays of the wrong shape, dtype or range."""
 
 
+#: How far outside [0, 1] a probability may stray by float rounding (a bilinear warp's
+#: four weights can sum to 1 + ulp) before it is an error; such values are clipped.
+PROBABILITY_TOLERANCE = 1e-5
+
+
 def as_probabilities(name: str, values: np.ndarray) -> np.ndarray:
     """``values`` as a float array, checked finite and inside [0, 1].
 
+    Values within ``PROBABILITY_TOLERANCE`` outside [0, 1] are clipped into it (float
+    rounding); anything further out, or NaN, is an input error.
+
     Args:
         name: argument name used in the error message.
-        values: array of any shape.
+        values: array of any shape; bool and integer arrays are cast to float32.
 
     Returns:
-        The same values (no copy when already floating).
+        The values as a floating array (no copy when already floating and in range).
 
     Raises:
         MetricInputError: a value is NaN, infinite or outside [0, 1].
@@ -32,11 +40,13 @@ def as_probabilities(name: str, values: np.ndarray) -> np.ndarray:
     if arr.size:
         lo, hi = float(arr.min()), float(arr.max())
         # NaN compares false, so it is caught here too.
-        if not (lo >= 0.0 and hi <= 1.0):
+        if not (lo >= -PROBABILITY_TOLERANCE and hi <= 1.0 + PROBABILITY_TOLERANCE):
             raise MetricInputError(
                 f"{name} must hold probabilities in [0, 1] (no NaN), got min={lo}, max={hi}; "
                 "apply a sigmoid to logits before computing metrics"
             )
+        if lo < 0.0 or hi > 1.0:
+            arr = np.clip(arr, 0.0, 1.0)
     return arr
 
 

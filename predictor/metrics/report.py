@@ -5,12 +5,27 @@ retained, dynamic and static), with the Waymo metrics beside them."""
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from predictor.metrics.suite import step_keys
 
 _MISSING = "-"
+
+
+def json_safe(results: Any) -> Any:
+    """A deep copy of ``results`` with NaN and infinities replaced by None (strict JSON).
+
+    ``json.dumps`` writes NaN as a bare ``NaN``, which strict parsers reject; the tables
+    here print None as "-".
+    """
+    if isinstance(results, Mapping):
+        return {k: json_safe(v) for k, v in results.items()}
+    if isinstance(results, list | tuple):
+        return [json_safe(v) for v in results]
+    if isinstance(results, float) and not math.isfinite(results):
+        return None
+    return results
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
@@ -176,11 +191,18 @@ def results_markdown(
     return "\n".join(lines)
 
 
-def comparison_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
+def comparison_markdown(
+    runs: Mapping[str, Mapping[str, Any]],
+    *,
+    columns: Mapping[str, Sequence[str]] | None = None,
+) -> str:
     """Several runs side by side, one row each: Table I (mean over t+1..t+P) and Table II.
 
     Args:
         runs: run label -> results dict of :meth:`MetricSuite.compute`, in row order.
+        columns: extra leading columns of Table I, name -> one cell per run in order, e.g.
+            ``{"Velocity": ["", "yes"], "Output": ["Semantics only", "Semantics only"]}``
+            for the paper's layout.
 
     Returns:
         Markdown text; the two-wheeler setting is stated once when all runs share it, else
@@ -188,6 +210,12 @@ def comparison_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
     """
     if not runs:
         raise ValueError("runs is empty: give at least one labelled results dict")
+    columns = dict(columns or {})
+    for name, cells in columns.items():
+        if len(cells) != len(runs):
+            raise ValueError(
+                f"columns[{name!r}] has {len(cells)} cells for {len(runs)} runs; give one per run"
+            )
     flags = {label: _two_wheelers(r, None) for label, r in runs.items()}
     shared = len(set(flags.values())) == 1
     lines: list[str] = []
@@ -195,10 +223,11 @@ def comparison_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
         lines += [f"Two-wheelers counted as vehicles: {_yes_no(next(iter(flags.values())))}", ""]
     extra = [] if shared else ["Two-wheelers"]
     rows = []
-    for label, r in runs.items():
+    for i, (label, r) in enumerate(runs.items()):
         rows.append(
             [
                 label,
+                *(cells[i] for cells in columns.values()),
                 *([] if shared else [_yes_no(flags[label])]),
                 _fmt(_get(r, "semantic", "mean", "iou")),
                 _fmt(_get(r, "warped", "mean", "iou")),
@@ -206,7 +235,9 @@ def comparison_markdown(runs: Mapping[str, Mapping[str, Any]]) -> str:
                 _fmt(_get(r, "warped", "mean", "pr_auc")),
             ]
         )
-    lines += _table(["Run", *extra, "IoU Sem", "IoU Warped", "AUC Sem", "AUC Warped"], rows)
+    lines += _table(
+        ["Run", *columns, *extra, "IoU Sem", "IoU Warped", "AUC Sem", "AUC Warped"], rows
+    )
     lines.append("")
     ret_rows = []
     for label, r in runs.items():

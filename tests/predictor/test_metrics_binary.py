@@ -298,3 +298,13 @@ def test_matches_real_keras_when_installed() -> None:
         metric = keras.metrics.AUC(curve="PR", num_thresholds=100, summation_method="interpolation")
         metric.update_state(target, pred)
         assert pr_auc(pred, target) == pytest.approx(float(metric.result()), abs=1e-6)
+
+
+def test_rounding_outside_unit_interval_is_clipped_not_an_error() -> None:
+    """A bilinear warp can give 1 + ulp; that is clipped, a real 1.01 is an error."""
+    pred = np.array([1.0 + 1e-7, -1e-7, 0.7], dtype=np.float64)
+    target = np.array([1.0, 0.0, 1.0])
+    assert pr_auc(pred, target) == pr_auc(np.clip(pred, 0, 1), target)
+    assert soft_iou(pred, target) == soft_iou(np.clip(pred, 0, 1), target)
+    with pytest.raises(MetricInputError, match="pred must hold probabilities"):
+        iou(np.array([1.01]), np.array([1.0]))

@@ -14,6 +14,7 @@ from predictor.metrics import (
     MetricSuiteConfig,
     comparison_markdown,
     iou,
+    json_safe,
     pr_auc,
     results_markdown,
     soft_iou,
@@ -243,3 +244,23 @@ def test_empty_suite_computes() -> None:
     r = MetricSuite().compute()
     assert r["num_windows"] == 0 and r["semantic"] is None and r["retention"] is None
     assert not math.isnan(float(r["settings"]["resolution_m"]))
+
+
+def test_json_safe_and_table_columns() -> None:
+    gt = _windows()
+    suite = MetricSuite()
+    suite.update(**gt, pred_semantic=gt["target_vehicle"][:, 1:] * 0.0)  # nothing predicted
+    r = suite.compute()
+    assert r["retention"]["semantic"]["static"]["percent"] == 0.0
+    assert r["semantic"]["steps"]["t+1"]["iou"] == 0.0
+    r["semantic"]["steps"]["t+1"]["iou"] = float("nan")
+    safe = json_safe(r)
+    assert safe["semantic"]["steps"]["t+1"]["iou"] is None
+    json.loads(json.dumps(safe, allow_nan=False))
+    md = comparison_markdown(
+        {"a": r, "b": r}, columns={"Velocity": ["", "yes"], "Output": ["Sem", "Sem"]}
+    )
+    assert "| Run | Velocity | Output | IoU Sem |" in md
+    assert "| b | yes | Sem | 0.000 |" in md
+    with pytest.raises(ValueError, match="one per run"):
+        comparison_markdown({"a": r}, columns={"Velocity": ["", "yes"]})

@@ -7,6 +7,22 @@ vehicle retention, and returns one nested dict (JSON-serialisable, NaN where a m
 undefined). Future steps are keyed ``"t+1"``..``"t+P"``; ``"mean"`` is the plain mean of
 the per-step values over t+1..t+P; the present step t is reported on its own and never
 enters the mean (FIERY's IoU includes it).
+
+Typical use with a ``WindowBatch`` ``batch`` and the model's output ``out``::
+
+    suite = MetricSuite(MetricSuiteConfig(two_wheelers_as_vehicles=False))
+    suite.update(
+        target_vehicle=batch.vehicle.numpy(),                      # (B, 5, H, W)
+        pred_present=out.present_probs[:, 0].numpy(),              # (B, H, W)
+        pred_semantic=torch.sigmoid(out.future_logits[:, :, 0]).numpy(),
+        pred_warped=out.warped[:, :, 0].numpy(),                   # (B, 4, H, W)
+        pred_flow_cells=flow_normalised_to_cells(out.flow).numpy(),  # (B, 4, 2, H, W)
+        target_flow_cells=batch.flow.numpy(),
+        flow_valid=batch.flow_valid.numpy(),
+        instance=batch.instance.numpy(),
+        instance_dynamic=batch.instance_dynamic.numpy(),
+    )
+    print(results_markdown(suite.compute()))
 """
 
 from __future__ import annotations

@@ -181,7 +181,8 @@ class PRCounts:
     """Per-threshold confusion counts of :func:`pr_thresholds` (float64, shape (n,)).
 
     ``tp[i]`` counts the positives with ``pred > thresholds[i]``; ``fp[i]`` the negatives
-    with ``pred > thresholds[i]``; ``fn[i]`` the positives with ``pred <= thresholds[i]``.
+    with ``pred > thresholds[i]``; ``fn[i]`` the positives with ``pred <= thresholds[i]``
+    (the comparison in Keras' float32 arithmetic, see :func:`pr_counts`).
     """
 
     tp: np.ndarray
@@ -222,8 +223,8 @@ def pr_counts(
     from comparing with the float32 threshold ``i / (n - 1)`` only for predictions within
     an ulp of a threshold (about 1 in 10^6 uniform values), where it follows Keras.
     Counts are float64 (Keras' float32 counters stop being exact past 2^24 cells, a few
-    hundred windows of 240 x 240); Keras clips predictions into [0, 1], here values
-    outside raise.
+    hundred windows of 240 x 240). Keras clips predictions into [0, 1]; here values more
+    than 1e-5 outside raise (closer ones, float rounding, are clipped).
 
     Args:
         pred: probabilities in [0, 1], any shape.

@@ -1,0 +1,365 @@
+"""The ego and the agents of a scene: seeded choices of class, size, route and speed.
+
+Every trajectory is a pure function of the seed and time: a path (see :mod:`paths`) and a
+speed profile sampled every 10 ms, interpolated at any time.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dogm_pipeline.synthetic import network
+from dogm_pipeline.synthetic.config import SynthConfig
+from dogm_pipeline.synthetic.paths import (
+    Path,
+    SpeedLimits,
+    filleted_path,
+    random_route,
+    speed_profile,
+)
+from dogm_pipeline.synthetic.rig import EGO_LENGTH_M, EGO_WIDTH_M
+
+KIND_VEHICLE = "vehicle"
+KIND_CYCLE = "cycle"
+KIND_PEDESTRIAN = "pedestrian"
+
+#: category -> (width, length, height) nominal metres, cruise speed range m/s.
+_MOVING_CLASSES: tuple[tuple[str, tuple[float, float, float], tuple[float, float], float], ...] = (
+    ("vehicle.car", (1.9, 4.6, 1.65), (7.0, 13.0), 0.55),
+    ("vehicle.truck", (2.5, 7.2, 3.1), (6.0, 10.0), 0.12),
+    ("vehicle.bus.rigid", (2.9, 11.0, 3.4), (6.0, 9.0), 0.08),
+    ("vehicle.emergency.police", (1.9, 4.8, 1.6), (8.0, 14.0), 0.08),
+    ("vehicle.motorcycle", (0.8, 2.1, 1.5), (8.0, 15.0), 0.17),
+)
+_PARKED_CLASSES: tuple[tuple[str, tuple[float, float, float], float], ...] = (
+    ("vehicle.car", (1.9, 4.5, 1.6), 0.7),
+    ("vehicle.truck", (2.4, 6.8, 2.9), 0.12),
+    ("vehicle.trailer", (2.4, 8.0, 3.2), 0.08),
+    ("vehicle.construction", (2.7, 6.0, 3.0), 0.05),
+    ("vehicle.bicycle", (0.6, 1.75, 1.1), 0.05),
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Agent:
+    """One moving or parked object (or the ego, with ``category`` "ego").
+
+    Attributes:
+        name: stable name within the scene (seeds its tokens).
+        category: nuScenes category name.
+        kind: KIND_VEHICLE, KIND_CYCLE or KIND_PEDESTRIAN.
+        size_wlh_m: (width, length, height) metres, nuScenes' order.
+        parked: never moves (parked vehicles, parked bicycles).
+        path: the path followed.
+        t_s, s_m, v_mps: (F,) float64 speed profile along the path, every 10 ms from 0.
+        vanishes: leaves the world (``present`` false) once it reaches the end of its path.
+    """
+
+    name: str
+    category: str
+    kind: str
+    size_wlh_m: tuple[float, float, float]
+    parked: bool
+    path: Path
+    t_s: NDArray[np.float64]
+    s_m: NDArray[np.float64]
+    v_mps: NDArray[np.float64]
+    vanishes: bool
+
+    def state(
+        self, time_s: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Flat state at times (N,) seconds from the scene start.
+
+        Returns:
+            pose (N, 3) float64 (x_m, y_m, yaw_rad) world; velocity (N, 2) float64 m/s world;
+            yaw_rate (N,) float64 rad/s; present (N,) bool. Poses of absent times are NaN.
+        """
+        t = np.asarray(time_s, dtype=np.float64)
+        s = np.interp(t, self.t_s, self.s_m)
+        v = np.interp(t, self.t_s, self.v_mps)
+        x = np.interp(s, self.path.s_m, self.path.x_m)
+        y = np.interp(s, self.path.s_m, self.path.y_m)
+        yaw = np.interp(s, self.path.s_m, self.path.yaw_rad)
+        kappa = np.interp(s, self.path.s_m, self.path.curvature_per_m)
+        pose = np.stack([x, y, yaw], axis=-1)
+        vel = np.stack([v * np.cos(yaw), v * np.sin(yaw)], axis=-1)
+        yaw_rate = v * kappa
+        present = np.ones(t.shape, dtype=bool)
+        if self.vanishes:
+            present = s < self.path.length_m - 0.05
+            pose[~present] = np.nan
+            vel[~present] = np.nan
+            yaw_rate = np.where(present, yaw_rate, np.nan)
+        return pose, vel, yaw_rate, present
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenePlan:
+    """The ego and the agents of one scene."""
+
+    ego: Agent
+    agents: tuple[Agent, ...]
+
+
+def plan_scene(rng: np.random.Generator, world: network.StaticWorld, cfg: SynthConfig) -> ScenePlan:
+    """Seeded ego route and agents around it, free of collisions over the scene."""
+    streets = world.street_coords_m
+    duration = float(cfg.num_keyframes - 1) * 0.5
+    ego = _plan_ego(rng, streets, duration)
+    near_edges = _edges_near(ego, streets)
+    accepted: list[Agent] = []
+    checker = _CollisionChecker(duration)
+    checker.add(ego)
+    for i in range(cfg.num_parked_vehicles):
+        _try(lambda i=i: _parked_vehicle(rng, streets, near_edges, i, duration), checker, accepted)
+    for i in range(cfg.num_moving_vehicles):
+        _try(lambda i=i: _moving_vehicle(rng, streets, near_edges, i, duration), checker, accepted)
+    for i in range(cfg.num_cyclists):
+        _try(lambda i=i: _cyclist(rng, streets, near_edges, i, duration), checker, accepted)
+    for i in range(cfg.num_pedestrians):
+        accepted.append(_pedestrian(rng, streets, near_edges, i, duration))
+    return ScenePlan(ego=ego, agents=tuple(accepted))
+
+
+def _try(make, checker: _CollisionChecker, accepted: list[Agent], attempts: int = 25) -> None:
+    for _ in range(attempts):
+        agent = make()
+        if not checker.collides(agent):
+            checker.add(agent)
+            accepted.append(agent)
+            return
+
+
+def _plan_ego(rng: np.random.Generator, streets: NDArray[np.float64], duration: float) -> Agent:
+    n = len(streets)
+    node = (int(rng.integers(1, n - 1)), int(rng.integers(1, n - 1)))
+    heading = int(rng.integers(0, 4))
+    cruise = float(rng.uniform(7.5, 9.5))
+    corners = random_route(rng, streets, node, heading, 0.15, cruise * duration + 80.0)
+    path = filleted_path(corners, network.TURN_RADIUS_M).offset(network.LANE_OFFSET_M)
+    limits = SpeedLimits(cruise_mps=cruise, accel_mps2=1.6, decel_mps2=2.0, max_yaw_rate_rps=0.3)
+    t, s, _ = speed_profile(path, limits, [], duration)
+    s_stop = float(np.interp(0.35 * duration, t, s))
+    t, s, v = speed_profile(path, limits, [(s_stop, float(rng.uniform(1.5, 3.0)))], duration)
+    return Agent(
+        name="ego",
+        category="ego",
+        kind=KIND_VEHICLE,
+        size_wlh_m=(EGO_WIDTH_M, EGO_LENGTH_M, 1.562),
+        parked=False,
+        path=path,
+        t_s=t,
+        s_m=s,
+        v_mps=v,
+        vanishes=False,
+    )
+
+
+def _edges_near(ego: Agent, streets: NDArray[np.float64]) -> list[tuple[tuple[int, int], int]]:
+    """Directed edges (node, heading) of the grid within ~1 block of the ego's route."""
+    n = len(streets)
+    lo, hi = streets[0], streets[-1]
+    spacing = streets[1] - streets[0]
+    xs = ego.path.x_m[ego.path.s_m <= float(ego.s_m[-1]) + 30.0]
+    ys = ego.path.y_m[ego.path.s_m <= float(ego.s_m[-1]) + 30.0]
+    out = []
+    for i in range(n):
+        for j in range(n):
+            for d, (di, dj) in enumerate(((1, 0), (0, 1), (-1, 0), (0, -1))):
+                a, b = (i + di, j + dj)
+                if not (0 <= a < n and 0 <= b < n):
+                    continue
+                mx = lo + spacing * (i + 0.5 * di)
+                my = lo + spacing * (j + 0.5 * dj)
+                dist = np.min(np.hypot(xs - mx, ys - my))
+                if dist < 0.5 * spacing + 25.0:
+                    out.append(((i, j), d))
+    assert out, "the ego route always lies on the grid"
+    _ = hi
+    return out
+
+
+def _choose(rng: np.random.Generator, table, weight_index: int):
+    w = np.array([row[weight_index] for row in table], dtype=np.float64)
+    return table[int(rng.choice(len(table), p=w / w.sum()))]
+
+
+def _jitter_size(rng: np.random.Generator, wlh: tuple[float, float, float], rel: float = 0.06):
+    f = rng.uniform(1.0 - rel, 1.0 + rel, size=3)
+    return (round(wlh[0] * f[0], 3), round(wlh[1] * f[1], 3), round(wlh[2] * f[2], 3))
+
+
+def _moving_vehicle(rng, streets, near_edges, index: int, duration: float) -> Agent:
+    category, wlh, speed_range, _ = _choose(rng, _MOVING_CLASSES, 3)
+    node, heading = near_edges[int(rng.integers(len(near_edges)))]
+    cruise = float(rng.uniform(*speed_range))
+    vanishes = bool(rng.uniform() < 0.25)
+    length = float(rng.uniform(30.0, 120.0)) if vanishes else cruise * duration + 80.0
+    corners = random_route(rng, streets, node, heading, float(rng.uniform(0.0, 0.9)), length)
+    path = filleted_path(corners, network.TURN_RADIUS_M).offset(network.LANE_OFFSET_M)
+    if vanishes:
+        path = _truncate(path, length)
+    stops: list[tuple[float, float]] = []
+    if rng.uniform() < 0.5:
+        stops.append((float(rng.uniform(10.0, max(12.0, 0.6 * cruise * duration))), 2.5))
+    limits = SpeedLimits(cruise_mps=cruise, accel_mps2=float(rng.uniform(1.2, 2.5)))
+    t, s, v = speed_profile(path, limits, stops, duration)
+    kind = KIND_CYCLE if category == "vehicle.motorcycle" else KIND_VEHICLE
+    return Agent(
+        name=f"moving-{index}",
+        category=category,
+        kind=kind,
+        size_wlh_m=_jitter_size(rng, wlh),
+        parked=False,
+        path=path,
+        t_s=t,
+        s_m=s,
+        v_mps=v,
+        vanishes=vanishes,
+    )
+
+
+def _cyclist(rng, streets, near_edges, index: int, duration: float) -> Agent:
+    node, heading = near_edges[int(rng.integers(len(near_edges)))]
+    cruise = float(rng.uniform(3.0, 6.0))
+    corners = random_route(
+        rng, streets, node, heading, float(rng.uniform(0.0, 0.9)), cruise * duration + 60.0
+    )
+    path = filleted_path(corners, network.TURN_RADIUS_M).offset(3.6)
+    t, s, v = speed_profile(path, SpeedLimits(cruise_mps=cruise, accel_mps2=1.0), [], duration)
+    return Agent(
+        name=f"cyclist-{index}",
+        category="vehicle.bicycle",
+        kind=KIND_CYCLE,
+        size_wlh_m=_jitter_size(rng, (0.65, 1.8, 1.75)),
+        parked=False,
+        path=path,
+        t_s=t,
+        s_m=s,
+        v_mps=v,
+        vanishes=False,
+    )
+
+
+def _parked_vehicle(rng, streets, near_edges, index: int, duration: float) -> Agent:
+    category, wlh, _ = _choose(rng, _PARKED_CLASSES, 2)
+    node, heading = near_edges[int(rng.integers(len(near_edges)))]
+    spacing = float(streets[1] - streets[0])
+    # Away from the intersections, where the parking lane ends.
+    frac = float(rng.uniform(22.0, spacing - 22.0)) / spacing
+    corners = random_route(rng, streets, node, heading, frac, 1.0)
+    offset = network.PARKING_OFFSET_M
+    if category == "vehicle.bicycle":
+        offset = network.SIDEWALK_OFFSET_M + 0.8
+    path = filleted_path(corners[:2], network.TURN_RADIUS_M).offset(offset)
+    t = np.array([0.0, duration + 1.0])
+    return Agent(
+        name=f"parked-{index}",
+        category=category,
+        kind=KIND_CYCLE if category == "vehicle.bicycle" else KIND_VEHICLE,
+        size_wlh_m=_jitter_size(rng, wlh),
+        parked=True,
+        path=path,
+        t_s=t,
+        s_m=np.zeros(2),
+        v_mps=np.zeros(2),
+        vanishes=False,
+    )
+
+
+def _pedestrian(rng, streets, near_edges, index: int, duration: float) -> Agent:
+    """A pedestrian walking around a block on its sidewalk (or standing on it)."""
+    n = len(streets)
+    (i, j), _ = near_edges[int(rng.integers(len(near_edges)))]
+    i = min(max(i, 0), n - 2)
+    j = min(max(j, 0), n - 2)
+    inset = network.SIDEWALK_OFFSET_M + float(rng.uniform(-1.0, 1.0))
+    x0, x1 = streets[i] + inset, streets[i + 1] - inset
+    y0, y1 = streets[j] + inset, streets[j + 1] - inset
+    loop = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
+    if rng.uniform() < 0.5:
+        loop = loop[::-1]
+    start = int(rng.integers(4))
+    loop = np.roll(loop, -start, axis=0)
+    frac = float(rng.uniform(0.05, 0.95))
+    p0 = (1.0 - frac) * loop[0] + frac * loop[1]
+    corners = np.concatenate([[p0], loop[1:], loop, loop[:1]], axis=0)
+    path = filleted_path(corners, 1.5)
+    standing = rng.uniform() < 0.3
+    cruise = 0.0 if standing else float(rng.uniform(0.9, 1.7))
+    t = np.arange(int(math.ceil(duration / 0.01)) + 1, dtype=np.float64) * 0.01
+    s = np.minimum(cruise * t, path.length_m)
+    v = np.where(s < path.length_m, cruise, 0.0)
+    return Agent(
+        name=f"pedestrian-{index}",
+        category="human.pedestrian.adult",
+        kind=KIND_PEDESTRIAN,
+        size_wlh_m=_jitter_size(rng, (0.62, 0.68, 1.72), 0.08),
+        parked=False,
+        path=path,
+        t_s=t,
+        s_m=s,
+        v_mps=v,
+        vanishes=False,
+    )
+
+
+def _truncate(path: Path, length_m: float) -> Path:
+    keep = path.s_m <= length_m
+    return Path(
+        x_m=path.x_m[keep],
+        y_m=path.y_m[keep],
+        yaw_rad=path.yaw_rad[keep],
+        s_m=path.s_m[keep],
+        curvature_per_m=path.curvature_per_m[keep],
+    )
+
+
+class _CollisionChecker:
+    """Oriented-rectangle overlap of agents every 0.1 s (with a 0.8 m safety margin)."""
+
+    def __init__(self, duration_s: float) -> None:
+        self.t = np.arange(0.0, duration_s + 1e-9, 0.1)
+        self.tracks: list[tuple[NDArray[np.float64], NDArray[np.bool_], float, float]] = []
+
+    def _track(self, agent: Agent):
+        pose, _, _, present = agent.state(self.t)
+        return pose, present, agent.size_wlh_m[1] + 0.8, agent.size_wlh_m[0] + 0.8
+
+    def add(self, agent: Agent) -> None:
+        self.tracks.append(self._track(agent))
+
+    def collides(self, agent: Agent) -> bool:
+        pose, present, length, width = self._track(agent)
+        for other, other_present, ol, ow in self.tracks:
+            both = present & other_present
+            if not np.any(both):
+                continue
+            if np.any(_rects_overlap(pose[both], length, width, other[both], ol, ow)):
+                return True
+        return False
+
+
+def _rects_overlap(a, al: float, aw: float, b, bl: float, bw: float) -> NDArray[np.bool_]:
+    """Separating-axis overlap test of oriented rectangles, vectorised over (N, 3) poses."""
+    d = b[:, :2] - a[:, :2]
+    sep = np.zeros(len(a), dtype=bool)
+    for yaw in (a[:, 2], a[:, 2] + math.pi / 2, b[:, 2], b[:, 2] + math.pi / 2):
+        ax = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
+        ra = _half_extent(a[:, 2], al, aw, ax)
+        rb = _half_extent(b[:, 2], bl, bw, ax)
+        sep |= np.abs(np.sum(d * ax, axis=-1)) > ra + rb
+    return ~sep
+
+
+def _half_extent(yaw, length: float, width: float, axis) -> NDArray[np.float64]:
+    u = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
+    w = np.stack([-np.sin(yaw), np.cos(yaw)], axis=-1)
+    return 0.5 * length * np.abs(np.sum(u * axis, axis=-1)) + 0.5 * width * np.abs(
+        np.sum(w * axis, axis=-1)
+    )

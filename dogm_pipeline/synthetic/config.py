@@ -1,0 +1,136 @@
+"""Configuration of the synthetic nuScenes-format world generator."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+
+@dataclass(frozen=True, kw_only=True)
+class SynthConfig:
+    """What :func:`dogm_pipeline.synthetic.write_world` generates.
+
+    Attributes:
+        num_scenes: number of scenes, each with its own ego route and agents, in one world.
+        duration_s: length of every scene in seconds; rounded to whole 0.5 s keyframe steps
+            (a scene of ``duration_s`` has ``round(duration_s / 0.5) + 1`` keyframes).
+        seed: seed of every random choice; same seed and config give identical files.
+        camera_scale: image size factor of the 6 cameras (1.0 gives 1600 x 900 pixels).
+        cameras: write the 6 camera streams (JPEGs); off gives LiDAR-only dataroots.
+        num_moving_vehicles: vehicles that drive (cars, trucks, buses, police, motorcycles).
+        num_parked_vehicles: vehicles and trailers that never move.
+        num_pedestrians: pedestrians on the sidewalks (some standing).
+        num_cyclists: bicycles with riders on the road edge.
+        lidar_range_noise_m: standard deviation of the Gaussian LiDAR range noise.
+        lidar_dropout: probability that a return is lost.
+        jpeg_quality: OpenCV JPEG quality of the camera images (1..100).
+        start_timestamp_us: timestamp of the first keyframe of the first scene.
+        instance_masks: also write, for every keyframe camera image, a uint16 PNG instance
+            mask ``synthetic_truth/<scene>_masks/<sample_data_token>.png`` (0 sky, 1 ground,
+            2 + m object m of the truth file, 2 + M + s static box s).
+    """
+
+    num_scenes: int = 1
+    duration_s: float = 20.0
+    seed: int = 0
+    camera_scale: float = 0.25
+    cameras: bool = True
+    num_moving_vehicles: int = 10
+    num_parked_vehicles: int = 14
+    num_pedestrians: int = 12
+    num_cyclists: int = 2
+    lidar_range_noise_m: float = 0.02
+    lidar_dropout: float = 0.01
+    jpeg_quality: int = 90
+    start_timestamp_us: int = 1_532_402_927_647_951
+    instance_masks: bool = False
+
+    def __post_init__(self) -> None:
+        _require(
+            isinstance(self.num_scenes, int) and 1 <= self.num_scenes <= 100,
+            "num_scenes",
+            self.num_scenes,
+            "an integer in 1..100",
+        )
+        _require(
+            isinstance(self.duration_s, int | float)
+            and math.isfinite(self.duration_s)
+            and 1.0 <= self.duration_s <= 600.0,
+            "duration_s",
+            self.duration_s,
+            "a number of seconds in 1..600",
+        )
+        _require(
+            isinstance(self.seed, int) and 0 <= self.seed < 2**31,
+            "seed",
+            self.seed,
+            "an integer in 0..2**31-1",
+        )
+        _require(
+            isinstance(self.camera_scale, int | float)
+            and math.isfinite(self.camera_scale)
+            and 0.02 <= self.camera_scale <= 1.0,
+            "camera_scale",
+            self.camera_scale,
+            "a factor in 0.02..1.0 (1.0 gives 1600 x 900 images)",
+        )
+        for name in (
+            "num_moving_vehicles",
+            "num_parked_vehicles",
+            "num_pedestrians",
+            "num_cyclists",
+        ):
+            value = getattr(self, name)
+            _require(
+                isinstance(value, int) and 0 <= value <= 200, name, value, "an integer in 0..200"
+            )
+        _require(
+            isinstance(self.lidar_range_noise_m, int | float)
+            and 0.0 <= self.lidar_range_noise_m <= 0.5,
+            "lidar_range_noise_m",
+            self.lidar_range_noise_m,
+            "a standard deviation in 0..0.5 m",
+        )
+        _require(
+            isinstance(self.lidar_dropout, int | float) and 0.0 <= self.lidar_dropout < 0.5,
+            "lidar_dropout",
+            self.lidar_dropout,
+            "a probability in [0, 0.5)",
+        )
+        _require(
+            isinstance(self.jpeg_quality, int) and 1 <= self.jpeg_quality <= 100,
+            "jpeg_quality",
+            self.jpeg_quality,
+            "an integer in 1..100",
+        )
+        _require(
+            isinstance(self.start_timestamp_us, int) and self.start_timestamp_us > 0,
+            "start_timestamp_us",
+            self.start_timestamp_us,
+            "a positive integer of microseconds",
+        )
+
+    @property
+    def num_keyframes(self) -> int:
+        """Keyframes (2 Hz samples) per scene."""
+        return int(round(self.duration_s / 0.5)) + 1
+
+    @property
+    def num_sweeps(self) -> int:
+        """LiDAR sweeps (20 Hz) per scene; the first and last sweeps are keyframes."""
+        return (self.num_keyframes - 1) * 10 + 1
+
+    @property
+    def image_size_px(self) -> tuple[int, int]:
+        """(width, height) of every camera image."""
+        return (int(round(1600 * self.camera_scale)), int(round(900 * self.camera_scale)))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict of every field (JSON-serialisable)."""
+        return asdict(self)
+
+
+def _require(ok: bool, name: str, value: object, what: str) -> None:
+    if not ok:
+        raise ValueError(f"SynthConfig.{name} must be {what}, got {value!r}")

@@ -72,9 +72,11 @@ def backward_warp(src: torch.Tensor, flow_normalised: torch.Tensor) -> torch.Ten
             (col, row); ``d`` = position at t+k-1 minus position at t+k.
 
     Returns:
-        (B, C, H, W) tensor, the grid at t+k. Samples falling outside the grid read 0.
-        Differentiable with respect to both ``src`` and ``flow_normalised``.
+        (B, C, H, W) tensor, the grid at t+k, in the promoted dtype of the inputs and at
+        least float32 (bfloat16 inputs give float32). Samples falling outside the grid
+        read 0. Differentiable with respect to both ``src`` and ``flow_normalised``.
     """
+    import torch
     import torch.nn.functional as F
 
     if src.ndim != 4:
@@ -85,10 +87,15 @@ def backward_warp(src: torch.Tensor, flow_normalised: torch.Tensor) -> torch.Ten
             f"flow_normalised must be (B, 2, H, W) = {(b, 2, h, w)} to match src, "
             f"got shape {tuple(flow_normalised.shape)}"
         )
-    identity = pixel_identity_grid(h, w, device=src.device, dtype=flow_normalised.dtype)
-    grid = identity + 2.0 * flow_normalised.permute(0, 2, 3, 1)
+    # Sampling coordinates need at least float32: in bfloat16 a normalised coordinate is
+    # only good to 1/128, about a cell on a 240-cell grid.
+    dtype = torch.promote_types(
+        torch.promote_types(src.dtype, flow_normalised.dtype), torch.float32
+    )
+    identity = pixel_identity_grid(h, w, device=src.device, dtype=dtype)
+    grid = identity + 2.0 * flow_normalised.to(dtype).permute(0, 2, 3, 1)
     return F.grid_sample(
-        src, grid.to(src.dtype), mode="bilinear", padding_mode="zeros", align_corners=False
+        src.to(dtype), grid, mode="bilinear", padding_mode="zeros", align_corners=False
     )
 
 

@@ -204,3 +204,15 @@ def test_bad_shapes_raise(src_shape, flow_shape, match) -> None:
         backward_warp_numpy(np.zeros(src_shape), np.zeros(flow_shape))
     with pytest.raises(ValueError, match="channel 0 along columns"):
         flow_cells_to_normalised(np.zeros((3, 8, 8)))
+
+
+def test_bfloat16_inputs_are_warped_in_float32() -> None:
+    """On a 240-cell grid a bfloat16 sampling grid would be off by up to a cell."""
+    h = w = 240
+    src = _blob(h, w, row=100, col=200, size=6)
+    flow = flow_cells_to_normalised(torch.from_numpy(_uniform_flow_cells(h, w, -7.0, 3.0)))
+    out = backward_warp(torch.from_numpy(src)[None, None].bfloat16(), flow.bfloat16())
+    assert out.dtype == torch.float32
+    expected = _blob(h, w, row=97, col=207, size=6)
+    # The flow itself is rounded to bfloat16 (-7/240 to 8 bits): within 0.05 cell.
+    assert np.array_equal(out[0, 0].numpy() > 0.5, expected > 0.5)

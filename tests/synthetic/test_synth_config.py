@@ -1,0 +1,97 @@
+"""SynthConfig validation, byte-identical output for a seed, and ``dogm synth`` end to end."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cli.app import app
+from dogm_pipeline.synthetic import TRUTH_DIR, VERSION, SynthConfig, write_world
+from dogm_pipeline.synthetic.truth import REQUIRED_ARRAYS
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"num_scenes": 0}, "num_scenes"),
+        ({"duration_s": 0.5}, "duration_s"),
+        ({"duration_s": float("nan")}, "duration_s"),
+        ({"seed": -1}, "seed"),
+        ({"camera_scale": 0.0}, "camera_scale"),
+        ({"camera_scale": 2.0}, "camera_scale"),
+        ({"num_pedestrians": -3}, "num_pedestrians"),
+        ({"lidar_range_noise_m": 1.0}, "lidar_range_noise_m"),
+        ({"lidar_dropout": 0.7}, "lidar_dropout"),
+        ({"jpeg_quality": 0}, "jpeg_quality"),
+    ],
+)
+def test_bad_config_names_the_parameter(kwargs: dict, name: str) -> None:
+    with pytest.raises(ValueError, match=rf"SynthConfig\.{name} must be"):
+        SynthConfig(**kwargs)
+
+
+def test_config_is_frozen_and_keyword_only() -> None:
+    cfg = SynthConfig(num_scenes=1, duration_s=20.0, seed=0, camera_scale=0.25)
+    assert cfg.num_keyframes == 41 and cfg.num_sweeps == 401
+    assert cfg.image_size_px == (400, 225)
+    with pytest.raises(AttributeError):
+        cfg.seed = 1  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        SynthConfig(1)  # type: ignore[misc]
+
+
+def _digest(root: Path) -> dict[str, str]:
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
+
+
+def test_same_seed_gives_identical_bytes(tmp_path: Path) -> None:
+    cfg = SynthConfig(num_scenes=2, duration_s=1.0, seed=11, camera_scale=0.05)
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert write_world(a, cfg) == write_world(b, cfg) == ["scene-0001", "scene-0002"]
+    da, db = _digest(a), _digest(b)
+    assert len(da) > 100
+    assert da == db
+    other = _digest_of_seed(tmp_path / "c", 12)
+    assert other[f"{VERSION}/sample_data.json"] != da[f"{VERSION}/sample_data.json"]
+
+
+def _digest_of_seed(out: Path, seed: int) -> dict[str, str]:
+    write_world(out, SynthConfig(duration_s=1.0, seed=seed, camera_scale=0.05, cameras=False))
+    return _digest(out)
+
+
+def test_truth_has_the_required_arrays(tmp_path: Path) -> None:
+    write_world(tmp_path, SynthConfig(duration_s=1.0, seed=2, cameras=False))
+    with np.load(tmp_path / TRUTH_DIR / "scene-0001.npz") as f:
+        assert set(REQUIRED_ARRAYS) <= set(f.files)
+        assert f["object_instance_token"].dtype.kind == "U"
+        assert f["object_pose"].dtype == np.float64
+    assert not list(tmp_path.glob("samples/CAM_*"))
+
+
+def test_cli_synth_end_to_end(tmp_path: Path) -> None:
+    out = tmp_path / "world"
+    result = CliRunner().invoke(
+        app, ["synth", str(out), "--scenes", "1", "--seconds", "1", "--seed", "4",
+              "--camera-scale", "0.05"],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "scene-0001" in result.output
+    assert (out / VERSION / "scene.json").is_file()
+    assert (out / TRUTH_DIR / "scene-0001.npz").is_file()
+    assert len(list((out / "samples" / "CAM_FRONT").glob("*.jpg"))) == 3
+
+
+def test_cli_synth_bad_option_is_one_line(tmp_path: Path) -> None:
+    result = CliRunner().invoke(app, ["synth", str(tmp_path), "--camera-scale", "5"])
+    assert result.exit_code == 1
+    assert "camera_scale" in result.output
+    assert "Traceback" not in result.output

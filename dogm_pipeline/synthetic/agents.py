@@ -19,7 +19,9 @@ from dogm_pipeline.synthetic.paths import (
     SpeedLimits,
     filleted_path,
     random_route,
+    reversed_path,
     speed_profile,
+    sub_path,
 )
 from dogm_pipeline.synthetic.rig import EGO_LENGTH_M, EGO_WIDTH_M
 
@@ -110,7 +112,7 @@ def plan_scene(rng: np.random.Generator, world: network.StaticWorld, cfg: SynthC
     """Seeded ego route and agents around it, free of collisions over the scene."""
     streets = world.street_coords_m
     duration = float(cfg.num_keyframes - 1) * 0.5
-    ego = _plan_ego(rng, streets, duration)
+    ego, route = _plan_ego(rng, streets, duration)
     near_edges = _edges_near(ego, streets)
     accepted: list[Agent] = []
     checker = _CollisionChecker(duration)
@@ -118,11 +120,20 @@ def plan_scene(rng: np.random.Generator, world: network.StaticWorld, cfg: SynthC
     for i in range(cfg.num_parked_vehicles):
         _try(lambda i=i: _parked_vehicle(rng, streets, near_edges, i, duration), checker, accepted)
     for i in range(cfg.num_moving_vehicles):
-        _try(lambda i=i: _moving_vehicle(rng, streets, near_edges, i, duration), checker, accepted)
+        # Traffic that shares the ego's street (leading, following, oncoming) and traffic
+        # anywhere near its route.
+        role = ("lead", "follow", "oncoming", "oncoming", "random")[i % 5]
+        _try(
+            lambda i=i, role=role: _moving_vehicle(
+                rng, streets, near_edges, route, role, i, duration
+            ),
+            checker,
+            accepted,
+        )
     for i in range(cfg.num_cyclists):
         _try(lambda i=i: _cyclist(rng, streets, near_edges, i, duration), checker, accepted)
     for i in range(cfg.num_pedestrians):
-        accepted.append(_pedestrian(rng, streets, near_edges, i, duration))
+        _try(lambda i=i: _pedestrian(rng, streets, near_edges, i, duration), checker, accepted)
     return ScenePlan(ego=ego, agents=tuple(accepted))
 
 
@@ -135,18 +146,41 @@ def _try(make, checker: _CollisionChecker, accepted: list[Agent], attempts: int 
             return
 
 
-def _plan_ego(rng: np.random.Generator, streets: NDArray[np.float64], duration: float) -> Agent:
+#: Where the ego starts along its route; the route's first metres are room for followers.
+EGO_START_M = 45.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class _EgoRoute:
+    """The ego's route (longer than what the ego drives) and its own motion on it."""
+
+    centreline: Path
+    lane: Path
+    stop_s_m: float
+    wait_s: float
+    cruise_mps: float
+
+
+def _plan_ego(
+    rng: np.random.Generator, streets: NDArray[np.float64], duration: float
+) -> tuple[Agent, _EgoRoute]:
     n = len(streets)
     node = (int(rng.integers(1, n - 1)), int(rng.integers(1, n - 1)))
     heading = int(rng.integers(0, 4))
     cruise = float(rng.uniform(7.5, 9.5))
-    corners = random_route(rng, streets, node, heading, 0.15, cruise * duration + 80.0)
-    path = filleted_path(corners, network.TURN_RADIUS_M).offset(network.LANE_OFFSET_M)
+    # Mostly turns, so that even short scenes turn once they reach an intersection.
+    corners = random_route(
+        rng, streets, node, heading, 0.0, EGO_START_M + cruise * duration + 150.0, 0.2
+    )
+    centreline = filleted_path(corners, network.TURN_RADIUS_M)
+    lane = centreline.offset(network.LANE_OFFSET_M)
+    path = sub_path(lane, EGO_START_M)
     limits = SpeedLimits(cruise_mps=cruise, accel_mps2=1.6, decel_mps2=2.0, max_yaw_rate_rps=0.3)
     t, s, _ = speed_profile(path, limits, [], duration)
     s_stop = float(np.interp(0.35 * duration, t, s))
-    t, s, v = speed_profile(path, limits, [(s_stop, float(rng.uniform(1.5, 3.0)))], duration)
-    return Agent(
+    wait = float(rng.uniform(1.5, 3.0))
+    t, s, v = speed_profile(path, limits, [(s_stop, wait)], duration)
+    ego = Agent(
         name="ego",
         category="ego",
         kind=KIND_VEHICLE,
@@ -158,6 +192,14 @@ def _plan_ego(rng: np.random.Generator, streets: NDArray[np.float64], duration: 
         v_mps=v,
         vanishes=False,
     )
+    route = _EgoRoute(
+        centreline=centreline,
+        lane=lane,
+        stop_s_m=EGO_START_M + s_stop,
+        wait_s=wait,
+        cruise_mps=cruise,
+    )
+    return ego, route
 
 
 def _edges_near(ego: Agent, streets: NDArray[np.float64]) -> list[tuple[tuple[int, int], int]]:
@@ -194,21 +236,50 @@ def _jitter_size(rng: np.random.Generator, wlh: tuple[float, float, float], rel:
     return (round(wlh[0] * f[0], 3), round(wlh[1] * f[1], 3), round(wlh[2] * f[2], 3))
 
 
-def _moving_vehicle(rng, streets, near_edges, index: int, duration: float) -> Agent:
+def _moving_vehicle(
+    rng: np.random.Generator,
+    streets: NDArray[np.float64],
+    near_edges: list[tuple[tuple[int, int], int]],
+    route: _EgoRoute,
+    role: str,
+    index: int,
+    duration: float,
+) -> Agent:
+    """A driving vehicle; ``role`` is lead, follow, oncoming (on the ego's route) or random."""
     category, wlh, speed_range, _ = _choose(rng, _MOVING_CLASSES, 3)
-    node, heading = near_edges[int(rng.integers(len(near_edges)))]
     cruise = float(rng.uniform(*speed_range))
-    vanishes = bool(rng.uniform() < 0.25)
-    length = float(rng.uniform(30.0, 120.0)) if vanishes else cruise * duration + 80.0
-    corners = random_route(rng, streets, node, heading, float(rng.uniform(0.0, 0.9)), length)
-    path = filleted_path(corners, network.TURN_RADIUS_M).offset(network.LANE_OFFSET_M)
-    if vanishes:
-        path = _truncate(path, length)
     stops: list[tuple[float, float]] = []
-    if rng.uniform() < 0.5:
-        stops.append((float(rng.uniform(10.0, max(12.0, 0.6 * cruise * duration))), 2.5))
+    vanishes = False
+    if role == "lead":
+        start = route.stop_s_m - 0.35 * duration * route.cruise_mps + float(rng.uniform(15, 45))
+        path = sub_path(route.lane, max(start, EGO_START_M + 12.0))
+    elif role == "follow":
+        start = EGO_START_M - float(rng.uniform(10.0, 40.0))
+        path = sub_path(route.lane, start)
+        cruise = route.cruise_mps * float(rng.uniform(0.9, 1.05))
+        gap = float(rng.uniform(7.0, 11.0))
+        stops.append((route.stop_s_m - start - gap, route.wait_s + float(rng.uniform(0.5, 1.5))))
+    elif role == "oncoming":
+        opposite = reversed_path(route.centreline).offset(network.LANE_OFFSET_M)
+        # Meet the ego around time tau: start where the ego will be then, plus the way the
+        # oncoming vehicle covers until then.
+        tau = float(rng.uniform(0.1, 0.9)) * duration
+        ego_s_at_tau = EGO_START_M + min(tau, 0.35 * duration) * route.cruise_mps
+        start_along_ego = ego_s_at_tau + cruise * tau
+        start = opposite.length_m - start_along_ego
+        path = sub_path(opposite, max(0.0, start))
+    else:
+        node, heading = near_edges[int(rng.integers(len(near_edges)))]
+        vanishes = bool(rng.uniform() < 0.25)
+        length = float(rng.uniform(30.0, 120.0)) if vanishes else cruise * duration + 80.0
+        corners = random_route(rng, streets, node, heading, float(rng.uniform(0.0, 0.9)), length)
+        path = filleted_path(corners, network.TURN_RADIUS_M).offset(network.LANE_OFFSET_M)
+        if vanishes:
+            path = _truncate(path, length)
+        if rng.uniform() < 0.5:
+            stops.append((float(rng.uniform(10.0, max(12.0, 0.6 * cruise * duration))), 2.5))
     limits = SpeedLimits(cruise_mps=cruise, accel_mps2=float(rng.uniform(1.2, 2.5)))
-    t, s, v = speed_profile(path, limits, stops, duration)
+    t, s, v = speed_profile(path, limits, [st for st in stops if st[0] > 1.0], duration)
     kind = KIND_CYCLE if category == "vehicle.motorcycle" else KIND_VEHICLE
     return Agent(
         name=f"moving-{index}",

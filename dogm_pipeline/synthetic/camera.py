@@ -358,3 +358,38 @@ def render_image(
     lookup = np.concatenate([idx, [0]]).astype(np.int32)
     mapped = np.where(instance >= 0, lookup[np.maximum(instance, 0)], instance).astype(np.int32)
     return rgb, mapped
+
+
+def render_instance_numpy(
+    *,
+    intrinsic: NDArray[np.float64],
+    world_from_cam: NDArray[np.float64],
+    image_size_px: tuple[int, int],
+    boxes: NDArray[np.float64],
+    ground_params: NDArray[np.float64],
+) -> tuple[NDArray[np.int32], NDArray[np.float64]]:
+    """Plain-numpy twin of the geometry of :func:`render_kernel`: every pixel ray is cast
+    exactly against the ground and every box (slab test), without culling or interpolation.
+
+    Returns:
+        (H, W) int32 instance mask (box index, PIXEL_GROUND, PIXEL_SKY) and (H, W) float64
+        distance along each pixel ray (inf for sky).
+    """
+    from dogm_pipeline.synthetic.ground import ray_ground_distance_numpy
+    from dogm_pipeline.synthetic.lidar import ray_box_entry_numpy
+
+    width, height = image_size_px
+    u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)
+    k = np.asarray(intrinsic, dtype=np.float64)
+    cam = np.stack([(u - k[0, 2]) / k[0, 0], (v - k[1, 2]) / k[1, 1], np.ones_like(u)], axis=-1)
+    dirs = cam.reshape(-1, 3) @ world_from_cam[:3, :3].T
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    origins = np.broadcast_to(world_from_cam[:3, 3], dirs.shape)
+    depth = ray_ground_distance_numpy(ground_params, origins, dirs, MAX_GROUND_DISTANCE_M)
+    instance = np.where(np.isfinite(depth), PIXEL_GROUND, PIXEL_SKY).astype(np.int32)
+    for i, box in enumerate(np.asarray(boxes, dtype=np.float64).reshape(-1, 7)):
+        t, _ = ray_box_entry_numpy(origins, dirs, np.broadcast_to(box, (len(dirs), 7)))
+        closer = t < depth
+        depth = np.where(closer, t, depth)
+        instance = np.where(closer, i, instance).astype(np.int32)
+    return instance.reshape(height, width), depth.reshape(height, width)

@@ -115,12 +115,14 @@ def random_route(
     heading: int,
     start_fraction: float,
     min_length_m: float,
+    straight_weight: float = 0.5,
 ) -> NDArray[np.float64]:
     """(K, 2) corner points of a random walk on the street grid without U-turns.
 
     The walk starts ``start_fraction`` of the way along the edge from ``start_node`` in
     direction ``heading`` (index into east, north, west, south) and goes on until it is at
-    least ``min_length_m`` long.
+    least ``min_length_m`` long. At each node it goes straight with weight
+    ``straight_weight`` and turns left or right with weight ``(1 - straight_weight) / 2``.
     """
     n = len(street_coords_m)
     spacing = float(street_coords_m[1] - street_coords_m[0])
@@ -136,7 +138,8 @@ def random_route(
     while length < min_length_m:
         options = []
         weights = []
-        for turn, w in ((0, 0.5), (1, 0.25), (3, 0.25)):  # straight, left, right
+        turn_w = 0.5 * (1.0 - straight_weight)
+        for turn, w in ((0, straight_weight), (1, turn_w), (3, turn_w)):  # straight, left, right
             nd = (d + turn) % 4
             cand = (node[0] + _DIRECTIONS[nd][0], node[1] + _DIRECTIONS[nd][1])
             if 0 <= cand[0] < n and 0 <= cand[1] < n:
@@ -224,6 +227,30 @@ def speed_profile(
         v = min(v + limits.accel_mps2 * SPEED_STEP_S, lim_mps)
         s = min(s + v * SPEED_STEP_S, path.length_m)
     return t, s_out, v_out
+
+
+def sub_path(path: Path, start_m: float) -> Path:
+    """The part of ``path`` from arc length ``start_m`` on, with arc length restarting at 0."""
+    keep = path.s_m >= start_m
+    first = int(np.argmax(keep))
+    return Path(
+        x_m=path.x_m[first:].copy(),
+        y_m=path.y_m[first:].copy(),
+        yaw_rad=path.yaw_rad[first:].copy(),
+        s_m=path.s_m[first:] - path.s_m[first],
+        curvature_per_m=path.curvature_per_m[first:].copy(),
+    )
+
+
+def reversed_path(path: Path) -> Path:
+    """``path`` driven the other way (same points, heading turned by pi)."""
+    return Path(
+        x_m=path.x_m[::-1].copy(),
+        y_m=path.y_m[::-1].copy(),
+        yaw_rad=path.yaw_rad[::-1] + math.pi,
+        s_m=path.s_m[-1] - path.s_m[::-1],
+        curvature_per_m=path.curvature_per_m[::-1].copy(),
+    )
 
 
 def _brake_backward(

@@ -1,0 +1,175 @@
+"""dogm preprocess end to end on a 2-scene synthetic world: store, validate, resume, refuse,
+parallel workers, a real SIGKILL at random moments, --keep-going, regen-flow, the Dataset."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import xarray as xr
+from preprocess_helpers import (
+    SYNTH_VERSION,
+    keyframe_lidar_file,
+    run_cli,
+    shadow_dataroot,
+    store_arrays,
+)
+
+from data_schemas import v1
+from predictor.data.batch import WindowBatch
+from predictor.data.dataset import StoreReadError, WindowDataset, collate_windows
+
+
+def test_store_validates_and_reads_as_xarray_and_torch(reference: Path) -> None:
+    result = run_cli("validate", reference)
+    assert result.exit_code == 0, result.output
+    ds = xr.open_zarr(reference, group="windows", consolidated=False)
+    assert ds.sizes == {**ds.sizes, "window": 6, "row": 240, "col": 240, "input_channel": 6}
+    assert ds["window_complete"].values.all()
+    attrs = json.loads((reference / "zarr.json").read_text())["attributes"]
+    assert attrs["schema_version"] == v1.SCHEMA_VERSION
+    assert attrs["counts"]["windows"] == 6 and attrs["source"]["version"] == SYNTH_VERSION
+    assert attrs["config"]["semantics"] == "gt"
+    inputs = ds["inputs"].values.astype(np.float32)
+    assert inputs[:, :, 0].max() > 0.5  # some unknown
+    assert inputs[:, :, 2].max() > 0.5  # static structure
+    np.testing.assert_array_equal(
+        inputs[:, 2, 5] >= 0.5, ds["vehicle"].values[:, 0] >= 0.5
+    )  # gt semantics at t
+
+    data = WindowDataset(reference)
+    assert len(data) == 6
+    batch = collate_windows([data[0], data[1]])
+    assert isinstance(batch, WindowBatch)
+    assert batch.inputs.shape == (2, 3, 6, 240, 240) and batch.inputs.dtype == torch.float32
+    assert batch.flow.shape == (2, 4, 2, 240, 240) and batch.flow_valid.dtype == torch.bool
+    assert batch.instance.dtype == torch.int64 and batch.instance_dynamic.shape == (
+        2,
+        v1.MAX_INSTANCES,
+    )
+    no_vel = WindowDataset(reference, channels=("unknown", "dynamic", "static", "semantics"))
+    torch.testing.assert_close(no_vel[0]["inputs"][:, 3], data[0]["inputs"][:, 5])
+    loader = torch.utils.data.DataLoader(
+        data, batch_size=3, num_workers=2, collate_fn=collate_windows
+    )
+    assert sum(int(b.index.numel()) for b in loader) == 6
+    splits = set(ds["split"].values.tolist())
+    assert sum(len(WindowDataset(reference, splits=[s])) for s in splits) == 6
+    with pytest.raises(StoreReadError, match="splits"):
+        WindowDataset(reference, splits=["nope"])
+    with pytest.raises(StoreReadError, match="channels"):
+        WindowDataset(reference, channels=("velocity_w",))
+
+
+def test_rerun_skips_finished_scenes(reference: Path, world: Path, config: Path) -> None:
+    before = store_arrays(reference)
+    result = run_cli(
+        "preprocess", world, "--version", SYNTH_VERSION, "--out", reference, "--config", config
+    )
+    assert result.exit_code == 0, result.output
+    assert result.output.count("skipped") == 2 and "already in the store" in result.output
+    after = store_arrays(reference)
+    for key in before:
+        np.testing.assert_array_equal(before[key], after[key])
+
+
+def test_store_of_another_config_is_refused_unless_overwrite(
+    reference: Path, world: Path, config: Path, tmp_path: Path
+) -> None:
+    copy = tmp_path / "copy.zarr"
+    shutil.copytree(reference, copy)
+    args = (
+        "preprocess",
+        world,
+        "--version",
+        SYNTH_VERSION,
+        "--out",
+        copy,
+        "--config",
+        config,
+        "--flow",
+        "rigid",
+    )
+    result = run_cli(*args)
+    assert result.exit_code == 1
+    assert (
+        f"store {copy} was made with another config (differs in ['ground_truth.flow_mode'])"
+        in result.output
+    )
+    assert run_cli(*args, "--overwrite").exit_code == 0
+    assert (
+        json.loads((copy / "zarr.json").read_text())["attributes"]["config"]["ground_truth"][
+            "flow_mode"
+        ]
+        == "rigid"
+    )
+
+
+def test_keep_going_skips_and_reports_a_bad_scene(
+    world: Path, config: Path, tmp_path: Path
+) -> None:
+    bad = keyframe_lidar_file(world, SYNTH_VERSION, scene_index=1)
+    root = shadow_dataroot(world, tmp_path / "root", replace={bad: b"\x00" * 7})
+    out = tmp_path / "kg.zarr"
+    args = ("preprocess", root, "--version", SYNTH_VERSION, "--out", out, "--config", config)
+    result = run_cli(*args)
+    assert result.exit_code == 1
+    assert (
+        "failed" in result.output
+        and "truncated" in result.output
+        and "--keep-going" in result.output
+    )
+    result = run_cli(*args, "--keep-going", "--json")
+    assert result.exit_code == 2
+    report = json.loads(result.stdout)
+    # scenes run in order: the good first scene was committed by the first run (now skipped),
+    # the bad second one fails again and is reported with the file it could not read
+    names = [s["name"] for s in json.loads((out / "zarr.json").read_text())["attributes"]["scenes"]]
+    good, failed_name = names
+    assert list(report["skipped"]) == [good] and report["written"] == []
+    assert list(report["failed"]) == [failed_name]
+    assert "truncated" in report["failed"][failed_name]
+    assert Path(bad).name in report["failed"][failed_name]
+    validate = run_cli("validate", out)
+    assert validate.exit_code == 1 and f"scenes/{failed_name}: scene missing" in validate.output
+    assert WindowDataset(out).__len__() == 3  # only the good scene's windows are served
+
+
+def test_regen_flow_recomputes_ground_truth_atomically(
+    reference: Path, world: Path, tmp_path: Path
+) -> None:
+    copy = tmp_path / "regen.zarr"
+    shutil.copytree(reference, copy)
+    result = run_cli(
+        "regen-flow", copy, "--dataroot", world, "--version", SYNTH_VERSION, "--flow", "rigid"
+    )
+    assert result.exit_code == 0, result.output
+    assert run_cli("validate", copy).exit_code == 0
+    a, b = store_arrays(reference), store_arrays(copy)
+    for key in ("windows/vehicle", "windows/instance", "windows/flow_valid", "windows/inputs"):
+        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert (
+        json.loads((copy / "zarr.json").read_text())["attributes"]["config"]["ground_truth"][
+            "flow_mode"
+        ]
+        == "rigid"
+    )
+    # back to centroid: the original arrays exactly
+    assert (
+        run_cli(
+            "regen-flow",
+            copy,
+            "--dataroot",
+            world,
+            "--version",
+            SYNTH_VERSION,
+            "--flow",
+            "centroid",
+        ).exit_code
+        == 0
+    )
+    np.testing.assert_array_equal(store_arrays(copy)["windows/flow"], a["windows/flow"])

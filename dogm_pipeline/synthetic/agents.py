@@ -349,7 +349,7 @@ def _pedestrian(rng, streets, near_edges, index: int, duration: float) -> Agent:
     (i, j), _ = near_edges[int(rng.integers(len(near_edges)))]
     i = min(max(i, 0), n - 2)
     j = min(max(j, 0), n - 2)
-    inset = network.SIDEWALK_OFFSET_M + float(rng.uniform(-1.0, 1.0))
+    inset = network.SIDEWALK_OFFSET_M + float(rng.uniform(-0.2, 1.1))
     x0, x1 = streets[i] + inset, streets[i + 1] - inset
     y0, y1 = streets[j] + inset, streets[j + 1] - inset
     loop = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])

@@ -73,7 +73,7 @@ def build_static_world(rng: np.random.Generator) -> StaticWorld:
             )
     for street in streets:
         for side in (-1.0, 1.0):
-            for along in _pole_positions(rng, streets, extent_m):
+            for along in _pole_positions(rng, streets):
                 # Poles on both axes: beside the north-south and the east-west streets.
                 boxes.append((street + side * POLE_OFFSET_M, along, 0.0, 0.25, 0.25, 6.0))
                 material.append(MATERIAL_POLE)
@@ -129,13 +129,12 @@ def _add_block(
             material.append(MATERIAL_BUILDING)
 
 
-def _pole_positions(
-    rng: np.random.Generator, streets: NDArray[np.float64], extent_m: float
-) -> list[float]:
-    """Positions along a street, every ~22 m, away from the intersections."""
+def _pole_positions(rng: np.random.Generator, streets: NDArray[np.float64]) -> list[float]:
+    """Positions along a street, every 18-26 m, away from the intersections."""
     out: list[float] = []
-    along = 6.0
-    while along < extent_m - 6.0:
+    # Only where the street runs: between the sidewalk ends of the outermost cross streets.
+    along = float(streets[0]) - SIDEWALK_OUTER_M + 1.0
+    while along < float(streets[-1]) + SIDEWALK_OUTER_M - 1.0:
         if np.min(np.abs(streets - along)) > SIDEWALK_OUTER_M + 2.0:
             out.append(float(along))
         along += rng.uniform(18.0, 26.0)

@@ -323,7 +323,19 @@ def render_image(
         PIXEL_GROUND or PIXEL_SKY).
     """
     width, height = image_size_px
-    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
+    num_boxes = len(boxes)
+    for name, value, shape in (
+        ("intrinsic", intrinsic, (3, 3)),
+        ("world_from_cam", world_from_cam, (4, 4)),
+        ("boxes", boxes, (num_boxes, 7)),
+        ("box_rgb", box_rgb, (num_boxes, 3)),
+        ("box_material", box_material, (num_boxes,)),
+    ):
+        if np.shape(value) != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {np.shape(value)}")
+    if width < 1 or height < 1:
+        raise ValueError(f"image_size_px must be positive, got {image_size_px}")
+    boxes = np.asarray(boxes, dtype=np.float64)
     cam = world_from_cam[:3, 3]
     rel = boxes[:, :3] - cam
     dist = np.linalg.norm(rel[:, :2], axis=1)
@@ -376,7 +388,7 @@ def render_instance_numpy(
         distance along each pixel ray (inf for sky).
     """
     from dogm_pipeline.synthetic.ground import ray_ground_distance_numpy
-    from dogm_pipeline.synthetic.lidar import ray_box_entry_numpy
+    from dogm_pipeline.synthetic.raycast import ray_box_entry_numpy
 
     width, height = image_size_px
     u, v = np.meshgrid(np.arange(width) + 0.5, np.arange(height) + 0.5)

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from dogm_pipeline.synthetic import lidar, rig
+from dogm_pipeline.synthetic import lidar, raycast, rig
 from dogm_pipeline.synthetic.ground import (
     ground_height_m,
     make_ground_params,
@@ -129,21 +129,21 @@ def test_cast_kernel_matches_numpy_twin(seed: int) -> None:
     far = np.hypot(boxes[:, 0], boxes[:, 1]) > 4.0
     boxes = np.ascontiguousarray(boxes[far])
     travel = np.hypot(boxes[:, 7], boxes[:, 8]) * 0.05
-    radius = 0.5 * np.hypot(boxes[:, 4], boxes[:, 5]) + travel + lidar.CULL_MARGIN_M
+    radius = 0.5 * np.hypot(boxes[:, 4], boxes[:, 5]) + travel + raycast.CULL_MARGIN_M
     shape = dirs.shape[:2]
     out_r, out_h, out_c = np.empty(shape), np.empty(shape, np.int32), np.empty(shape)
     expected = np.zeros(len(boxes), np.int64)
-    lidar.cast_sweep_kernel(
+    raycast.cast_sweep_kernel(
         origins, dirs, dt, boxes, radius, ground, 70.0, 23, out_r, out_h, out_c, expected
     )
-    ref_r, ref_h, ref_c, ref_e = lidar.cast_sweep_numpy(origins, dirs, dt, boxes, ground, 70.0)
+    ref_r, ref_h, ref_c, ref_e = raycast.cast_sweep_numpy(origins, dirs, dt, boxes, ground, 70.0)
     np.testing.assert_array_equal(out_h, ref_h)
     finite = np.isfinite(ref_r)
     np.testing.assert_array_equal(np.isfinite(out_r), finite)
     np.testing.assert_allclose(out_r[finite], ref_r[finite], atol=1e-5)
     np.testing.assert_allclose(out_c, ref_c, atol=1e-6)
     np.testing.assert_array_equal(expected, ref_e)
-    assert (ref_h >= 0).sum() > 50 and (ref_h == lidar.HIT_GROUND).sum() > 50
+    assert (ref_h >= 0).sum() > 50 and (ref_h == raycast.HIT_GROUND).sum() > 50
 
     noise = rng.standard_normal(shape) * 0.02
     keep_u = rng.uniform(size=shape)

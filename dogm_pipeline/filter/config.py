@@ -123,7 +123,7 @@ class FilterConfig:
     #: birth velocity prior (world frame): a mixture of a narrow static-like zero-mean
     #: Gaussian (weight, std) and a broad component: uniform in the disk of radius
     #: birth_broad_std_mps (birth_broad_uniform) or a zero-mean Gaussian of that std
-    birth_narrow_weight: float = 0.05
+    birth_narrow_weight: float = 0.15
     birth_narrow_std_mps: float = 0.3
     birth_broad_std_mps: float = 20.0
     birth_broad_uniform: bool = True

@@ -30,6 +30,9 @@ PARTICLE_BLOCK = 16
 NORMAL_TABLE_PAD = 4 * PARTICLE_BLOCK
 #: fixed block size of the deterministic scans over cells
 SCAN_BLOCK = 4096
+#: new-born positions are jittered over [margin, 1 - margin] of their cell
+JITTER_MARGIN = 1e-3
+JITTER_SPAN = 1.0 - 2.0 * JITTER_MARGIN
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -308,8 +311,12 @@ def birth_kernel(
         col = c % size
         for j in range(lo, hi):
             h = _hash(key, j)
-            u1 = float(h >> np.uint64(40)) * (1.0 / 16777216.0)
-            u2 = float((h >> np.uint64(16)) & np.uint64(0xFFFFFF)) * (1.0 / 16777216.0)
+            # jitter inside the cell, 1e-3 cell away from its borders so that the float32
+            # position cannot round into the neighbour cell
+            u1 = JITTER_MARGIN + JITTER_SPAN * float(h >> np.uint64(40)) * (1.0 / 16777216.0)
+            u2 = JITTER_MARGIN + JITTER_SPAN * float((h >> np.uint64(16)) & np.uint64(0xFFFFFF)) * (
+                1.0 / 16777216.0
+            )
             u3 = float(h & np.uint64(0xFFFF)) * (1.0 / 65536.0)
             h2 = _hash(key ^ _M2, j)
             if u3 < narrow_weight:

@@ -8,7 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from dogm_pipeline.filter.kernels import NORMAL_TABLE_SIZE, PARTICLE_BLOCK
+from dogm_pipeline.filter.kernels import (
+    JITTER_MARGIN,
+    JITTER_SPAN,
+    NORMAL_TABLE_SIZE,
+    PARTICLE_BLOCK,
+)
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -139,8 +144,10 @@ def birth_reference(
     j = np.arange(nb, dtype=np.int64)
     c = np.repeat(np.arange(rho_b.shape[0]), counts)
     h = counter_hash(key, j)
-    u1 = (h >> np.uint64(40)).astype(np.float64) / 16777216.0
-    u2 = ((h >> np.uint64(16)) & np.uint64(0xFFFFFF)).astype(np.float64) / 16777216.0
+    u1 = JITTER_MARGIN + JITTER_SPAN * ((h >> np.uint64(40)).astype(np.float64) / 16777216.0)
+    u2 = JITTER_MARGIN + JITTER_SPAN * (
+        ((h >> np.uint64(16)) & np.uint64(0xFFFFFF)).astype(np.float64) / 16777216.0
+    )
     u3 = (h & np.uint64(0xFFFF)).astype(np.float64) / 65536.0
     h2 = counter_hash(np.uint64(key) ^ _M2, j)
     t = (h2 & np.uint64(NORMAL_TABLE_SIZE - 1)).astype(np.int64)

@@ -1,0 +1,30 @@
+"""Same seed, bit-identical output with 1 and 2 numba threads (separate processes)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+SCRIPT = Path(__file__).with_name("filter_determinism_script.py")
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _digest(threads: int) -> str:
+    env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), PYTHONPATH=str(ROOT))
+    out = subprocess.run(
+        [sys.executable, str(SCRIPT)],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=600,
+    )
+    n, digest = out.stdout.split()
+    assert int(n) == threads
+    return digest
+
+
+def test_bit_identical_across_thread_counts():
+    assert _digest(1) == _digest(2)

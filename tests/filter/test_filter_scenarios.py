@@ -1,0 +1,187 @@
+"""Scenario tests with a perfect sensor at 20 Hz (boxes rasterised into masses directly)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from dogm_pipeline.filter import FilterConfig, ParticleFilter, frame_from_filter
+from dogm_pipeline.filter.kernels_reference import cell_of
+from dogm_pipeline.filter.perfect_sensor import box_mask, perfect_measurement
+from dogm_pipeline.geometry import grid_channels_to_world_vectors
+
+DT_S = 0.05
+HEADING = 0.5
+SPEED = 10.0
+
+
+@dataclass
+class Record:
+    t_s: float
+    speed_err: float
+    heading_err_deg: float
+    static_box_max_dyn: float
+    static_dyn_frac: float
+    static_median_speed: float
+
+
+def _ego(t: float, ego_speed: float, turn: bool) -> tuple[float, float, float]:
+    if not turn or t <= 1.0:
+        return ego_speed * t, 0.0, 0.0
+    # straight for 1 s, then a left turn at 0.5 rad/s
+    w = 0.5
+    tt = t - 1.0
+    x0 = ego_speed * 1.0
+    return x0 + ego_speed / w * math.sin(w * tt), ego_speed / w * (1 - math.cos(w * tt)), w * tt
+
+
+def _static_world(seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    cars = np.column_stack([rng.uniform(-20, 60, 40), rng.uniform(-30, 30, 40), rng.uniform(-np.pi, np.pi, 40),
+                            np.full(40, 4.5), np.full(40, 2.0)])  # fmt: skip
+    walls = np.array(
+        [[20.0, 12.0, 0.0, 60.0, 0.5], [20.0, -12.0, 0.0, 60.0, 0.5], [45.0, 20.0, 1.2, 15.0, 0.5]]
+    )
+    world = np.concatenate([cars, walls])
+    near_path = (np.abs(world[:, 1]) < 4) & (world[:, 0] > -5) & (world[:, 0] < 40)
+    return world[~near_path]
+
+
+def _run(
+    ego_speed: float, *, turn: bool, with_mover: bool, steps: int = 41
+) -> tuple[list[Record], ParticleFilter]:
+    cfg = FilterConfig.small()
+    pf = ParticleFilter(cfg)
+    static = _static_world() if turn else np.array([[10.0, 10.0, 0.3, 4.5, 2.0]])
+    out = []
+    first_seen = np.full(len(static), np.inf)
+    for k in range(steps):
+        t = k * DT_S
+        ex, ey, _ = _ego(t, ego_speed, turn)
+        mover = np.array(
+            [
+                [
+                    5 + SPEED * t * math.cos(HEADING),
+                    -8 + SPEED * t * math.sin(HEADING),
+                    HEADING,
+                    4.5,
+                    2.0,
+                ]
+            ]
+        )
+        boxes = np.concatenate([mover, static]) if with_mover else static
+        pf.place_grid(ex, ey)
+        pose = pf.grid_pose()
+        z_occ, z_free = perfect_measurement(cfg.grid, (pose.x_m, pose.y_m), boxes)
+        pf.step(z_occ, z_free, int(round(t * 1e6)))
+        fr = frame_from_filter(pf, int(t * 1e6), "")
+        # per-cycle invariants
+        assert np.isfinite(fr.states).all() and np.isfinite(fr.velocity).all()
+        assert (fr.states >= -1e-7).all() and (fr.states <= 1 + 1e-6).all()
+        np.testing.assert_allclose(fr.states.sum(0), 1.0, atol=1e-5)
+        assert (pf.m_occ >= 0).all() and (pf.m_occ <= 1).all() and (pf.m_free >= 0).all()
+        x, y, _, _, w = pf.particles()
+        cells = cell_of(
+            x, y, 0.5 * cfg.size_cells * cfg.resolution_m, 1 / cfg.resolution_m, cfg.size_cells
+        )
+        assert (cells >= 0).all() and (np.diff(cells) >= 0).all()  # kept in cell order
+        sums = np.bincount(cells, weights=w.astype(np.float64), minlength=pf.ncells)
+        has = sums > 0
+        np.testing.assert_allclose(sums[has], pf.m_occ[has], atol=1e-6)  # weight = mass / count
+        center = (pose.x_m, pose.y_m)
+        v = grid_channels_to_world_vectors(np.moveaxis(fr.velocity, 0, -1), 0.0)
+        occ = fr.states[1] + fr.states[2]
+        speed_err = heading_err = float("nan")
+        if with_mover:
+            m = box_mask(cfg.grid, center, mover)
+            wts = occ[m]
+            vm = (v[m] * wts[:, None]).sum(0) / wts.sum()
+            speed_err = abs(float(np.hypot(*vm)) - SPEED)
+            heading_err = math.degrees(abs(math.atan2(vm[1], vm[0]) - HEADING))
+        # static boxes count once they have been in the grid for 1 s (their first second)
+        seen_1s = np.zeros(cfg.grid.shape, dtype=bool)
+        for i, box in enumerate(static):
+            bm = box_mask(cfg.grid, center, box[None])
+            if bm.any() and first_seen[i] == np.inf:
+                first_seen[i] = t
+            if t - first_seen[i] >= 1.0 - 1e-9:
+                seen_1s |= bm
+        ms = seen_1s & (occ > 0.5)
+        dyn = fr.states[2] > fr.states[1]
+        out.append(
+            Record(
+                t_s=t,
+                speed_err=speed_err,
+                heading_err_deg=heading_err,
+                static_box_max_dyn=float(fr.states[2][ms].max()) if ms.any() else 0.0,
+                static_dyn_frac=float(dyn[ms].mean()) if ms.any() else 0.0,
+                static_median_speed=float(np.median(np.hypot(v[ms][:, 0], v[ms][:, 1])))
+                if ms.any()
+                else 0.0,
+            )
+        )
+    return out, pf
+
+
+@pytest.fixture(scope="module", params=[0.0, 10.0], ids=["ego_still", "ego_10mps"])
+def mover_run(request) -> list[Record]:
+    return _run(request.param, turn=False, with_mover=True)[0]
+
+
+@pytest.fixture(scope="module")
+def static_world_run() -> list[Record]:
+    recs, _ = _run(10.0, turn=True, with_mover=False, steps=61)
+    late = [r for r in recs if r.t_s > 1.0]
+    assert late
+    return late
+
+
+def _after_1s(recs: list[Record]) -> list[Record]:
+    return [r for r in recs if r.t_s >= 1.0 - 1e-9]
+
+
+def test_moving_box_heading_after_one_second(mover_run):
+    for rec in _after_1s(mover_run):
+        assert rec.heading_err_deg < 5.0, rec
+
+
+def test_moving_box_speed_converges(mover_run):
+    # regression bar: what the filter reaches today (0.67-0.73 m/s at 1 s, ~0.3 at 2 s)
+    for rec in _after_1s(mover_run):
+        assert rec.speed_err < 1.0, rec
+    assert mover_run[-1].speed_err < 0.6, mover_run[-1]
+
+
+@pytest.mark.xfail(
+    strict=True, reason="issue bar not met yet: speed error 0.67-0.73 m/s at 1 s (see report)"
+)
+def test_moving_box_speed_error_below_half_mps_after_one_second(mover_run):
+    for rec in _after_1s(mover_run):
+        assert rec.speed_err < 0.5, rec
+
+
+def test_static_box_never_dynamic_after_one_second(mover_run):
+    for rec in _after_1s(mover_run):
+        assert rec.static_box_max_dyn < 0.5, rec
+
+
+def test_static_world_under_one_percent_dynamic(static_world_run):
+    for rec in static_world_run:
+        assert rec.static_dyn_frac < 0.01, rec
+
+
+def test_static_world_velocity_small(static_world_run):
+    # regression bar: median |v| of static cells is ~0.3 m/s today
+    for rec in static_world_run:
+        assert rec.static_median_speed < 0.5, rec
+
+
+@pytest.mark.xfail(
+    strict=True, reason="issue bar not met yet: median |v| of static cells ~0.33 m/s (see report)"
+)
+def test_static_world_median_speed_below_0p2(static_world_run):
+    for rec in static_world_run:
+        assert rec.static_median_speed < 0.2, rec

@@ -12,8 +12,12 @@ scene-0916 (keyframes only, small filter preset, gt semantics), on the 2-core de
     blosc-zstd3-bitshuffle   1,290,366  3.84   51         14
 
 ``inputs`` (float16 probabilities and velocities) is 97 % of the bytes; the ground truth
-compresses 100-400x whatever the codec. blosc zstd level 3 with byte shuffle is within 0.3 %
-of the smallest zstd-3 and decodes twice as fast, which is what the loader pays per window.
+compresses 100-400x whatever the codec. Decoding ``inputs`` alone with numcodecs (no zarr
+overhead; what the loader pays per window): blosc-lz4 0.6-0.8 ms for 1.50 MB, blosc-zstd
+2.6-3.5 ms for 1.17-1.21 MB, plain zstd-3 2.3 ms for 1.21 MB. The loader's goal (>= 200
+windows/s on 2 cores) leaves ~10 ms of one core per window for everything, so ``inputs``
+uses blosc-lz4 with byte shuffle (+28 % bytes, 3.5x faster decode) and every other array
+blosc-zstd level 3 with byte shuffle (smallest within 0.3 %, decode ~1 ms).
 """
 
 from __future__ import annotations
@@ -37,13 +41,15 @@ CANDIDATES: dict[str, BytesBytesCodec] = {
     "blosc-zstd3-bitshuffle": BloscCodec(cname="zstd", clevel=3, shuffle="bitshuffle"),
 }
 
-#: The codec the store uses (see the module docstring for the measurement).
+#: The codec of every array (see the module docstring for the measurement) ...
 CHOSEN = "blosc-zstd3-shuffle"
+#: ... except these, read on every training step.
+CHOSEN_PER_ARRAY: dict[str, str] = {"inputs": "blosc-lz4-shuffle"}
 
 
-def compressor() -> BytesBytesCodec:
-    """The compressor of every chunk of the store."""
-    return CANDIDATES[CHOSEN]
+def compressor(array_name: str = "") -> BytesBytesCodec:
+    """The compressor of the chunks of ``array_name``."""
+    return CANDIDATES[CHOSEN_PER_ARRAY.get(array_name, CHOSEN)]
 
 
 def measure_codecs(arrays: Mapping[str, NDArray[Any]], repeats: int = 3) -> list[dict[str, Any]]:

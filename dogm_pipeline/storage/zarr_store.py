@@ -64,7 +64,7 @@ def _create(
         shape=shape,
         chunks=spec.chunk_shape(shape),
         dtype=dtype,
-        compressors=[compressor()],
+        compressors=[compressor(spec.name)],
         fill_value=_fill(spec),
         dimension_names=spec.dims,
         attributes=attrs,

@@ -1,0 +1,49 @@
+"""The loader's direct chunk decoding equals zarr's reads, and falls back to zarr otherwise."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import zarr
+from store_factory import ATTRS, make_scene, make_window, plans
+
+from data_schemas import v1
+from dogm_pipeline.storage import (
+    begin_scene,
+    commit_scene,
+    create_store,
+    open_windows,
+    write_window,
+)
+from predictor.data.chunks import WindowChunkReader
+
+
+def test_direct_reads_equal_zarr_reads(tmp_path: Path) -> None:
+    path = tmp_path / "s.zarr"
+    ps = plans(9)
+    create_store(path, ps, ATTRS)
+    begin_scene(path, ps[0])
+    group = open_windows(path)
+    for w in range(2):  # window 2 never written: reads as the fill value
+        write_window(group, w, make_window(w))
+    commit_scene(path, ps[0], make_scene(9))
+    for name in ("inputs", "vehicle", "flow", "flow_valid", "instance", "instance_dynamic"):
+        reader = WindowChunkReader(path / v1.WINDOWS_GROUP / name)
+        assert reader.direct, name
+        arr = zarr.open_array(str(path / v1.WINDOWS_GROUP / name), mode="r")
+        for i in range(3):
+            got = reader.read(i)
+            np.testing.assert_array_equal(got, arr[i], err_msg=f"{name}[{i}]")
+            assert got.dtype == arr.dtype
+
+
+def test_other_layouts_fall_back_to_zarr(tmp_path: Path) -> None:
+    arr = zarr.create_array(str(tmp_path / "a"), shape=(3, 4, 4), chunks=(2, 4, 4), dtype="float32")
+    arr[:] = np.arange(48, dtype=np.float32).reshape(3, 4, 4)
+    reader = WindowChunkReader(tmp_path / "a")
+    assert not reader.direct
+    np.testing.assert_array_equal(reader.read(2), arr[2])
+    meta = json.loads((tmp_path / "a" / "zarr.json").read_text())
+    assert meta["chunk_grid"]["configuration"]["chunk_shape"] == [2, 4, 4]

@@ -350,3 +350,25 @@ def train(
     result.windows_per_s = windows_done / max(time.perf_counter() - t0, 1e-9)
     result.checkpoint = ckpt_file
     return result
+
+
+def train_on_store(
+    store: Path,
+    run: RunConfig,
+    out_dir: Path,
+    config: TrainConfig,
+    *,
+    split: str | None = "train",
+    on_step: Callable[[int, int, LossTerms], None] | None = None,
+) -> TrainResult:
+    """:func:`train` on one split of a store (None: every split), reading only the input
+    channels the model uses."""
+    from predictor.data.dataset import WindowDataset
+    from predictor.data.dataset import collate_windows as store_collate
+
+    dataset = WindowDataset(
+        store,
+        splits=None if split is None else [split],
+        channels=run.model.input_channels,
+    )
+    return train(dataset, run, out_dir, config, collate_fn=store_collate, on_step=on_step)

@@ -12,6 +12,8 @@ input grid must be divisible by ``2 ** len(encoder_channels)``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -21,6 +23,25 @@ from predictor.model.distribution import DistributionModule
 from predictor.model.layers import ConvBlock, ConvGRUCell, ConvLSTM
 from predictor.model.outputs import LATENT_MODES, LatentMode, ModelOutput, select_channels
 from predictor.warp import flow_cells_to_normalised, recursive_warp
+
+
+@dataclass
+class Encoding:
+    """What the network knows before it draws a latent sample.
+
+    Attributes:
+        state: (B, hidden, H/D, W/D) top ConvLSTM state after frame t.
+        skips: encoder features of frame t, fine to coarse: the input frame (B, C, H, W),
+            then (B, widths[i], H/2^(i+1), W/2^(i+1)).
+        present_mu, present_log_sigma: (B, L) present Gaussian.
+        present_logits: (B, 1, H, W) logits of Y_hat_t.
+    """
+
+    state: torch.Tensor
+    skips: list[torch.Tensor]
+    present_mu: torch.Tensor
+    present_log_sigma: torch.Tensor
+    present_logits: torch.Tensor
 
 
 class FrameEncoder(nn.Module):
@@ -157,6 +178,77 @@ class FlowGuidedPredictor(nn.Module):
         future_out = (1 if config.predicts_semantics else 0) + (2 if config.predicts_flow else 0)
         self.future_head = UpsamplingHead(hidden, skip_channels, future_out, g)
 
+    def encode(self, inputs: torch.Tensor) -> Encoding:
+        """Encoder, ConvLSTM, present Gaussian and present head (no latent needed).
+
+        Args:
+            inputs: (B, T, C, H, W) float32 frames t-2..t; C is all six stored channels or
+                the configured ``input_channels``.
+        """
+        cfg = self.config
+        x = select_channels(inputs, cfg.input_channels)
+        b, t, c, h, w = x.shape
+        d = cfg.downsample
+        if h % d or w % d:
+            raise ValueError(
+                f"input grid {h} x {w} must be divisible by 2**len(encoder_channels) = {d}"
+            )
+        feats = self.encoder(x.reshape(b * t, c, h, w))
+        deepest = feats[-1]
+        state = self.temporal(deepest.reshape(b, t, *deepest.shape[1:]))  # (B, hidden, h/D, w/D)
+        skips = [x[:, -1]] + [f.reshape(b, t, *f.shape[1:])[:, -1] for f in feats[:-1]]
+        present_mu, present_log_sigma = self.present_distribution(state)
+        present_logits = self.present_head(state, skips)  # (B, 1, H, W)
+        return Encoding(
+            state=state,
+            skips=skips,
+            present_mu=present_mu,
+            present_log_sigma=present_log_sigma,
+            present_logits=present_logits,
+        )
+
+    def decode(self, enc: Encoding, z: torch.Tensor) -> ModelOutput:
+        """ConvGRU decoder and future head for one latent sample z (B, L)."""
+        cfg = self.config
+        state = enc.state
+        b = state.shape[0]
+        h, w = enc.skips[0].shape[-2:]
+        z_map = z[:, :, None, None].expand(-1, -1, *state.shape[-2:])
+        hiddens = [state] * len(self.decoder)
+        step_in = state
+        outs = []
+        for _ in range(cfg.horizon):
+            x_u = step_in
+            for u, cell in enumerate(self.decoder):
+                hiddens[u] = cell(torch.cat([x_u, z_map], dim=1), hiddens[u])
+                x_u = hiddens[u]
+            outs.append(x_u)
+            step_in = x_u
+        future_feats = torch.stack(outs, dim=1)  # (B, P, hidden, h/D, w/D)
+        p = cfg.horizon
+        rep_skips = [s.unsqueeze(1).expand(-1, p, *s.shape[1:]).flatten(0, 1) for s in enc.skips]
+        fut = self.future_head(future_feats.flatten(0, 1), rep_skips).reshape(b, p, -1, h, w)
+
+        present_probs = torch.sigmoid(enc.present_logits.float())
+        future_logits = flow = warped = None
+        if cfg.predicts_semantics:
+            future_logits = fut[:, :, :1]
+        if cfg.predicts_flow:
+            # The head outputs cells; normalising here keeps the gradient that the warp
+            # sends back (about W / 2 per unit of normalised flow) on the scale of the
+            # semantic logits', so the flow does not drown the shared head.
+            flow = flow_cells_to_normalised(fut[:, :, -2:].float())
+            warped = recursive_warp(present_probs, flow)
+        return ModelOutput(
+            present_logits=enc.present_logits,
+            present_probs=present_probs,
+            future_logits=future_logits,
+            flow=flow,
+            warped=warped,
+            present_mu=enc.present_mu,
+            present_log_sigma=enc.present_log_sigma,
+        )
+
     def forward(
         self,
         inputs: torch.Tensor,
@@ -176,74 +268,34 @@ class FlowGuidedPredictor(nn.Module):
             :class:`ModelOutput`; ``future_logits`` is None in flow-only mode and ``flow`` /
             ``warped`` are None in semantics-only mode.
         """
-        cfg = self.config
         if latent not in LATENT_MODES:
             raise ValueError(f"latent must be one of {LATENT_MODES}, got {latent!r}")
-        x = select_channels(inputs, cfg.input_channels)
-        b, t, c, h, w = x.shape
-        d = cfg.downsample
-        if h % d or w % d:
-            raise ValueError(
-                f"input grid {h} x {w} must be divisible by 2**len(encoder_channels) = {d}"
-            )
-        feats = self.encoder(x.reshape(b * t, c, h, w))
-        deepest = feats[-1]
-        seq = deepest.reshape(b, t, *deepest.shape[1:])
-        state = self.temporal(seq)  # (B, hidden, h/D, w/D)
-        skips = [x[:, -1]] + [f.reshape(b, t, *f.shape[1:])[:, -1] for f in feats[:-1]]
-
-        present_mu, present_log_sigma = self.present_distribution(state)
+        enc = self.encode(inputs)
         future_mu = future_log_sigma = None
         if future_gt is not None:
-            gt_small = F.adaptive_avg_pool2d(future_gt.to(state.dtype), state.shape[-2:])
+            size = (int(enc.state.shape[-2]), int(enc.state.shape[-1]))
+            gt_small = F.adaptive_avg_pool2d(future_gt.to(enc.state.dtype), size)
             future_mu, future_log_sigma = self.future_distribution(
-                torch.cat([state, gt_small], dim=1)
+                torch.cat([enc.state, gt_small], dim=1)
             )
         if latent == "future":
             if future_mu is None or future_log_sigma is None:
                 raise ValueError("latent='future' needs future_gt (training mode)")
             z = future_mu + torch.exp(future_log_sigma) * torch.randn_like(future_mu)
         elif latent == "present_sample":
-            z = present_mu + torch.exp(present_log_sigma) * torch.randn_like(present_mu)
+            z = self.sample_present(enc)
         else:
-            z = present_mu
-        z_map = z[:, :, None, None].expand(-1, -1, *state.shape[-2:])
+            z = enc.present_mu
+        out = self.decode(enc, z)
+        out.future_mu, out.future_log_sigma = future_mu, future_log_sigma
+        return out
 
-        hiddens = [state] * len(self.decoder)
-        step_in = state
-        outs = []
-        for _ in range(cfg.horizon):
-            x_u = step_in
-            for u, cell in enumerate(self.decoder):
-                hiddens[u] = cell(torch.cat([x_u, z_map], dim=1), hiddens[u])
-                x_u = hiddens[u]
-            outs.append(x_u)
-            step_in = x_u
-        future_feats = torch.stack(outs, dim=1)  # (B, P, hidden, h/D, w/D)
+    @staticmethod
+    def sample_present(enc: Encoding) -> torch.Tensor:
+        """One sample (B, L) of the present Gaussian (global torch RNG)."""
+        return enc.present_mu + torch.exp(enc.present_log_sigma) * torch.randn_like(enc.present_mu)
 
-        present_logits = self.present_head(state, skips)  # (B, 1, H, W)
-        p = cfg.horizon
-        rep_skips = [s.unsqueeze(1).expand(-1, p, *s.shape[1:]).flatten(0, 1) for s in skips]
-        fut = self.future_head(future_feats.flatten(0, 1), rep_skips).reshape(b, p, -1, h, w)
-
-        present_probs = torch.sigmoid(present_logits.float())
-        future_logits = flow = warped = None
-        if cfg.predicts_semantics:
-            future_logits = fut[:, :, :1]
-        if cfg.predicts_flow:
-            # The head outputs cells; normalising here keeps the gradient that the warp
-            # sends back (about W / 2 per unit of normalised flow) on the scale of the
-            # semantic logits', so the flow does not drown the shared head.
-            flow = flow_cells_to_normalised(fut[:, :, -2:].float())
-            warped = recursive_warp(present_probs, flow)
-        return ModelOutput(
-            present_logits=present_logits,
-            present_probs=present_probs,
-            future_logits=future_logits,
-            flow=flow,
-            warped=warped,
-            present_mu=present_mu,
-            present_log_sigma=present_log_sigma,
-            future_mu=future_mu,
-            future_log_sigma=future_log_sigma,
-        )
+    def sample(self, inputs: torch.Tensor, num_samples: int) -> list[ModelOutput]:
+        """``num_samples`` futures from the present distribution; the encoder runs once."""
+        enc = self.encode(inputs)
+        return [self.decode(enc, self.sample_present(enc)) for _ in range(num_samples)]

@@ -247,3 +247,65 @@ def test_truth_file_matches_tables(nusc: NuScenes, truth: dict[str, np.ndarray])
         np.testing.assert_allclose(z, ground_height_m(truth["ground_params"], x, y), atol=1e-9)
     speed = np.hypot(*truth["ego_velocity_mps"].T)
     assert speed.max() > 5.0 and speed.min() < 0.1  # the ego drives and stops
+
+
+def test_multisweep_and_interpolated_boxes(nusc: NuScenes, truth: dict[str, np.ndarray]) -> None:
+    sample = nusc.sample[5]
+    pc, times = LidarPointCloud.from_file_multisweep(
+        nusc, sample, "LIDAR_TOP", "LIDAR_TOP", nsweeps=10
+    )
+    assert pc.nbr_points() > 250_000
+    np.testing.assert_allclose(np.unique(times.round(3)), np.arange(10) * 0.05, atol=1e-3)
+    # Between keyframes the devkit interpolates the boxes; for every object moving steadily
+    # that is the truth at the sweep time.
+    sd = nusc.get("sample_data", sample["data"]["LIDAR_TOP"])
+    sweep = nusc.get("sample_data", nusc.get("sample_data", sd["prev"])["prev"])  # 0.1 s before
+    row = int(np.searchsorted(truth["sweep_timestamps_us"], sweep["timestamp"]))
+    assert truth["sweep_timestamps_us"][row] == sweep["timestamp"]
+    index = {tok: m for m, tok in enumerate(truth["object_instance_token"])}
+    checked = 0
+    for box in nusc.get_boxes(sweep["token"]):
+        m = index[nusc.get("sample_annotation", box.token)["instance_token"]]
+        v = truth["object_velocity_mps"][row - 10 : row + 1, m]
+        if np.ptp(v[:, 0]) > 0.2 or np.ptp(v[:, 1]) > 0.2:
+            continue
+        np.testing.assert_allclose(box.center[:2], truth["object_pose"][row, m, :2], atol=0.05)
+        checked += 1
+    assert checked >= 10
+
+
+def test_points_are_motion_compensated(nusc: NuScenes, truth: dict[str, np.ndarray]) -> None:
+    """High returns (z > 4 m: buildings and poles only) lie on the static boxes in the world
+    frame for a sweep taken at speed: the sensor moved ~0.4 m during that revolution."""
+    speed = np.hypot(*truth["ego_velocity_mps"].T)
+    row = int(np.argmax(speed))
+    assert speed[row] > 5.0
+    ts = int(truth["sweep_timestamps_us"][row])
+    sd = next(r for r in nusc.sample_data if r["channel"] == "LIDAR_TOP" and r["timestamp"] == ts)
+    pc = LidarPointCloud.from_file(str(Path(nusc.dataroot) / sd["filename"]))
+    cs = nusc.get("calibrated_sensor", sd["calibrated_sensor_token"])
+    pose = nusc.get("ego_pose", sd["ego_pose_token"])
+    pc.rotate(Quaternion(cs["rotation"]).rotation_matrix)
+    pc.translate(np.array(cs["translation"]))
+    pc.rotate(Quaternion(pose["rotation"]).rotation_matrix)
+    pc.translate(np.array(pose["translation"]))
+    xyz = pc.points[:3].T
+    ground = ground_height_m(truth["ground_params"], xyz[:, 0], xyz[:, 1])
+    high = xyz[
+        (xyz[:, 2] - ground > 4.0) & (np.hypot(*(xyz[:, :2] - pose["translation"][:2]).T) < 40)
+    ]
+    assert len(high) > 500
+    boxes = truth["static_boxes"]
+    rel = high[:, None, :2] - boxes[None, :, :2]
+    c, s = np.cos(boxes[:, 2]), np.sin(boxes[:, 2])
+    local = np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], -1)
+    dz = high[:, None, 2] - truth["static_z_m"][None, :]
+    excess = np.maximum.reduce(
+        [
+            np.abs(local[..., 0]) - 0.5 * boxes[:, 3],
+            np.abs(local[..., 1]) - 0.5 * boxes[:, 4],
+            np.abs(dz) - 0.5 * boxes[:, 5],
+        ]
+    )
+    distance = np.min(np.abs(excess), axis=1)  # to the nearest box surface, metres
+    assert np.quantile(distance, 0.95) < 0.06, np.quantile(distance, [0.5, 0.95, 1.0])

@@ -1,9 +1,164 @@
-"""Commands of this module (filled in by its stage)."""
+"""``dogm filter``, ``dogm bench filter`` and ``dogm eval-filter``: the particle DOGM filter."""
 
 from __future__ import annotations
 
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
 import typer
+from rich.table import Table
+
+from cli.common import console, handle_errors
+
+if TYPE_CHECKING:
+    from dogm_pipeline.filter import FilterConfig
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the app."""
+    app.command(name="filter")(filter_scene)
+    app.command(name="eval-filter")(eval_filter)
+    bench_app.command(name="filter")(bench_filter)
+
+
+def _load_config(config: Path | None, small: bool) -> FilterConfig:
+    from dogm_pipeline.errors import ConfigError
+    from dogm_pipeline.filter import FilterConfig
+
+    base: dict[str, Any] = FilterConfig.small().to_dict() if small else {}
+    if config is not None:
+        if not config.exists():
+            raise ConfigError(f"--config {config} does not exist")
+        try:
+            data = json.loads(config.read_text())
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"--config {config} is not valid JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"--config {config} must hold a JSON object of FilterConfig fields")
+        sensor = {**base.get("sensor", {}), **data.pop("sensor", {})}
+        base.update(data)
+        if sensor:
+            base["sensor"] = sensor
+    try:
+        return FilterConfig.from_dict(base)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc)) from None
+
+
+CONFIG_OPT = typer.Option(
+    None, "--config", help="JSON file of FilterConfig fields (others default)."
+)
+SMALL_OPT = typer.Option(
+    False, "--small", help="Start from FilterConfig.small() (0.2 m, 400 cells, 2e5 particles)."
+)
+
+
+@handle_errors
+def filter_scene(
+    dataroot: Path = typer.Argument(..., help="nuScenes-format dataroot."),
+    version: str = typer.Option(..., "--version", help="Table version, e.g. v1.0-mini."),
+    scene: str = typer.Option(..., "--scene", help="Scene name, e.g. scene-0061."),
+    out: Path = typer.Option(..., "--out", help="Output folder for the npz grids and PNGs."),
+    config: Path | None = CONFIG_OPT,
+    small: bool = SMALL_OPT,
+) -> None:
+    """Filter one scene; write its keyframe grids (npz) and pictures (states, velocity)."""
+    from rich.progress import Progress
+
+    from dogm_pipeline.filter import run_scene
+    from dogm_pipeline.filter.export import write_frames
+    from dogm_pipeline.sensors.nuscenes_reader import NuScenesReader
+
+    cfg = _load_config(config, small)
+    record = NuScenesReader(dataroot, version).scene(scene)
+    with Progress(console=console, transient=True) as progress:
+        task = progress.add_task(
+            f"filtering {scene} ({record.lidar_rate})", total=len(record.lidar)
+        )
+        frames = run_scene(
+            record, cfg, on_sweep=lambda i, n: progress.update(task, completed=i + 1)
+        )
+    paths = write_frames(frames, out, config_json=json.dumps(cfg.to_dict()))
+    console.print(
+        f"{scene}: {len(record.lidar)} LiDAR records ({record.lidar_rate}), {len(paths)} keyframe grids -> {out}"
+    )
+
+
+@handle_errors
+def bench_filter(
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    seconds: float = typer.Option(
+        4.0, "--seconds", help="Length of the synthetic scene (20 Hz sweeps)."
+    ),
+    warmup: int = typer.Option(10, "--warmup", help="Cycles left out of the statistics."),
+    config: Path | None = CONFIG_OPT,
+    small: bool = SMALL_OPT,
+) -> None:
+    """Cycle time of the filter (default config) on a synthetic scene made on the fly."""
+    from dogm_pipeline.filter.benchmark import bench_filter as run_bench
+
+    cfg = _load_config(config, small)
+    if as_json:
+        res = run_bench(cfg, duration_s=seconds, warmup_cycles=warmup)
+        print(json.dumps(res))
+        return
+    with console.status("writing a synthetic scene and running the filter"):
+        res = run_bench(cfg, duration_s=seconds, warmup_cycles=warmup)
+    table = Table(
+        title=f"filter cycle, {res['particles']:,} particles, {res['cells']:,} cells, {res['cycles']} cycles"
+    )
+    table.add_column("stage")
+    table.add_column("median ms", justify="right")
+    table.add_column("p90 ms", justify="right")
+    for name, st in res["stages"].items():
+        table.add_row(name, f"{st['median_ms']:.2f}", f"{st['p90_ms']:.2f}")
+    table.add_row("[bold]total[/]", f"[bold]{res['median_ms']:.2f}[/]", f"{res['p90_ms']:.2f}")
+    console.print(table)
+    console.print(
+        f"real time ({res['realtime_ms']:.0f} ms): x{res['ratio_to_realtime']:.2f}; memory-traffic floor "
+        f"{res['floor_ms']:.1f} ms ({res['floor_model']}, copy bandwidth {res['copy_bandwidth_gbps']:.1f} GB/s): "
+        f"x{res['ratio_to_floor']:.2f}"
+    )
+
+
+@handle_errors
+def eval_filter(
+    dataroot: Path = typer.Argument(..., help="nuScenes-format dataroot (synthetic or real)."),
+    version: str = typer.Option(..., "--version", help="Table version."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    scenes: str = typer.Option("", "--scenes", help="Comma-separated scene names (default: all)."),
+    config: Path | None = CONFIG_OPT,
+    small: bool = SMALL_OPT,
+) -> None:
+    """Accuracy of the filter against the synthetic truth file or the annotations."""
+    from dogm_pipeline.filter.evaluation import evaluate_dataset
+
+    cfg = _load_config(config, small)
+    names = [s.strip() for s in scenes.split(",") if s.strip()] or None
+    if as_json:
+        report = evaluate_dataset(dataroot, version, cfg, scenes=names)
+        print(json.dumps(report, allow_nan=True))
+        return
+    with console.status("filtering and scoring"):
+        report = evaluate_dataset(
+            dataroot,
+            version,
+            cfg,
+            scenes=names,
+            on_scene=lambda n, i, k: console.print(f"scored {n} ({i + 1}/{k})"),
+        )
+    table = Table(title=f"filter accuracy ({report['truth']}, {report['lidar_rate']})")
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for key, val in report.items():
+        if key in ("scenes", "truth", "lidar_rate"):
+            continue
+        text = (
+            "n/a"
+            if isinstance(val, float) and math.isnan(val)
+            else (f"{val:.4f}" if isinstance(val, float) else str(val))
+        )
+        table.add_row(key, text)
+    console.print(table)

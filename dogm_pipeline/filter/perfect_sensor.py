@@ -17,17 +17,47 @@ def box_mask(
 ) -> NDArray[np.bool_]:
     """(H, W) bool: cell centres inside any of the (M, 5) boxes (x, y, yaw, length, width),
     world frame, metres / radians, on a world-aligned grid centred at grid_center_xy_m."""
-    centers = grid.cell_centers_local()  # (H, W, 2) local = world offsets for yaw 0
-    wx = centers[..., 0] + grid_center_xy_m[0]
-    wy = centers[..., 1] + grid_center_xy_m[1]
+    size = grid.size_cells
+    res = grid.resolution_m
+    half = 0.5 * grid.length_m
     mask = np.zeros(grid.shape, dtype=bool)
     for bx, by, yaw, length, width in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
         c, s = np.cos(yaw), np.sin(yaw)
-        dx = wx - bx
-        dy = wy - by
+        ex = 0.5 * (abs(c) * length + abs(s) * width)  # half extents of the bounding box
+        ey = 0.5 * (abs(s) * length + abs(c) * width)
+        lx = bx - grid_center_xy_m[0]
+        ly = by - grid_center_xy_m[1]
+        r0 = max(int(np.floor((half - lx - ex) / res)), 0)
+        r1 = min(int(np.ceil((half - lx + ex) / res)) + 1, size)
+        c0 = max(int(np.floor((half - ly - ey) / res)), 0)
+        c1 = min(int(np.ceil((half - ly + ey) / res)) + 1, size)
+        if r0 >= r1 or c0 >= c1:
+            continue
+        xs = half - (np.arange(r0, r1) + 0.5) * res - lx
+        ys = half - (np.arange(c0, c1) + 0.5) * res - ly
+        dx = xs[:, None]
+        dy = ys[None, :]
         u = c * dx + s * dy
         v = -s * dx + c * dy
-        mask |= (np.abs(u) <= 0.5 * length) & (np.abs(v) <= 0.5 * width)
+        mask[r0:r1, c0:c1] |= (np.abs(u) <= 0.5 * length) & (np.abs(v) <= 0.5 * width)
+    return mask
+
+
+def box_mask_reference(
+    grid: GridSpec, grid_center_xy_m: tuple[float, float], boxes: NDArray[np.floating]
+) -> NDArray[np.bool_]:
+    """Whole-grid version of :func:`box_mask` (slow; for tests)."""
+    centers = grid.cell_centers_local()
+    dx0 = centers[..., 0] + grid_center_xy_m[0]
+    dy0 = centers[..., 1] + grid_center_xy_m[1]
+    mask = np.zeros(grid.shape, dtype=bool)
+    for bx, by, yaw, length, width in np.asarray(boxes, dtype=np.float64).reshape(-1, 5):
+        c, s = np.cos(yaw), np.sin(yaw)
+        dx = dx0 - bx
+        dy = dy0 - by
+        mask |= (np.abs(c * dx + s * dy) <= 0.5 * length) & (
+            np.abs(-s * dx + c * dy) <= 0.5 * width
+        )
     return mask
 
 

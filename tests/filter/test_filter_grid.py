@@ -124,3 +124,18 @@ def test_frame_states_sum_to_one_and_velocity_channels():
     want = world_vectors_to_grid_channels(np.moveaxis(mean, 0, -1), 0.0)
     np.testing.assert_allclose(np.moveaxis(fr.velocity, 0, -1), want, atol=1e-6)
     assert fr.velocity_valid.dtype == bool
+
+
+def test_box_mask_window_matches_whole_grid():
+    from dogm_pipeline.filter.perfect_sensor import box_mask, box_mask_reference
+    from dogm_pipeline.geometry import GridSpec
+
+    grid = GridSpec(size_cells=64, resolution_m=0.25)
+    rng = np.random.default_rng(0)
+    boxes = np.column_stack([rng.uniform(-12, 12, 30), rng.uniform(-12, 12, 30), rng.uniform(-4, 4, 30),
+                             rng.uniform(0.3, 9, 30), rng.uniform(0.3, 4, 30)])  # fmt: skip
+    center = (0.13, -0.4)
+    np.testing.assert_array_equal(
+        box_mask(grid, center, boxes), box_mask_reference(grid, center, boxes)
+    )
+    assert box_mask(grid, center, boxes).any()

@@ -260,7 +260,9 @@ def bench_loader_cmd(
         None, "--store", help="Store to read (default: make one in a temp dir)."
     ),
     batch_size: int = typer.Option(4, "--batch-size"),
-    workers: int = typer.Option(2, "--workers", help="DataLoader worker processes."),
+    workers: int = typer.Option(
+        0, "--workers", help="DataLoader worker processes (0 is fastest on 2 cores)."
+    ),
     epochs: int = typer.Option(2, "--epochs"),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:

@@ -61,21 +61,31 @@ class WindowChunkReader:
         """True when chunks are decoded without zarr."""
         return self._decoder is not None
 
-    def read(self, index: int) -> NDArray[Any]:
-        """(shape[1:]) array of window ``index``."""
+    def read(self, index: int, out: NDArray[Any] | None = None) -> NDArray[Any]:
+        """(shape[1:]) array of window ``index``, decoded into ``out`` when given (its dtype
+        and shape must be the array's; reusing one buffer saves an allocation per read)."""
+        inner = self.shape[1:]
+        dtype = np.dtype(self.dtype).newbyteorder("<") if self.dtype != "bool" else np.dtype(bool)
+        if out is None:
+            out = np.empty(inner, dtype=dtype)
+        elif out.shape != inner or out.dtype != dtype or not out.flags.c_contiguous:
+            raise ValueError(
+                f"out must be a C-contiguous {inner} {dtype} array, got {out.shape} {out.dtype}"
+            )
         if self._decoder is None:
             if self._zarr is None:
                 import zarr
 
                 self._zarr = zarr.open_array(str(self.array_dir), mode="r")
-            return np.asarray(self._zarr[index])
+            out[...] = np.asarray(self._zarr[index])
+            return out
         path = self.array_dir / "c" / str(index)
-        for _ in self.shape[1:]:
+        for _ in inner:
             path = path / "0"
-        inner = self.shape[1:]
         try:
             raw = path.read_bytes()
         except FileNotFoundError:
-            return np.full(inner, self.fill_value, dtype=self.dtype)
-        dtype = np.dtype(self.dtype).newbyteorder("<") if self.dtype != "bool" else np.dtype(bool)
-        return np.frombuffer(self._decoder.decode(raw), dtype=dtype).reshape(inner)
+            out[...] = self.fill_value
+            return out
+        self._decoder.decode(raw, out=out.view(np.uint8))
+        return out

@@ -21,6 +21,7 @@ from predictor.data.chunks import WindowChunkReader
 from predictor.errors import PredictorError
 
 _READ = ("inputs", "vehicle", "flow", "flow_valid", "instance", "instance_dynamic")
+_FIELDS = (*_READ, "index")
 
 
 class StoreReadError(PredictorError):
@@ -84,6 +85,7 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
             keep &= np.isin(split, list(splits))
         self.indices = np.flatnonzero(keep).astype(np.int64)
         self._arrays: dict[str, Any] | None = None
+        self._decode_buffers: dict[str, np.ndarray] | None = None
 
     def __len__(self) -> int:
         return int(self.indices.size)
@@ -91,6 +93,7 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_arrays"] = None  # reopened in the worker
+        state["_decode_buffers"] = None
         return state
 
     def _open(self) -> dict[str, Any]:
@@ -100,24 +103,56 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
         return self._arrays
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
-        index = int(self.indices[item])
+        batch = self.__getitems__([item])
+        return {f: getattr(batch, f)[0] for f in _FIELDS}
+
+    def __getitems__(self, items: Sequence[int]) -> WindowBatch:
+        """A whole batch at once (the DataLoader calls this when batching): every window is
+        decoded into a reused float16 buffer and converted straight into the batch tensors,
+        which live in shared memory inside DataLoader workers, so the batch crosses to the
+        main process without the usual stack-and-copy."""
         arrays = self._open()
-        inputs = arrays["inputs"].read(index)
-        if not self._all_channels:
-            inputs = inputs[:, self._channel_index]
-        return {
-            "inputs": torch.from_numpy(inputs.astype(np.float32)),
-            "vehicle": torch.from_numpy(arrays["vehicle"].read(index).astype(np.float32)),
-            "flow": torch.from_numpy(arrays["flow"].read(index).astype(np.float32)),
-            "flow_valid": torch.from_numpy(arrays["flow_valid"].read(index).astype(bool)),
-            "instance": torch.from_numpy(arrays["instance"].read(index).astype(np.int64)),
-            "instance_dynamic": torch.from_numpy(
-                arrays["instance_dynamic"].read(index).astype(bool)
-            ),
-            "index": torch.tensor(index, dtype=torch.int64),
-        }
+        b, c = len(items), len(self.channels)
+        h = w = v1.WINDOW_GRID_CELLS
+        shared = torch.utils.data.get_worker_info() is not None
+
+        def alloc(shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+            t = torch.empty(shape, dtype=dtype)
+            return t.share_memory_() if shared else t
+
+        out = WindowBatch(
+            inputs=alloc((b, 3, c, h, w), torch.float32),
+            vehicle=alloc((b, 5, h, w), torch.float32),
+            flow=alloc((b, 4, 2, h, w), torch.float32),
+            flow_valid=alloc((b, 4, h, w), torch.bool),
+            instance=alloc((b, 5, h, w), torch.int64),
+            instance_dynamic=alloc((b, v1.MAX_INSTANCES), torch.bool),
+            index=torch.empty(b, dtype=torch.int64),
+        )
+        buffers = self._buffers()
+        for j, item in enumerate(items):
+            index = int(self.indices[item])
+            out.index[j] = index
+            inputs = torch.from_numpy(arrays["inputs"].read(index, buffers["inputs"]))
+            # float16 -> float32 inside copy_: ~5x faster than numpy's astype
+            out.inputs[j].copy_(inputs if self._all_channels else inputs[:, self._channel_index])
+            for name in ("vehicle", "flow", "flow_valid", "instance", "instance_dynamic"):
+                getattr(out, name)[j].copy_(
+                    torch.from_numpy(arrays[name].read(index, buffers[name]))
+                )
+        return out
+
+    def _buffers(self) -> dict[str, np.ndarray]:
+        if self._decode_buffers is None:
+            arrays = self._open()
+            self._decode_buffers = {
+                n: np.empty(r.shape[1:], dtype=np.dtype(r.dtype)) for n, r in arrays.items()
+            }
+        return self._decode_buffers
 
 
-def collate_windows(samples: Sequence[dict[str, torch.Tensor]]) -> WindowBatch:
-    """Stack dataset items into a :class:`WindowBatch`."""
-    return WindowBatch(**{k: torch.stack([s[k] for s in samples]) for k in samples[0]})
+def collate_windows(samples: WindowBatch | Sequence[dict[str, torch.Tensor]]) -> WindowBatch:
+    """A :class:`WindowBatch` from dataset items (or the batch that ``__getitems__`` made)."""
+    if isinstance(samples, WindowBatch):
+        return samples
+    return WindowBatch(**{k: torch.stack([s[k] for s in samples]) for k in _FIELDS})

@@ -56,7 +56,13 @@ def test_store_validates_and_reads_as_xarray_and_torch(reference: Path) -> None:
     loader = torch.utils.data.DataLoader(
         data, batch_size=3, num_workers=2, collate_fn=collate_windows
     )
-    assert sum(int(b.index.numel()) for b in loader) == 6
+    batches = list(loader)
+    assert sum(int(b.index.numel()) for b in batches) == 6
+    first = batches[0]  # built by __getitems__ in a worker: same as the items one by one
+    for j in range(3):
+        item = data[j]
+        for name in ("inputs", "vehicle", "flow", "flow_valid", "instance", "instance_dynamic"):
+            torch.testing.assert_close(getattr(first, name)[j], item[name])
     splits = set(ds["split"].values.tolist())
     assert sum(len(WindowDataset(reference, splits=[s])) for s in splits) == 6
     with pytest.raises(StoreReadError, match="splits"):

@@ -122,7 +122,7 @@ def plan_scene(rng: np.random.Generator, world: network.StaticWorld, cfg: SynthC
     for i in range(cfg.num_moving_vehicles):
         # Traffic that shares the ego's street (leading, following, oncoming) and traffic
         # anywhere near its route.
-        role = ("lead", "follow", "oncoming", "oncoming", "random")[i % 5]
+        role = TRAFFIC_ROLES[i % len(TRAFFIC_ROLES)]
         _try(
             lambda i=i, role=role: _moving_vehicle(
                 rng, streets, near_edges, route, role, i, duration
@@ -148,6 +148,13 @@ def _try(make, checker: _CollisionChecker, accepted: list[Agent], attempts: int 
 
 #: Where the ego starts along its route; the route's first metres are room for followers.
 EGO_START_M = 45.0
+#: The ego waits this far (path distance to the node centre) before an intersection.
+STOP_BEFORE_NODE_M = 13.0
+#: Roles of the moving vehicles, in turn: on the ego's street (ahead, behind, oncoming),
+#: crossing the intersection the ego waits at, and anywhere near its route.
+TRAFFIC_ROLES = (
+    "lead", "follow", "oncoming", "cross", "oncoming", "cross", "random", "lead", "follow", "random",
+)  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -159,6 +166,11 @@ class _EgoRoute:
     stop_s_m: float
     wait_s: float
     cruise_mps: float
+    #: The intersection the ego waits at (x, y), its heading when it gets there (unit xy)
+    #: and the time it stops; None when the ego stops between intersections.
+    stop_node_m: NDArray[np.float64] | None
+    stop_heading: NDArray[np.float64] | None
+    stop_time_s: float
 
 
 def _plan_ego(
@@ -177,9 +189,31 @@ def _plan_ego(
     path = sub_path(lane, EGO_START_M)
     limits = SpeedLimits(cruise_mps=cruise, accel_mps2=1.6, decel_mps2=2.0, max_yaw_rate_rps=0.3)
     t, s, _ = speed_profile(path, limits, [], duration)
+    wait = float(rng.uniform(2.5, 4.0))
+    # Stop before the first intersection reached between 10 % and 70 % of the scene (like at
+    # a red light, so that cross traffic passes), else at 35 % of the scene wherever it is.
     s_stop = float(np.interp(0.35 * duration, t, s))
-    wait = float(rng.uniform(1.5, 3.0))
+    stop_node = stop_heading = None
+    for i in range(1, len(corners)):
+        d = np.hypot(path.x_m - corners[i, 0], path.y_m - corners[i, 1])
+        closest = int(np.argmin(d))
+        near = np.nonzero(d[: closest + 1] <= STOP_BEFORE_NODE_M)[0]
+        if len(near) == 0 or closest == 0:
+            continue
+        s_candidate = float(path.s_m[near[0]])
+        if s_candidate > s[-1]:
+            break
+        t_candidate = float(t[int(np.searchsorted(s, s_candidate))])
+        if t_candidate > 0.7 * duration:
+            break
+        if t_candidate >= 0.1 * duration:
+            s_stop = s_candidate
+            stop_node = corners[i].copy()
+            stop_heading = (corners[i] - corners[i - 1]) / np.hypot(*(corners[i] - corners[i - 1]))
+            break
     t, s, v = speed_profile(path, limits, [(s_stop, wait)], duration)
+    reached = np.nonzero(s >= s_stop - 0.3)[0]
+    stop_time = float(t[reached[0]]) if len(reached) else duration
     ego = Agent(
         name="ego",
         category="ego",
@@ -198,6 +232,9 @@ def _plan_ego(
         stop_s_m=EGO_START_M + s_stop,
         wait_s=wait,
         cruise_mps=cruise,
+        stop_node_m=stop_node,
+        stop_heading=stop_heading,
+        stop_time_s=stop_time,
     )
     return ego, route
 
@@ -245,20 +282,38 @@ def _moving_vehicle(
     index: int,
     duration: float,
 ) -> Agent:
-    """A driving vehicle; ``role`` is lead, follow, oncoming (on the ego's route) or random."""
+    """A driving vehicle in one of the TRAFFIC_ROLES."""
     category, wlh, speed_range, _ = _choose(rng, _MOVING_CLASSES, 3)
     cruise = float(rng.uniform(*speed_range))
     stops: list[tuple[float, float]] = []
     vanishes = False
+    # How many vehicles of the same role came before (queue position on the ego's lane).
+    roles = TRAFFIC_ROLES
+    rank = roles[: index % len(roles)].count(role) + (index // len(roles)) * roles.count(role)
     if role == "lead":
-        start = route.stop_s_m - 0.35 * duration * route.cruise_mps + float(rng.uniform(15, 45))
-        path = sub_path(route.lane, max(start, EGO_START_M + 12.0))
-    elif role == "follow":
-        start = EGO_START_M - float(rng.uniform(10.0, 40.0))
+        start = EGO_START_M + 12.0 + 18.0 * rank + float(rng.uniform(0.0, 25.0))
         path = sub_path(route.lane, start)
+        cruise = route.cruise_mps * float(rng.uniform(0.95, 1.2))
+    elif role == "follow":
+        start = EGO_START_M - 11.0 * (rank + 1) - float(rng.uniform(0.0, 4.0))
+        path = sub_path(route.lane, max(0.0, start))
         cruise = route.cruise_mps * float(rng.uniform(0.9, 1.05))
-        gap = float(rng.uniform(7.0, 11.0))
-        stops.append((route.stop_s_m - start - gap, route.wait_s + float(rng.uniform(0.5, 1.5))))
+        gap = 8.0 * (rank + 1) + float(rng.uniform(0.0, 2.0))
+        wait = route.wait_s + float(rng.uniform(0.5, 1.0)) * (rank + 1)
+        stops.append((route.stop_s_m - max(0.0, start) - gap, wait))
+    elif role == "cross" and route.stop_node_m is not None and route.stop_heading is not None:
+        centre = route.stop_node_m
+        u = np.array([-route.stop_heading[1], route.stop_heading[0]])
+        if rng.uniform() < 0.5:
+            u = -u
+        lo, hi = float(streets[0]), float(streets[-1])
+        a = np.clip(centre - 150.0 * u, lo, hi)
+        b = np.clip(centre + 150.0 * u, lo, hi)
+        path = filleted_path(np.array([a, b]), network.TURN_RADIUS_M).offset(network.LANE_OFFSET_M)
+        # Pass the intersection while the ego waits in front of it.
+        t_pass = route.stop_time_s + float(rng.uniform(0.3, max(0.4, route.wait_s - 0.3)))
+        start = float(np.hypot(*(centre - a))) - cruise * t_pass
+        path = sub_path(path, max(0.0, start))
     elif role == "oncoming":
         opposite = reversed_path(route.centreline).offset(network.LANE_OFFSET_M)
         # Meet the ego around time tau: start where the ego will be then, plus the way the
@@ -268,7 +323,7 @@ def _moving_vehicle(
         start_along_ego = ego_s_at_tau + cruise * tau
         start = opposite.length_m - start_along_ego
         path = sub_path(opposite, max(0.0, start))
-    else:
+    else:  # random, or cross when the ego does not wait at an intersection
         node, heading = near_edges[int(rng.integers(len(near_edges)))]
         vanishes = bool(rng.uniform() < 0.25)
         length = float(rng.uniform(30.0, 120.0)) if vanishes else cruise * duration + 80.0

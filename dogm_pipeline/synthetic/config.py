@@ -36,7 +36,7 @@ class SynthConfig:
     seed: int = 0
     camera_scale: float = 0.25
     cameras: bool = True
-    num_moving_vehicles: int = 10
+    num_moving_vehicles: int = 14
     num_parked_vehicles: int = 14
     num_pedestrians: int = 12
     num_cyclists: int = 2

@@ -23,7 +23,7 @@ import numpy as np
 from dogm_pipeline.allocentric import AllocentricConfig, window_count, window_inputs
 from dogm_pipeline.errors import ConfigError, DogmError
 from dogm_pipeline.filter import FilterConfig, run_scene
-from dogm_pipeline.geometry import OUTPUT_GRID, FlatPose
+from dogm_pipeline.geometry import OUTPUT_GRID, FlatPose, GridSpec
 from dogm_pipeline.ground_truth import (
     GroundTruthConfig,
     ego_flat_pose,
@@ -234,20 +234,50 @@ def build_window(
     )
 
 
+def scene_instance_tokens(scene: SceneRecord, config: GroundTruthConfig) -> list[str]:
+    """Vehicle instance tokens of a scene in order of first appearance (id = index + 1)."""
+    tokens: list[str] = []
+    for k in scene.keyframes:
+        for t in vehicle_boxes(k.boxes, config.categories).instance_tokens:
+            if t not in tokens:
+                tokens.append(t)
+    return tokens
+
+
+def scene_frame_truth(
+    scene: SceneRecord, grids: Sequence[tuple[GridSpec, FlatPose]], config: GroundTruthConfig
+) -> tuple[list[str], list[Any]]:
+    """Scene instance tokens and each keyframe's ground truth on its filter grid."""
+    tokens = scene_instance_tokens(scene, config)
+    ids = {t: i + 1 for i, t in enumerate(tokens)}
+    truths = [
+        frame_ground_truth(k, g, pose, ids, config)
+        for k, (g, pose) in zip(scene.keyframes, grids, strict=True)
+    ]
+    return tokens, truths
+
+
+def _scene_ground_truth(
+    store: Path, scene: SceneRecord, config: GroundTruthConfig
+) -> dict[str, Any]:
+    """Recomputed vehicle/instance/instance_token of a committed scene, on its stored grids."""
+    from dogm_pipeline.storage import read_scene_grids
+
+    tokens, truths = scene_frame_truth(scene, read_scene_grids(store, scene.name), config)
+    return {
+        "vehicle": np.stack([t.vehicle for t in truths]).astype(np.float16),
+        "instance": np.stack([t.instance for t in truths]),
+        "instance_token": _object(tokens),
+    }
+
+
 def build_scene_arrays(
     scene: SceneRecord, frames: Sequence[Any], config: PreprocessConfig
 ) -> SceneArrays:
     """Full-resolution per-keyframe arrays of a scene in the filter's frame."""
-    tokens: list[str] = []
-    for k in scene.keyframes:
-        for t in vehicle_boxes(k.boxes, config.ground_truth.categories).instance_tokens:
-            if t not in tokens:
-                tokens.append(t)
-    ids = {t: i + 1 for i, t in enumerate(tokens)}
-    truths = [
-        frame_ground_truth(k, f.grid, f.grid_pose, ids, config.ground_truth)
-        for k, f in zip(scene.keyframes, frames, strict=True)
-    ]
+    tokens, truths = scene_frame_truth(
+        scene, [(f.grid, f.grid_pose) for f in frames], config.ground_truth
+    )
     grid = frames[0].grid if frames else config.filter.grid
     return SceneArrays(
         states=np.stack([f.states for f in frames]).astype(np.float16),
@@ -566,7 +596,7 @@ def regen_flow(
     """
     from data_schemas import v1
     from dogm_pipeline.storage import read_root_attributes
-    from dogm_pipeline.storage.regen import begin_staging, commit_staging, write_staged
+    from dogm_pipeline.storage.regen import begin_staging, commit_staging, stage_scene, write_staged
 
     t0 = time.perf_counter()
     store = Path(store)
@@ -589,7 +619,8 @@ def regen_flow(
     done = 0
     total = int(flags.sum())
     for p in plans:
-        if not flags[p.window_start : p.window_stop].any():
+        committed = scene_is_committed(store, p)
+        if not committed and not flags[p.window_start : p.window_stop].any():
             continue
         tokens = reader.sample_tokens(p.name)
         if len(tokens) != p.keyframes:
@@ -597,6 +628,8 @@ def regen_flow(
                 f"scene {p.name} has {len(tokens)} keyframes in {dataroot}, the store {p.keyframes}"
             )
         scene = reader.scene(p.name, lidar_rate="keyframes")
+        if committed:
+            stage_scene(store, p.name, _scene_ground_truth(store, scene, gt_cfg))
         for w in range(p.num_windows):
             index = p.window_start + w
             if not flags[index]:

@@ -1,10 +1,11 @@
-"""Atomic replacement of the ground-truth arrays of ``windows/`` (``dogm regen-flow``).
+"""Atomic replacement of the ground-truth arrays of a store (``dogm regen-flow``).
 
-Protocol: new arrays are written in full under ``<store>/regen.partial/`` (a killed run
-leaves the store untouched and the staging is discarded on rerun); then a journal
-``<store>/regen.journal.json`` is written and each array directory is swapped in with
-renames (old -> ``regen.old/``, new -> ``windows/``). A run killed during the swap finds
-the journal and completes it before anything else, so the store ends with either all old or
+Protocol: new arrays are written in full under ``<store>/regen.partial/`` with the store's
+own relative paths (``windows/flow``, ``scenes/<name>/vehicle``...); a killed run leaves the
+store untouched and the staging is discarded on rerun. Then a journal
+``<store>/regen.journal.json`` lists them, and each array directory is swapped in with
+renames (old -> ``regen.old/``, new -> its place). A run killed during the swap finds the
+journal and completes it before anything else, so the store ends with either all old or
 all new arrays.
 """
 
@@ -13,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +24,7 @@ import zarr
 from data_schemas import v1
 from dogm_pipeline.storage.zarr_store import _create, _extra_window_attrs
 
-#: The arrays that regen-flow recomputes.
+#: The window arrays that regen-flow recomputes.
 GROUND_TRUTH_ARRAYS: tuple[str, ...] = (
     "vehicle",
     "flow",
@@ -31,6 +33,8 @@ GROUND_TRUTH_ARRAYS: tuple[str, ...] = (
     "instance_dynamic",
     "instance_token",
 )
+#: The scene arrays that regen-flow recomputes.
+SCENE_GROUND_TRUTH_ARRAYS: tuple[str, ...] = ("vehicle", "instance", "instance_token")
 STAGING = "regen.partial"
 OLD = "regen.old"
 JOURNAL = "regen.journal.json"
@@ -41,18 +45,18 @@ def finish_interrupted_swap(path: Path) -> bool:
     journal = path / JOURNAL
     if not journal.is_file():
         return False
-    names = json.loads(journal.read_text())["arrays"]
-    _swap(path, names)
+    _swap(path, json.loads(journal.read_text())["arrays"])
     return True
 
 
 def begin_staging(path: Path, num_windows: int) -> zarr.Group:
-    """A fresh staging group holding empty ground-truth arrays shaped like ``windows/``."""
+    """A fresh staging ``windows`` group holding empty ground-truth arrays."""
     finish_interrupted_swap(path)
     staging = path / STAGING
     if staging.exists():
         shutil.rmtree(staging)
-    group = zarr.open_group(str(staging), mode="w", zarr_format=3)
+    root = zarr.open_group(str(staging), mode="w", zarr_format=3)
+    group = root.create_group(v1.WINDOWS_GROUP)
     sizes = {d.name: d.size for d in v1.WINDOW_DIMENSIONS}
     for name in GROUND_TRUTH_ARRAYS:
         spec = v1.window_array(name)
@@ -61,7 +65,7 @@ def begin_staging(path: Path, num_windows: int) -> zarr.Group:
     return group
 
 
-def write_staged(group: zarr.Group, index: int, values: dict[str, Any]) -> None:
+def write_staged(group: zarr.Group, index: int, values: Mapping[str, Any]) -> None:
     """Write one window's ground-truth arrays into the staging group."""
     for name in GROUND_TRUTH_ARRAYS:
         arr = group[name]
@@ -73,27 +77,49 @@ def write_staged(group: zarr.Group, index: int, values: dict[str, Any]) -> None:
         arr[index : index + 1] = data[None]
 
 
+def stage_scene(path: Path, scene: str, values: Mapping[str, Any]) -> None:
+    """Stage a scene's recomputed ``vehicle``, ``instance`` and ``instance_token``."""
+    group = zarr.open_group(str(path / STAGING / v1.SCENES_GROUP / scene), mode="w", zarr_format=3)
+    for name in SCENE_GROUND_TRUTH_ARRAYS:
+        spec = v1.scene_array(name)
+        data = (
+            values[name] if spec.dtype == "string" else np.asarray(values[name]).astype(spec.dtype)
+        )
+        arr = _create(group, spec, tuple(data.shape))
+        if data.size:
+            arr[...] = data
+
+
+def _staged_arrays(path: Path) -> list[str]:
+    staging = path / STAGING
+    out = []
+    for meta in sorted(staging.rglob("zarr.json")):
+        if json.loads(meta.read_text()).get("node_type") == "array":
+            out.append(meta.parent.relative_to(staging).as_posix())
+    return out
+
+
 def commit_staging(path: Path) -> None:
-    """Journal, then swap every staged array into ``windows/``."""
+    """Journal, then swap every staged array into its place."""
     journal = path / JOURNAL
     tmp = journal.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"arrays": list(GROUND_TRUTH_ARRAYS)}))
+    tmp.write_text(json.dumps({"arrays": _staged_arrays(path)}))
     os.replace(tmp, journal)
-    _swap(path, list(GROUND_TRUTH_ARRAYS))
+    _swap(path, json.loads(journal.read_text())["arrays"])
 
 
-def _swap(path: Path, names: list[str]) -> None:
-    staging, old, windows = path / STAGING, path / OLD, path / v1.WINDOWS_GROUP
-    old.mkdir(exist_ok=True)
-    for name in names:
-        new_dir = staging / name
+def _swap(path: Path, rels: list[str]) -> None:
+    staging, old = path / STAGING, path / OLD
+    for rel in rels:
+        new_dir, target, backup = staging / rel, path / rel, old / rel
         if not new_dir.exists():
             continue  # swapped by the interrupted run
-        if (windows / name).exists():
-            if (old / name).exists():
-                shutil.rmtree(old / name)
-            os.replace(windows / name, old / name)
-        os.replace(new_dir, windows / name)
+        if target.exists():
+            if backup.exists():
+                shutil.rmtree(backup)
+            backup.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(target, backup)
+        os.replace(new_dir, target)
     (path / JOURNAL).unlink()
     shutil.rmtree(old, ignore_errors=True)
     shutil.rmtree(staging, ignore_errors=True)

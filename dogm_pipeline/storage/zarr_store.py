@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 
 from data_schemas import v1
 from dogm_pipeline.errors import StoreError
+from dogm_pipeline.geometry import FlatPose, GridSpec
 from dogm_pipeline.storage.codecs import compressor
 from dogm_pipeline.storage.records import SceneArrays, ScenePlan, WindowArrays
 
@@ -335,3 +336,14 @@ def read_window_arrays(path: Path, index: int, names: Sequence[str]) -> dict[str
         assert isinstance(arr, zarr.Array)
         out[n] = np.asarray(arr[index])
     return out
+
+
+def read_scene_grids(path: Path, name: str) -> list[tuple[GridSpec, FlatPose]]:
+    """The filter grid and its world pose at every keyframe of a committed scene."""
+    group = zarr.open_group(str(_scene_dir(path, name)), mode="r")
+    grid = GridSpec(
+        size_cells=int(group.attrs["grid_size_cells"]),  # type: ignore[arg-type]
+        resolution_m=float(group.attrs["grid_resolution_m"]),  # type: ignore[arg-type]
+    )
+    poses = np.asarray(group["grid_pose"][...], dtype=np.float64)  # type: ignore[index]
+    return [(grid, FlatPose(x_m=float(p[0]), y_m=float(p[1]), yaw_rad=float(p[2]))) for p in poses]

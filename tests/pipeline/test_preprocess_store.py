@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 import xarray as xr
+import zarr
 from preprocess_helpers import (
     SYNTH_VERSION,
     keyframe_lidar_file,
@@ -150,14 +151,21 @@ def test_regen_flow_recomputes_ground_truth_atomically(
 ) -> None:
     copy = tmp_path / "regen.zarr"
     shutil.copytree(reference, copy)
+    # damage the ground truth (windows and a scene's filter-frame grids): regen restores it
+    scene = json.loads((copy / "zarr.json").read_text())["attributes"]["scenes"][0]["name"]
+    for rel in ("windows/vehicle", f"scenes/{scene}/vehicle", f"scenes/{scene}/instance"):
+        arr = zarr.open_array(str(copy / rel), mode="r+")
+        arr[...] = 0
     result = run_cli(
         "regen-flow", copy, "--dataroot", world, "--version", SYNTH_VERSION, "--flow", "rigid"
     )
     assert result.exit_code == 0, result.output
     assert run_cli("validate", copy).exit_code == 0
     a, b = store_arrays(reference), store_arrays(copy)
-    for key in ("windows/vehicle", "windows/instance", "windows/flow_valid", "windows/inputs"):
-        np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+    assert sorted(a) == sorted(b)
+    for key in a:  # everything but the flow is as preprocess made it
+        if key != "windows/flow":
+            np.testing.assert_array_equal(a[key], b[key], err_msg=key)
     assert (
         json.loads((copy / "zarr.json").read_text())["attributes"]["config"]["ground_truth"][
             "flow_mode"

@@ -159,11 +159,13 @@ def test_regen_swap_is_atomic_and_resumes_after_a_kill(store) -> None:
     for i in range(5):
         write_staged(staging, i, values)
     # a kill in the middle of the swap: journal written, two arrays swapped
-    (path / JOURNAL).write_text(json.dumps({"arrays": list(GROUND_TRUTH_ARRAYS)}))
-    (path / "regen.old").mkdir()
+    (path / JOURNAL).write_text(
+        json.dumps({"arrays": [f"windows/{n}" for n in GROUND_TRUTH_ARRAYS]})
+    )
+    (path / "regen.old" / "windows").mkdir(parents=True)
     for name in GROUND_TRUTH_ARRAYS[:2]:
-        (path / "windows" / name).rename(path / "regen.old" / name)
-        (path / "regen.partial" / name).rename(path / "windows" / name)
+        (path / "windows" / name).rename(path / "regen.old" / "windows" / name)
+        (path / "regen.partial" / "windows" / name).rename(path / "windows" / name)
     assert finish_interrupted_swap(path)
     assert not (path / JOURNAL).exists() and not (path / "regen.partial").exists()
     got = read_window_arrays(path, 3, ["vehicle", "instance"])

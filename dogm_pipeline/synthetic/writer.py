@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from dogm_pipeline.errors import DogmError
 from dogm_pipeline.synthetic import rig
 from dogm_pipeline.synthetic.agents import plan_scene
 from dogm_pipeline.synthetic.config import SynthConfig
@@ -21,17 +23,38 @@ from dogm_pipeline.synthetic.tables import (
 )
 from dogm_pipeline.synthetic.truth import check_truth, write_npz_deterministic
 
+#: Bump when the same config starts to give other files.
+GENERATOR_VERSION = "1"
 VERSION = "v1.0-synthetic"
 LOCATION = "singapore-onenorth"
 TRUTH_DIR = "synthetic_truth"
 
 
+class SynthOutputError(DogmError):
+    """The output folder of a synthetic world cannot be created or written."""
+
+
 def write_world(out_dir: Path, cfg: SynthConfig) -> list[str]:
+    """Generate a world and write it as a nuScenes dataroot; return the scene names.
+
+    See :func:`_write_world`; file-system failures raise :class:`SynthOutputError`.
+    """
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SynthOutputError(f"{out_dir} exists and is not a folder: choose another OUT")
+    try:
+        return _write_world(out_dir, cfg)
+    except OSError as exc:
+        raise SynthOutputError(f"cannot write the synthetic world to {out_dir}: {exc}") from exc
+
+
+def _write_world(out_dir: Path, cfg: SynthConfig) -> list[str]:
     """Generate a world and write it as a nuScenes dataroot; return the scene names.
 
     Writes ``out_dir/v1.0-synthetic/*.json`` (the 13 tables), ``samples/`` and ``sweeps/``
     (LIDAR_TOP ``.pcd.bin`` and camera ``.jpg`` files), ``maps/<token>.png`` and
-    ``synthetic_truth/<scene_name>.npz`` (see :mod:`dogm_pipeline.synthetic.truth`). Files
+    ``synthetic_truth/<scene_name>.npz`` (see :mod:`dogm_pipeline.synthetic.truth`) and
+    ``synthetic_truth/config.json`` (the config and generator version). Files
     of an earlier world in ``out_dir`` are overwritten, others are left alone. Same config,
     same bytes.
     """
@@ -96,4 +119,6 @@ def write_world(out_dir: Path, cfg: SynthConfig) -> list[str]:
         write_npz_deterministic(out_dir / TRUTH_DIR / f"{name}.npz", result.truth)
         scene_names.append(name)
     write_tables(out_dir / VERSION, tables)
+    provenance = {"generator_version": GENERATOR_VERSION, "config": cfg.to_dict()}
+    (out_dir / TRUTH_DIR / "config.json").write_text(json.dumps(provenance, indent=1) + "\n")
     return scene_names

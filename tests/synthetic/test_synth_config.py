@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -95,3 +96,18 @@ def test_cli_synth_bad_option_is_one_line(tmp_path: Path) -> None:
     assert result.exit_code == 1
     assert "camera_scale" in result.output
     assert "Traceback" not in result.output
+
+
+def test_cli_synth_out_is_a_file_is_one_line(tmp_path: Path) -> None:
+    target = tmp_path / "file.txt"
+    target.write_text("not a folder")
+    result = CliRunner().invoke(app, ["synth", str(target), "--seconds", "1", "--no-cameras"])
+    assert result.exit_code == 1
+    assert "not a folder" in result.output and "Traceback" not in result.output
+
+
+def test_world_records_its_config(tmp_path: Path) -> None:
+    cfg = SynthConfig(duration_s=1.0, seed=9, cameras=False)
+    write_world(tmp_path, cfg)
+    saved = json.loads((tmp_path / TRUTH_DIR / "config.json").read_text())
+    assert saved["config"] == cfg.to_dict()

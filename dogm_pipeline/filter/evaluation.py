@@ -8,9 +8,9 @@ view count (in view: present and inside the grid; for annotations: >= 1 LiDAR po
 Definitions (cells in the filter grid; a cell is *occupied* when P_S + P_D >= 0.5 and
 *dynamic* when P_D > P_S; box footprints are grown by ``margin_m`` for occupied cells,
 since LiDAR evidence spreads past the box edge):
-    dynamic_detection_rate: of moving-vehicle keyframes with >= 1 occupied footprint cell,
-        the fraction whose occupied cells have a dynamic share sum(P_D) / sum(P_S + P_D)
-        >= 0.5;
+    dynamic_detection_rate: of moving-vehicle keyframes with >= 1 occupied footprint cell
+        (observed; the others are reported as ``moving_vehicle_keyframes_unobserved``), the
+        fraction whose occupied cells have a dynamic share sum(P_D) / sum(P_S + P_D) >= 0.5;
     velocity_error_median_mps: median |v_cell - v_truth| over the occupied, velocity-valid
         footprint cells of moving vehicles;
     parked_false_dynamic_rate: dynamic fraction of the occupied footprint cells of parked
@@ -80,7 +80,9 @@ class EvalCounts:
 
         errs = np.concatenate(self.velocity_errors) if self.velocity_errors else np.zeros(0)
         return {
-            "dynamic_detection_rate": rate(self.moving_detected, self.moving_seen),
+            "dynamic_detection_rate": rate(
+                self.moving_detected, self.moving_seen - self.moving_unobserved
+            ),
             "velocity_error_median_mps": float(np.median(errs)) if errs.size else float("nan"),
             "parked_false_dynamic_rate": rate(self.parked_dynamic, self.parked_cells),
             "static_false_dynamic_rate": rate(self.static_dynamic, self.static_cells),

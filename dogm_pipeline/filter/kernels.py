@@ -123,9 +123,12 @@ def predict_kernel(
         hi = n * (ch + 1) // nchunks
         h = hist[ch]
         h[:] = 0
+        base = np.int64(_hash(key, lo // PARTICLE_BLOCK) & _TABLE_MASK)
         for i in range(lo, hi):
-            base = np.int64(_hash(key, i // PARTICLE_BLOCK) & _TABLE_MASK)
-            j = base + 4 * (i % PARTICLE_BLOCK)
+            off = i % PARTICLE_BLOCK
+            if off == 0:  # one hashed table offset per block of particles
+                base = np.int64(_hash(key, i // PARTICLE_BLOCK) & _TABLE_MASK)
+            j = base + 4 * off
             n0 = float(normals[j])
             n1 = float(normals[j + 1])
             n2 = float(normals[j + 2])

@@ -96,26 +96,41 @@ def test_run_scene_rejects_unordered_timestamps():
         run_scene(scene, FilterConfig.small(), load_points=_points)
 
 
+#: a coarse config that keeps the end-to-end commands fast
+TINY = {"resolution_m": 0.4, "size_cells": 200, "num_persistent": 40_000, "num_birth": 4_000,
+        "sensor": {"range_resolution_m": 0.2, "azimuth_resolution_deg": 0.5}}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def tiny_config(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("filter_cfg") / "tiny.json"
+    path.write_text(json.dumps(TINY))
+    return path
+
+
 @pytest.fixture(scope="module")
 def scene_name(synth_dataroot: Path) -> str:
     return json.loads((synth_dataroot / SYNTH_VERSION / "scene.json").read_text())[0]["name"]
 
 
-def test_filter_command_writes_grids_and_pictures(synth_dataroot, scene_name, tmp_path):
+def test_filter_command_writes_grids_and_pictures(
+    synth_dataroot, scene_name, tmp_path, tiny_config
+):
     runner = CliRunner()
     res = runner.invoke(app, ["filter", str(synth_dataroot), "--version", SYNTH_VERSION, "--scene", scene_name,
-                              "--out", str(tmp_path), "--small"])  # fmt: skip
+                              "--out", str(tmp_path), "--config", str(tiny_config)])  # fmt: skip
     assert res.exit_code == 0, res.output
     npz = sorted(tmp_path.glob("*.npz"))
     assert len(npz) >= 10  # 6 s at 2 Hz keyframes
     d = np.load(npz[-1])
-    assert d["states"].shape == (4, 400, 400) and d["velocity"].shape == (2, 400, 400)
+    assert d["states"].shape == (4, 200, 200) and d["velocity"].shape == (2, 200, 200)
+    assert json.loads(str(d["config_json"]))["resolution_m"] == 0.4
     np.testing.assert_allclose(d["states"].sum(0), 1.0, atol=1e-5)
     import cv2
 
     img = cv2.imread(str(npz[-1]).replace(".npz", "_states.png"))
-    assert img.shape == (400, 400, 3) and img.max() > 0
-    assert cv2.imread(str(npz[-1]).replace(".npz", "_velocity.png")).shape == (400, 400, 3)
+    assert img.shape == (200, 200, 3) and img.max() > 0
+    assert cv2.imread(str(npz[-1]).replace(".npz", "_velocity.png")).shape == (200, 200, 3)
 
 
 def test_filter_command_reports_bad_scene(synth_dataroot, tmp_path):
@@ -135,11 +150,9 @@ def test_filter_command_reports_bad_scene(synth_dataroot, tmp_path):
     assert res.exit_code == 1 and "nope" in res.output
 
 
-def test_eval_filter_json_on_synthetic(synth_dataroot, tmp_path):
-    cfg = tmp_path / "cfg.json"
-    cfg.write_text(json.dumps({"seed": 1}))
-    res = CliRunner().invoke(app, ["eval-filter", str(synth_dataroot), "--version", SYNTH_VERSION, "--json", "--small",
-                                   "--config", str(cfg)])  # fmt: skip
+def test_eval_filter_json_on_synthetic(synth_dataroot, tiny_config):
+    res = CliRunner().invoke(app, ["eval-filter", str(synth_dataroot), "--version", SYNTH_VERSION, "--json",
+                                   "--config", str(tiny_config)])  # fmt: skip
     assert res.exit_code == 0, res.output
     rep = json.loads(res.output.strip().splitlines()[-1])
     for key in ("dynamic_detection_rate", "velocity_error_median_mps", "parked_false_dynamic_rate",

@@ -1,7 +1,13 @@
 """The ego and the agents of a scene: seeded choices of class, size, route and speed.
 
 Every trajectory is a pure function of the seed and time: a path (see :mod:`paths`) and a
-speed profile sampled every 10 ms, interpolated at any time.
+speed profile sampled every 10 ms, interpolated at any time. The ego drives a street-grid
+route, turns at intersections (yaw rate <= 0.3 rad/s) and waits once, preferably before an
+intersection. Moving vehicles take turns in TRAFFIC_ROLES: ahead of the ego in its lane,
+queueing behind it, oncoming, crossing the intersection it waits at, or anywhere near its
+route. Parked vehicles stand in the parking lanes, pedestrians walk (or stand) on the
+sidewalks around a block, cyclists ride at the road edge. Candidates that would overlap an
+accepted agent at any time are redrawn (up to 25 times, then dropped).
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dogm_pipeline.synthetic import network
+from dogm_pipeline.synthetic.collision import CollisionChecker
 from dogm_pipeline.synthetic.config import SynthConfig
 from dogm_pipeline.synthetic.paths import (
     Path,
@@ -115,7 +122,7 @@ def plan_scene(rng: np.random.Generator, world: network.StaticWorld, cfg: SynthC
     ego, route = _plan_ego(rng, streets, duration)
     near_edges = _edges_near(ego, streets)
     accepted: list[Agent] = []
-    checker = _CollisionChecker(duration)
+    checker = CollisionChecker(duration)
     checker.add(ego)
     for i in range(cfg.num_parked_vehicles):
         _try(lambda i=i: _parked_vehicle(rng, streets, near_edges, i, duration), checker, accepted)
@@ -137,7 +144,7 @@ def plan_scene(rng: np.random.Generator, world: network.StaticWorld, cfg: SynthC
     return ScenePlan(ego=ego, agents=tuple(accepted))
 
 
-def _try(make, checker: _CollisionChecker, accepted: list[Agent], attempts: int = 25) -> None:
+def _try(make, checker: CollisionChecker, accepted: list[Agent], attempts: int = 25) -> None:
     for _ in range(attempts):
         agent = make()
         if not checker.collides(agent):
@@ -212,7 +219,7 @@ def _plan_ego(
             stop_heading = (corners[i] - corners[i - 1]) / np.hypot(*(corners[i] - corners[i - 1]))
             break
     t, s, v = speed_profile(path, limits, [(s_stop, wait)], duration)
-    reached = np.nonzero(s >= s_stop - 0.3)[0]
+    reached = np.nonzero(s >= s_stop - 0.05)[0]
     stop_time = float(t[reached[0]]) if len(reached) else duration
     ego = Agent(
         name="ego",
@@ -443,49 +450,4 @@ def _truncate(path: Path, length_m: float) -> Path:
         yaw_rad=path.yaw_rad[keep],
         s_m=path.s_m[keep],
         curvature_per_m=path.curvature_per_m[keep],
-    )
-
-
-class _CollisionChecker:
-    """Oriented-rectangle overlap of agents every 0.1 s (with a 0.8 m safety margin)."""
-
-    def __init__(self, duration_s: float) -> None:
-        self.t = np.arange(0.0, duration_s + 1e-9, 0.1)
-        self.tracks: list[tuple[NDArray[np.float64], NDArray[np.bool_], float, float]] = []
-
-    def _track(self, agent: Agent):
-        pose, _, _, present = agent.state(self.t)
-        return pose, present, agent.size_wlh_m[1] + 0.8, agent.size_wlh_m[0] + 0.8
-
-    def add(self, agent: Agent) -> None:
-        self.tracks.append(self._track(agent))
-
-    def collides(self, agent: Agent) -> bool:
-        pose, present, length, width = self._track(agent)
-        for other, other_present, ol, ow in self.tracks:
-            both = present & other_present
-            if not np.any(both):
-                continue
-            if np.any(_rects_overlap(pose[both], length, width, other[both], ol, ow)):
-                return True
-        return False
-
-
-def _rects_overlap(a, al: float, aw: float, b, bl: float, bw: float) -> NDArray[np.bool_]:
-    """Separating-axis overlap test of oriented rectangles, vectorised over (N, 3) poses."""
-    d = b[:, :2] - a[:, :2]
-    sep = np.zeros(len(a), dtype=bool)
-    for yaw in (a[:, 2], a[:, 2] + math.pi / 2, b[:, 2], b[:, 2] + math.pi / 2):
-        ax = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
-        ra = _half_extent(a[:, 2], al, aw, ax)
-        rb = _half_extent(b[:, 2], bl, bw, ax)
-        sep |= np.abs(np.sum(d * ax, axis=-1)) > ra + rb
-    return ~sep
-
-
-def _half_extent(yaw, length: float, width: float, axis) -> NDArray[np.float64]:
-    u = np.stack([np.cos(yaw), np.sin(yaw)], axis=-1)
-    w = np.stack([-np.sin(yaw), np.cos(yaw)], axis=-1)
-    return 0.5 * length * np.abs(np.sum(u * axis, axis=-1)) + 0.5 * width * np.abs(
-        np.sum(w * axis, axis=-1)
     )

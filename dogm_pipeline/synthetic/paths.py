@@ -10,6 +10,10 @@ from numpy.typing import NDArray
 
 PATH_STEP_M = 0.25
 SPEED_STEP_S = 0.01
+#: An agent counts as halted at a stop this close to it; it creeps at no less than
+#: CREEP_SPEED_MPS until then (the braking curve alone would approach it forever).
+STOP_REACHED_M = 0.005
+CREEP_SPEED_MPS = 0.1
 
 #: Headings of the street grid: east, north, west, south (unit steps of node indices).
 _DIRECTIONS = ((1, 0), (0, 1), (-1, 0), (0, -1))
@@ -212,7 +216,7 @@ def speed_profile(
     for i in range(n):
         s_out[i] = s
         v_out[i] = v
-        if stage < len(stops) and s >= stops[stage][0] - 0.3:
+        if stage < len(stops) and s >= stops[stage][0] - STOP_REACHED_M:
             if wait_left < 0.0:
                 wait_left = stops[stage][1]
             v = 0.0
@@ -223,7 +227,7 @@ def speed_profile(
             continue
         lim_mps = float(np.interp(s, path.s_m, stages[stage]))
         if stage < len(stops):
-            lim_mps = max(lim_mps, 0.3)
+            lim_mps = max(lim_mps, CREEP_SPEED_MPS)
         v = min(v + limits.accel_mps2 * SPEED_STEP_S, lim_mps)
         s = min(s + v * SPEED_STEP_S, path.length_m)
     return t, s_out, v_out

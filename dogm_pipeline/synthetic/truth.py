@@ -86,3 +86,16 @@ def check_truth(arrays: dict[str, NDArray]) -> None:
     for name, shape in expected.items():
         if arrays[name].shape != shape:
             raise ValueError(f"truth array {name!r} has shape {arrays[name].shape}, not {shape}")
+
+
+def read_truth(dataroot: Path, scene_name: str) -> dict[str, NDArray]:
+    """All arrays of ``dataroot/synthetic_truth/<scene_name>.npz`` (see the module docstring).
+
+    Raises:
+        FileNotFoundError: naming the file when the scene has no truth file.
+    """
+    path = Path(dataroot) / "synthetic_truth" / f"{scene_name}.npz"
+    if not path.is_file():
+        raise FileNotFoundError(f"no truth file {path}: is {dataroot} a synthetic world?")
+    with np.load(path, allow_pickle=False) as f:
+        return {name: f[name] for name in f.files}

@@ -16,7 +16,14 @@ from nuscenes.utils.data_classes import LidarPointCloud  # noqa: E402
 from nuscenes.utils.geometry_utils import BoxVisibility, view_points  # noqa: E402
 from pyquaternion import Quaternion  # noqa: E402
 
-from dogm_pipeline.synthetic import TRUTH_DIR, VERSION, SynthConfig, ground_height_m, write_world  # noqa: E402
+from dogm_pipeline.synthetic import (  # noqa: E402
+    TRUTH_DIR,
+    VERSION,
+    SynthConfig,
+    ground_height_m,
+    read_truth,
+    write_world,
+)
 from dogm_pipeline.synthetic.tables import TABLE_NAMES  # noqa: E402
 
 CFG = SynthConfig(num_scenes=1, duration_s=4.0, seed=3, camera_scale=0.1, instance_masks=True)
@@ -36,8 +43,7 @@ def nusc(world: tuple[Path, list[str]]) -> NuScenes:
 @pytest.fixture(scope="module")
 def truth(world: tuple[Path, list[str]]) -> dict[str, np.ndarray]:
     out, names = world
-    with np.load(out / TRUTH_DIR / f"{names[0]}.npz") as f:
-        return {k: f[k] for k in f.files}
+    return read_truth(out, names[0])
 
 
 def test_tables_and_scene(nusc: NuScenes, world: tuple[Path, list[str]]) -> None:

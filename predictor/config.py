@@ -4,7 +4,8 @@ A run is described by one :class:`RunConfig` (model + loss + optimiser); it is w
 every checkpoint as JSON so that a run directory is self-describing. Presets:
 
 - ``paper``: the network of Asghar et al. at 240 x 240 (velocity in, semantics + flow out).
-- ``tiny``: the same architecture, a few thousand parameters, for CPU tests and demos.
+- ``tiny``: the same architecture, ~0.3 M parameters, run on the grid area-averaged by 2
+  (outputs upsampled back, warp on the full grid), Adam 2e-3: for CPU tests and demos.
 - the six rows of the paper's Table I, velocity in/out x semantics only / flow only / both:
   ``sem-vel``, ``sem-novel``, ``flow-vel``, ``flow-novel``, ``both-vel`` (= ``paper``),
   ``both-novel``, and the same six prefixed with ``tiny-``.
@@ -65,6 +66,9 @@ class FlowGuidedConfig:
         kernel_size: of every recurrent convolution.
         min_log_sigma, max_log_sigma: clamp of the Gaussians' log sigma (FIERY: -5, 5).
         groupnorm_groups: groups of the GroupNorm after each convolution (capped by width).
+        input_downsample: the network runs on the input grid area-averaged by this factor
+            and its outputs (logits, flows) are bilinearly upsampled back; the warp runs on
+            the full grid. 1 for the paper; > 1 makes the tiny presets cheap on a CPU.
     """
 
     input_channels: tuple[str, ...] = INPUT_CHANNELS
@@ -81,6 +85,7 @@ class FlowGuidedConfig:
     min_log_sigma: float = -5.0
     max_log_sigma: float = 5.0
     groupnorm_groups: int = 8
+    input_downsample: int = 1
 
     kind: Literal["flow_guided"] = "flow_guided"
 
@@ -107,11 +112,13 @@ class FlowGuidedConfig:
             )
         if self.groupnorm_groups < 1:
             raise ValueError(f"groupnorm_groups must be >= 1, got {self.groupnorm_groups}")
+        if self.input_downsample < 1:
+            raise ValueError(f"input_downsample must be >= 1, got {self.input_downsample}")
 
     @property
     def downsample(self) -> int:
         """Input cells per feature cell along each axis."""
-        return 2 ** len(self.encoder_channels)
+        return self.input_downsample * 2 ** len(self.encoder_channels)
 
     @property
     def predicts_semantics(self) -> bool:
@@ -291,9 +298,10 @@ _TINY_MODEL = FlowGuidedConfig(
     distribution_channels=16,
     gru_units_per_step=2,
     groupnorm_groups=4,
+    input_downsample=2,
 )
 #: The tiny presets train with a larger step so that a few hundred CPU steps mean something.
-_TINY_OPTIM = OptimConfig(learning_rate=1e-3, batch_size=4)
+_TINY_OPTIM = OptimConfig(learning_rate=2e-3, batch_size=4)
 _ABLATION_OUTPUTS: dict[str, OutputMode] = {"sem": "semantics", "flow": "flow", "both": "both"}
 _ABLATION_INPUTS: dict[str, tuple[str, ...]] = {
     "vel": INPUT_CHANNELS,

@@ -25,6 +25,13 @@ from predictor.model.outputs import LATENT_MODES, LatentMode, ModelOutput, selec
 from predictor.warp import flow_cells_to_normalised, recursive_warp
 
 
+def _upsample(x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+    """Bilinear resize of (N, C, h, w) to ``size`` (identity when already that size)."""
+    if tuple(x.shape[-2:]) == tuple(size):
+        return x
+    return F.interpolate(x, size=size, mode="bilinear", align_corners=False)
+
+
 @dataclass
 class Encoding:
     """What the network knows before it draws a latent sample.
@@ -187,18 +194,24 @@ class FlowGuidedPredictor(nn.Module):
         """
         cfg = self.config
         x = select_channels(inputs, cfg.input_channels)
-        b, t, c, h, w = x.shape
+        b, t, c, full_h, full_w = x.shape
         d = cfg.downsample
-        if h % d or w % d:
+        if full_h % d or full_w % d:
             raise ValueError(
-                f"input grid {h} x {w} must be divisible by 2**len(encoder_channels) = {d}"
+                f"input grid {full_h} x {full_w} must be divisible by input_downsample * "
+                f"2**len(encoder_channels) = {d}"
             )
+        r = cfg.input_downsample
+        if r > 1:
+            x = F.avg_pool2d(x.reshape(b * t, c, full_h, full_w), r)
+            x = x.reshape(b, t, c, full_h // r, full_w // r)
+        h, w = x.shape[-2:]
         feats = self.encoder(x.reshape(b * t, c, h, w))
         deepest = feats[-1]
         state = self.temporal(deepest.reshape(b, t, *deepest.shape[1:]))  # (B, hidden, h/D, w/D)
         skips = [x[:, -1]] + [f.reshape(b, t, *f.shape[1:])[:, -1] for f in feats[:-1]]
         present_mu, present_log_sigma = self.present_distribution(state)
-        present_logits = self.present_head(state, skips)  # (B, 1, H, W)
+        present_logits = _upsample(self.present_head(state, skips), (full_h, full_w))
         return Encoding(
             state=state,
             skips=skips,
@@ -212,7 +225,8 @@ class FlowGuidedPredictor(nn.Module):
         cfg = self.config
         state = enc.state
         b = state.shape[0]
-        h, w = enc.skips[0].shape[-2:]
+        h, w = enc.skips[0].shape[-2:]  # the network's grid (input / input_downsample)
+        full = (int(enc.present_logits.shape[-2]), int(enc.present_logits.shape[-1]))
         z_map = z[:, :, None, None].expand(-1, -1, *state.shape[-2:])
         hiddens = [state] * len(self.decoder)
         step_in = state
@@ -227,17 +241,19 @@ class FlowGuidedPredictor(nn.Module):
         future_feats = torch.stack(outs, dim=1)  # (B, P, hidden, h/D, w/D)
         p = cfg.horizon
         rep_skips = [s.unsqueeze(1).expand(-1, p, *s.shape[1:]).flatten(0, 1) for s in enc.skips]
-        fut = self.future_head(future_feats.flatten(0, 1), rep_skips).reshape(b, p, -1, h, w)
+        fut = self.future_head(future_feats.flatten(0, 1), rep_skips)  # (B P, out, h, w)
 
         present_probs = torch.sigmoid(enc.present_logits.float())
         future_logits = flow = warped = None
         if cfg.predicts_semantics:
-            future_logits = fut[:, :, :1]
+            future_logits = _upsample(fut[:, :1], full).reshape(b, p, 1, *full)
         if cfg.predicts_flow:
-            # The head outputs cells; normalising here keeps the gradient that the warp
-            # sends back (about W / 2 per unit of normalised flow) on the scale of the
-            # semantic logits', so the flow does not drown the shared head.
-            flow = flow_cells_to_normalised(fut[:, :, -2:].float())
+            # The head outputs cells of its grid; normalising here keeps the gradient that
+            # the warp sends back (about W / 2 per unit of normalised flow) on the scale of
+            # the semantic logits', so the flow does not drown the shared head. Normalised
+            # flow does not depend on the resolution, so it is upsampled as it is.
+            flow = _upsample(flow_cells_to_normalised(fut[:, -2:].float()), full)
+            flow = flow.reshape(b, p, 2, *full)
             warped = recursive_warp(present_probs, flow)
         return ModelOutput(
             present_logits=enc.present_logits,

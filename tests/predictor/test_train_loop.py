@@ -80,7 +80,7 @@ def test_checkpoint_contents_and_tensorboard(tmp_path, dataset, run):
     state = load_checkpoint(checkpoint_path(out))  # weights_only=True inside
     assert state["step"] == 3 and state["epoch"] == 1 and state["batch_in_epoch"] == 0
     assert state["dataset_len"] == 5
-    assert "state" in state["optimizer"] and state["optimizer"]["param_groups"][0]["lr"] == 1e-3
+    assert "state" in state["optimizer"] and state["optimizer"]["param_groups"][0]["lr"] == 2e-3
     assert (out / "run.json").is_file()
     events = list((out / "tensorboard").glob("events.out.tfevents.*"))
     assert events and events[0].stat().st_size > 0

@@ -22,8 +22,8 @@ def test_tiny_overfits_a_handful_of_windows(tmp_path):
             grid_cells=32, vehicle_length_cells=(5, 8), vehicle_width_cells=(3, 4)
         ),
     )
-    run = preset("tiny")  # lr 1e-3, batch 4: one step sees every window
-    result = train(data, run, tmp_path / "run", TrainConfig(steps=300, seed=0, tensorboard=False))
+    run = preset("tiny")  # lr 2e-3, batch 4: one step sees every window
+    result = train(data, run, tmp_path / "run", TrainConfig(steps=500, seed=0, tensorboard=False))
     first, last = np.mean(result.losses[:5]), np.mean(result.losses[-5:])
     assert last < 0.2 * first, (first, last)
 

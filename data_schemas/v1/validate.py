@@ -177,6 +177,10 @@ def validate_metadata(nodes: Mapping[str, Mapping[str, Any]]) -> list[Problem]:
     # windows group
     wdims = {d.name: d for d in WINDOW_DIMENSIONS}
     wsizes: dict[str, tuple[int, str]] = {}
+    declared_counts = attrs.get("counts")
+    if isinstance(declared_counts, dict) and isinstance(declared_counts.get("windows"), int):
+        # the root's count is the reference, so the array that disagrees is the one named
+        wsizes["window"] = (declared_counts["windows"], "/attributes/counts.windows")
     if nodes.get(WINDOWS_GROUP, {}).get("node_type") != "group":
         problems.append(Problem(location=WINDOWS_GROUP, message="missing group"))
     else:

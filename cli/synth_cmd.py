@@ -22,7 +22,12 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
 
 def _config(
-    scenes: int, seconds: float, seed: int, camera_scale: float, cameras: bool
+    scenes: int,
+    seconds: float,
+    seed: int,
+    camera_scale: float,
+    cameras: bool,
+    instance_masks: bool = False,
 ) -> SynthConfig:
     from dogm_pipeline.errors import ConfigError
     from dogm_pipeline.synthetic import SynthConfig
@@ -34,6 +39,7 @@ def _config(
             seed=seed,
             camera_scale=camera_scale,
             cameras=cameras,
+            instance_masks=instance_masks,
         )
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
@@ -49,11 +55,14 @@ def synth(
         0.25, "--camera-scale", help="Image size factor (1.0 gives 1600 x 900)."
     ),
     cameras: bool = typer.Option(True, "--cameras/--no-cameras", help="Write the 6 cameras."),
+    instance_masks: bool = typer.Option(
+        False, "--instance-masks", help="Also write a uint16 PNG instance mask per keyframe image."
+    ),
 ) -> None:
     """Write a synthetic world that NuScenes(version="v1.0-synthetic", dataroot=OUT) loads."""
     from dogm_pipeline.synthetic import TRUTH_DIR, VERSION, write_world
 
-    cfg = _config(scenes, seconds, seed, camera_scale, cameras)
+    cfg = _config(scenes, seconds, seed, camera_scale, cameras, instance_masks)
     start = time.perf_counter()
     with console.status(f"writing {scenes} synthetic scene(s) to {out}"):
         names = write_world(out, cfg)

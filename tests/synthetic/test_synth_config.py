@@ -8,10 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from pyquaternion import Quaternion
 from typer.testing import CliRunner
 
 from cli.app import app
 from dogm_pipeline.synthetic import TRUTH_DIR, VERSION, SynthConfig, write_world
+from dogm_pipeline.synthetic.tables import quaternion_wxyz
 from dogm_pipeline.synthetic.truth import REQUIRED_ARRAYS
 
 
@@ -111,3 +115,15 @@ def test_world_records_its_config(tmp_path: Path) -> None:
     write_world(tmp_path, cfg)
     saved = json.loads((tmp_path / TRUTH_DIR / "config.json").read_text())
     assert saved["config"] == cfg.to_dict()
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0, allow_nan=False), min_size=4, max_size=4))
+def test_quaternion_of_matrix_round_trips(wxyz: list[float]) -> None:
+    q = np.array(wxyz)
+    if np.linalg.norm(q) < 1e-3:
+        return
+    rot = Quaternion(q / np.linalg.norm(q)).rotation_matrix
+    back = quaternion_wxyz(rot)
+    assert back[0] >= 0.0
+    np.testing.assert_allclose(Quaternion(back).rotation_matrix, rot, atol=1e-9)

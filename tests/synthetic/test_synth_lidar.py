@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dogm_pipeline.synthetic import lidar, raycast, rig
 from dogm_pipeline.synthetic.ground import (
@@ -186,3 +188,34 @@ def test_ray_ground_kernel_matches_numpy_twin() -> None:
         hit[ok, 2], ground_height_m(ground, hit[ok, 0], hit[ok, 1]), atol=1e-5
     )
     assert ok.sum() > 100
+
+
+_finite = st.floats(-30.0, 30.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    origin=st.tuples(_finite, _finite, st.floats(0.0, 5.0)),
+    direction=st.tuples(_finite, _finite, _finite).filter(lambda d: np.linalg.norm(d) > 1e-3),
+    box=st.tuples(
+        _finite, _finite, st.floats(0.0, 3.0), st.floats(-4.0, 4.0),
+        st.floats(0.2, 10.0), st.floats(0.2, 10.0), st.floats(0.2, 10.0),
+    ),
+)  # fmt: skip
+def test_ray_box_entry_matches_numpy_twin(origin, direction, box) -> None:
+    d = np.array(direction) / np.linalg.norm(direction)
+    t, cos_in = raycast.ray_box_entry(*origin, *d, *box[:4], *(0.5 * np.array(box[4:])))
+    t_ref, cos_ref = raycast.ray_box_entry_numpy(
+        np.array([origin]), d[None], np.array([box], dtype=np.float64)
+    )
+    if np.isinf(t_ref[0]):
+        assert np.isinf(t)
+    else:
+        assert t == pytest.approx(t_ref[0], abs=1e-9)
+        assert cos_in == pytest.approx(cos_ref[0], abs=1e-9)
+        # The entry point lies on the box surface.
+        p = np.array(origin) + t * d - np.array(box[:3])
+        c, s = math.cos(box[3]), math.sin(box[3])
+        local = np.array([c * p[0] + s * p[1], -s * p[0] + c * p[1], p[2]])
+        excess = np.abs(local) - 0.5 * np.array(box[4:])
+        assert abs(excess.max()) < 1e-6

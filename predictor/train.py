@@ -101,6 +101,7 @@ class TrainResult:
         losses: the total loss of every step run by this call.
         windows_per_s: training throughput of this call (this process).
         checkpoint: path of the final checkpoint.
+        model: the trained network (unwrapped from DDP, on the training device).
     """
 
     run_dir: Path
@@ -108,6 +109,7 @@ class TrainResult:
     losses: list[float] = field(default_factory=list)
     windows_per_s: float = 0.0
     checkpoint: Path | None = None
+    model: nn.Module | None = None
 
 
 @dataclass
@@ -349,6 +351,7 @@ def train(
     result.steps = step
     result.windows_per_s = windows_done / max(time.perf_counter() - t0, 1e-9)
     result.checkpoint = ckpt_file
+    result.model = model
     return result
 
 

@@ -42,6 +42,10 @@ _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 _TABLE_MASK = np.uint64(NORMAL_TABLE_SIZE - 1)
+#: table of points uniform in the unit disk (birth velocity prior)
+DISK_TABLE_BITS = 18
+DISK_TABLE_SIZE = 1 << DISK_TABLE_BITS
+_DISK_MASK = np.uint64(DISK_TABLE_SIZE - 1)
 _INV53 = 1.0 / 9007199254740992.0
 
 
@@ -49,6 +53,14 @@ def make_normal_table(seed: int) -> np.ndarray:
     """(NORMAL_TABLE_SIZE + NORMAL_TABLE_PAD,) float32 standard normals from ``seed``."""
     rng = np.random.Generator(np.random.PCG64(seed))
     return rng.standard_normal(NORMAL_TABLE_SIZE + NORMAL_TABLE_PAD).astype(np.float32)
+
+
+def make_disk_table(seed: int) -> np.ndarray:
+    """(DISK_TABLE_SIZE, 2) float32 points uniform in the unit disk from ``seed``."""
+    rng = np.random.Generator(np.random.PCG64(seed + 0x5EED))
+    rad = np.sqrt(rng.random(DISK_TABLE_SIZE))
+    ang = 2.0 * np.pi * rng.random(DISK_TABLE_SIZE)
+    return np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1).astype(np.float32)
 
 
 def stream_key(seed: int, cycle: int, stream: int) -> np.uint64:
@@ -298,7 +310,7 @@ def allocate_kernel(mass, total, u0, starts, block_tot):
 
 @njit(parallel=True, cache=True)
 def birth_kernel(
-    rho_b, born_start, normals, key, half_m, res_m, size, narrow_weight, narrow_std,
+    rho_b, born_start, normals, disk, key, half_m, res_m, size, narrow_weight, narrow_std,
     broad_std, broad_uniform, max_speed, bx, by, bvx, bvy, bw,
 ):  # fmt: skip
     """New-born particles: ``born_start[c]..born_start[c+1]`` in cell c, uniformly jittered
@@ -327,16 +339,10 @@ def birth_kernel(
                 v0 = narrow_std * float(normals[t])
                 v1 = narrow_std * float(normals[t + 1])
             elif broad_uniform:
-                # uniform in the disk of radius broad_std
-                rad = broad_std * math.sqrt(float(h2 >> np.uint64(40)) * (1.0 / 16777216.0))
-                ang = (
-                    2.0
-                    * math.pi
-                    * float((h2 >> np.uint64(16)) & np.uint64(0xFFFFFF))
-                    * (1.0 / 16777216.0)
-                )
-                v0 = rad * math.cos(ang)
-                v1 = rad * math.sin(ang)
+                # uniform in the disk of radius broad_std, from the table of unit-disk points
+                t = np.int64((h2 >> np.uint64(32)) & _DISK_MASK)
+                v0 = broad_std * float(disk[t, 0])
+                v1 = broad_std * float(disk[t, 1])
             else:
                 t = np.int64(h2 & _TABLE_MASK)
                 v0 = broad_std * float(normals[t])

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from dogm_pipeline.filter.kernels import (
+    DISK_TABLE_SIZE,
     JITTER_MARGIN,
     JITTER_SPAN,
     NORMAL_TABLE_SIZE,
@@ -135,7 +136,7 @@ def allocate_reference(mass: np.ndarray, total: int, u0: float) -> np.ndarray:
 
 
 def birth_reference(
-    rho_b, born_start, normals, key, half_m, res_m, size, narrow_weight, narrow_std,
+    rho_b, born_start, normals, disk, key, half_m, res_m, size, narrow_weight, narrow_std,
     broad_std, broad_uniform, max_speed,
 ):  # fmt: skip
     """Returns (bx, by, bvx, bvy, bw) of all new-born particles."""
@@ -155,14 +156,9 @@ def birth_reference(
     g0 = normals[t].astype(np.float64)
     g1 = normals[t + 1].astype(np.float64)
     if broad_uniform:
-        rad = broad_std * np.sqrt((h2 >> np.uint64(40)).astype(np.float64) / 16777216.0)
-        ang = (
-            2.0
-            * np.pi
-            * ((h2 >> np.uint64(16)) & np.uint64(0xFFFFFF)).astype(np.float64)
-            / 16777216.0
-        )
-        b0, b1 = rad * np.cos(ang), rad * np.sin(ang)
+        d = ((h2 >> np.uint64(32)) & np.uint64(DISK_TABLE_SIZE - 1)).astype(np.int64)
+        b0 = broad_std * disk[d, 0].astype(np.float64)
+        b1 = broad_std * disk[d, 1].astype(np.float64)
     else:
         b0, b1 = broad_std * g0, broad_std * g1
     v0 = np.where(narrow, narrow_std * g0, b0)

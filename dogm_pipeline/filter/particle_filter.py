@@ -109,6 +109,7 @@ class ParticleFilter:
         self._count = np.zeros(self.ncells, np.int32)
         self._pi = np.zeros(self.ncells, f32)
         self.normals = K.make_normal_table(config.seed)
+        self.disk = K.make_disk_table(config.seed)
         self.n = 0
         self.cycle = 0
         self.anchor: GridAnchor | None = None
@@ -216,7 +217,7 @@ class ParticleFilter:
         K.allocate_kernel(self.rho_b, cfg.num_birth, u0, self.born_start, self._block_f)
         bx, by, bvx, bvy, bw = self._b
         K.birth_kernel(
-            self.rho_b, self.born_start, self.normals, K.stream_key(seed, cyc, STREAM_BIRTH),
+            self.rho_b, self.born_start, self.normals, self.disk, K.stream_key(seed, cyc, STREAM_BIRTH),
             half, res, size, cfg.birth_narrow_weight, cfg.birth_narrow_std_mps,
             cfg.birth_broad_std_mps, cfg.birth_broad_uniform, cfg.max_speed_mps,
             bx, by, bvx, bvy, bw,

@@ -35,6 +35,11 @@ def normals() -> np.ndarray:
     return K.make_normal_table(3)
 
 
+@pytest.fixture(scope="module")
+def disk() -> np.ndarray:
+    return K.make_disk_table(3)
+
+
 def _sorted_state(n: int = 20000, seed: int = 1):
     x, y, vx, vy, w = _particles(n, seed)
     cell = R.cell_of(x, y, HALF, 1 / RES, SIZE)
@@ -217,20 +222,22 @@ def test_allocate_kernel_exact_totals_and_twin():
     assert np.abs(np.diff(starts) - expect).max() < 1.0 + 1e-9
 
 
-def test_birth_kernel_matches_twin_and_bookkeeping(normals):
+def test_birth_kernel_matches_twin_and_bookkeeping(normals, disk):
     rng = np.random.default_rng(1)
     rho_b = np.where(rng.random(NCELLS) < 0.2, rng.uniform(0, 1, NCELLS), 0).astype(np.float32)
     starts = R.allocate_reference(rho_b, 5000, 0.5)
     out = [np.zeros(5000, np.float32) for _ in range(5)]
     key = K.stream_key(1, 2, 3)
-    K.birth_kernel(rho_b, starts, normals, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, True, 20.0, *out)
+    K.birth_kernel(
+        rho_b, starts, normals, disk, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, True, 20.0, *out
+    )
     for uniform in (True, False):
         got = [np.zeros(5000, np.float32) for _ in range(5)]
         K.birth_kernel(
-            rho_b, starts, normals, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, uniform, 20.0, *got
+            rho_b, starts, normals, disk, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, uniform, 20.0, *got
         )
         ref = R.birth_reference(
-            rho_b, starts, normals, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, uniform, 20.0
+            rho_b, starts, normals, disk, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, uniform, 20.0
         )
         for g, r in zip(got, ref, strict=True):
             np.testing.assert_allclose(g, r, rtol=1e-5, atol=1e-5)
@@ -268,13 +275,13 @@ def test_moments_kernel_matches_numpy():
     np.testing.assert_allclose(cov[:, c], [full[0, 0], full[1, 1], full[0, 1]], rtol=1e-4)
 
 
-def test_resample_kernel_matches_twin_and_cell_mass(normals):
+def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
     (x, y, vx, vy, w), cs = _sorted_state(seed=9)
     rng = np.random.default_rng(3)
     rho_b = np.where(rng.random(NCELLS) < 0.2, rng.uniform(0, 0.5, NCELLS), 0).astype(np.float32)
     bs = R.allocate_reference(rho_b, 3000, 0.25)
     born = R.birth_reference(
-        rho_b, bs, normals, K.stream_key(0, 0, 3), HALF, RES, SIZE, 0.3, 0.3, 8.0, True, 20.0
+        rho_b, bs, normals, disk, K.stream_key(0, 0, 3), HALF, RES, SIZE, 0.3, 0.3, 8.0, True, 20.0
     )
     counts = np.diff(cs)
     cid = np.repeat(np.arange(NCELLS), counts)

@@ -1,0 +1,142 @@
+"""``dogm demo``: every stage on a synthetic world, through the same commands a user runs."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import typer
+
+from cli.common import console, handle_errors
+from dogm_pipeline.errors import DogmError
+
+SYNTH_VERSION = "v1.0-synthetic"
+
+
+class DemoStepError(DogmError):
+    """A step of the demo failed; its own error was printed above."""
+
+
+def _run_step(app: typer.Typer, title: str, args: list[str]) -> float:
+    """Run one ``dogm`` command in-process; seconds taken. Raises DemoStepError on failure."""
+    console.rule(f"[bold]{title}[/]: dogm {' '.join(args)}")
+    command = typer.main.get_command(app)
+    t0 = time.perf_counter()
+    try:
+        code = command.main(args, prog_name="dogm", standalone_mode=False)
+    except typer.Exit as exc:
+        code = exc.exit_code
+    except Exception as exc:  # typer's usage errors carry an exit code; anything else is a bug
+        if not hasattr(exc, "exit_code"):
+            raise
+        if hasattr(exc, "show"):
+            exc.show()
+        code = exc.exit_code
+    if code not in (None, 0):
+        raise DemoStepError(f"demo step {title!r} (dogm {' '.join(args)}) exited with {code}")
+    return time.perf_counter() - t0
+
+
+def demo(
+    out: Path = typer.Option(Path("demo_out"), "--out", help="Folder for everything written."),
+    scenes: int = typer.Option(3, "--scenes", help="Synthetic scenes."),
+    seconds: float = typer.Option(10.0, "--seconds", help="Length of each scene in seconds."),
+    steps: int = typer.Option(300, "--steps", help="Training steps of the tiny predictor."),
+    seed: int = typer.Option(0, "--seed", help="Seed of the world and of training."),
+) -> None:
+    """Synthetic world -> DOGM pictures -> zarr store -> tiny predictor -> evaluation table."""
+    from cli.app import app
+
+    out = out.expanduser().resolve()
+    world, dogm_dir, store = out / "world", out / "dogm", out / "store.zarr"
+    run_dir, report = out / "run-tiny", out / "evaluation.md"
+    timings: dict[str, float] = {}
+    timings["synth"] = _run_step(
+        app,
+        "synthetic world",
+        [
+            "synth",
+            str(world),
+            "--scenes",
+            str(scenes),
+            "--seconds",
+            str(seconds),
+            "--seed",
+            str(seed),
+        ],
+    )
+    from dogm_pipeline.sensors import NuScenesReader
+
+    first_scene = NuScenesReader(world, SYNTH_VERSION).scene_names()[0]
+    timings["filter"] = _run_step(
+        app,
+        "DOGM filter on one scene",
+        [
+            "filter",
+            str(world),
+            "--version",
+            SYNTH_VERSION,
+            "--scene",
+            first_scene,
+            "--out",
+            str(dogm_dir),
+        ],
+    )
+    timings["preprocess"] = _run_step(
+        app,
+        "preprocess into a store",
+        [
+            "preprocess",
+            str(world),
+            "--version",
+            SYNTH_VERSION,
+            "--out",
+            str(store),
+            "--semantics",
+            "gt",
+        ],
+    )
+    timings["validate"] = _run_step(app, "validate the store", ["validate", str(store)])
+    timings["train"] = _run_step(
+        app,
+        "train the tiny predictor",
+        [
+            "train",
+            str(store),
+            "--preset",
+            "tiny",
+            "--out",
+            str(run_dir),
+            "--steps",
+            str(steps),
+            "--split",
+            "all",
+            "--seed",
+            str(seed),
+            "--checkpoint-every",
+            str(max(steps // 2, 1)),
+        ],
+    )
+    timings["evaluate"] = _run_step(
+        app,
+        "evaluate on the store",
+        ["evaluate", str(run_dir), str(store), "--split", "all", "--out", str(report)],
+    )
+    console.rule("[bold green]demo done[/]")
+    console.print(
+        "seconds per stage: " + ", ".join(f"{k} {v:.1f}" for k, v in timings.items()),
+        highlight=False,
+    )
+    for label, path in (
+        ("synthetic world", world),
+        ("DOGM grids and pictures", dogm_dir),
+        ("store", store),
+        ("training run", run_dir),
+        ("evaluation table", report),
+    ):
+        console.print(f"  {label:<24} {path}", highlight=False)
+
+
+def register(app: typer.Typer, bench_app: typer.Typer) -> None:
+    """Add ``dogm demo``."""
+    app.command("demo")(handle_errors(demo))

@@ -1,4 +1,4 @@
-"""Predictor commands: ``dogm train``, ``dogm evaluate``, ``dogm bench train``."""
+"""Predictor commands: ``dogm train``, ``dogm evaluate``, ``dogm ablation``, ``dogm bench train``."""
 
 from __future__ import annotations
 
@@ -164,8 +164,57 @@ def bench_train_cmd(
     )
 
 
+@handle_errors
+def ablation_cmd(
+    store: Path = typer.Argument(..., help="dogm-flow store to train and evaluate on."),
+    out: Path = typer.Option(..., "--out", help="Directory of the runs and the tables."),
+    size: str = typer.Option("tiny", "--size", help="tiny (CPU) or paper."),
+    steps: int | None = typer.Option(None, "--steps", help="Steps per run (default 300)."),
+    epochs: int | None = typer.Option(None, "--epochs", help="Epochs per run."),
+    batch_size: int | None = typer.Option(None, "--batch-size", help="Overrides the presets'."),
+    seed: int = typer.Option(0, "--seed", help="Seed of every run."),
+    train_split: str = typer.Option("train", "--train-split", help="Split to train on, or 'all'."),
+    eval_split: str = typer.Option("val", "--eval-split", help="Split to evaluate on, or 'all'."),
+    max_windows: int | None = typer.Option(None, "--max-windows", help="Evaluate the first N."),
+    workers: int = typer.Option(0, "--workers", help="DataLoader worker processes."),
+    device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:i]."),
+    no_baselines: bool = typer.Option(
+        False, "--no-baselines", help="Skip PredRNN and copy-present."
+    ),
+) -> None:
+    """Table I: the six ablation rows, PredRNN and copy-present, trained and evaluated."""
+    from predictor.ablation import AblationConfig, run_ablation
+    from predictor.evaluate import EvalConfig
+    from predictor.train import TrainConfig
+
+    if steps is None and epochs is None:
+        steps = 300
+    try:
+        config = AblationConfig(
+            size=size,  # type: ignore[arg-type]
+            train=TrainConfig(
+                steps=steps, epochs=epochs, seed=seed, workers=workers, device=device
+            ),
+            eval=EvalConfig(max_windows=max_windows, workers=workers, device=device),
+            batch_size=batch_size,
+            train_split=_split(train_split),
+            eval_split=_split(eval_split),
+            baselines=not no_baselines,
+        )
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc)) from None
+
+    def on_run(name: str, stage: str) -> None:
+        err_console.print(f"{stage} {name}", highlight=False)
+
+    result = run_ablation(store, out, config, on_run=on_run)
+    typer.echo(result["markdown"])
+    console.print(f"results in {out / 'ablation.json'} and {out / 'ablation.md'}", highlight=False)
+
+
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the app."""
     app.command("train")(train_cmd)
+    app.command("ablation")(ablation_cmd)
     app.command("evaluate")(evaluate_cmd)
     bench_app.command("train")(bench_train_cmd)

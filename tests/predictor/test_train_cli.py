@@ -11,6 +11,7 @@ import torch
 from typer.testing import CliRunner
 
 from cli.app import app
+from tests.predictor.tiny_store import make_tiny_store
 
 torch.set_num_threads(1)
 runner = CliRunner()
@@ -23,23 +24,7 @@ def _invoke(*args: object):
 @pytest.fixture(scope="module")
 def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One 4 s synthetic scene (3 windows), fast filter settings."""
-    from dogm_pipeline.filter.config import FilterConfig
-    from dogm_pipeline.synthetic import SynthConfig, write_world
-
-    root = tmp_path_factory.mktemp("predictor_store")
-    write_world(
-        root / "world", SynthConfig(num_scenes=1, duration_s=4.0, seed=3, camera_scale=0.05)
-    )
-    cfg = root / "config.json"
-    cfg.write_text(
-        json.dumps({"filter": FilterConfig.small().to_dict(), "lidar_rate": "keyframes"})
-    )
-    out = root / "store.zarr"
-    result = _invoke(
-        "preprocess", root / "world", "--version", "v1.0-synthetic", "--out", out, "--config", cfg
-    )
-    assert result.exit_code == 0, result.output
-    return out
+    return make_tiny_store(tmp_path_factory.mktemp("predictor_store"))
 
 
 def test_train_resume_evaluate(store: Path, tmp_path: Path) -> None:

@@ -22,8 +22,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-#: normals table: 2**20 float32 plus a pad so a particle block never wraps
-NORMAL_TABLE_BITS = 20
+#: normals table: 2**16 float32 (256 KiB, stays in L2) plus a pad so a particle block
+#: never wraps; each block of particles reads its normals at a hashed offset
+NORMAL_TABLE_BITS = 16
 NORMAL_TABLE_SIZE = 1 << NORMAL_TABLE_BITS
 #: particles share one hashed table offset per block of this many (4 normals each)
 PARTICLE_BLOCK = 16
@@ -109,6 +110,12 @@ def _uniform(key, index):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
+def _chunk_blocks(nblocks, ch, nchunks):  # type: ignore[no-untyped-def]
+    """Particle blocks [lo, hi) of chunk ``ch``: chunks are whole PARTICLE_BLOCKs."""
+    return nblocks * ch // nchunks, nblocks * (ch + 1) // nchunks
+
+
+@njit(cache=True, inline="always")
 def _cell_of(px: float, py: float, half_m: float, inv_res: float, size: int) -> int:
     r = math.floor((half_m - px) * inv_res)
     c = math.floor((half_m - py) * inv_res)
@@ -127,44 +134,49 @@ def predict_kernel(
     Also moves particles into the shifted grid (``shift_*_m``: new centre - old centre,
     metres), multiplies weights by ``survival``, writes each particle's new cell (-1 when it
     left the grid) to ``cell_out`` and per-chunk cell histograms to ``hist``
-    (nchunks, ncells) int64 for the counting sort.
+    (nchunks, ncells) int32 for the counting sort; chunks are whole particle blocks.
     """
     nchunks = hist.shape[0]
+    nblocks = (n + PARTICLE_BLOCK - 1) // PARTICLE_BLOCK
     for ch in prange(nchunks):
-        lo = n * ch // nchunks
-        hi = n * (ch + 1) // nchunks
+        blo, bhi = _chunk_blocks(nblocks, ch, nchunks)
         h = hist[ch]
         h[:] = 0
-        base = np.int64(_hash(key, lo // PARTICLE_BLOCK) & _TABLE_MASK)
-        for i in range(lo, hi):
-            off = i % PARTICLE_BLOCK
-            if off == 0:  # one hashed table offset per block of particles
-                base = np.int64(_hash(key, i // PARTICLE_BLOCK) & _TABLE_MASK)
-            j = base + 4 * off
-            n0 = float(normals[j])
-            n1 = float(normals[j + 1])
-            n2 = float(normals[j + 2])
-            n3 = float(normals[j + 3])
-            ovx = float(vx[i])
-            ovy = float(vy[i])
-            px = float(x[i]) - shift_x_m + ovx * dt_s + pos_corr * n0 + pos_std * n2
-            py = float(y[i]) - shift_y_m + ovy * dt_s + pos_corr * n1 + pos_std * n3
-            nvx = ovx + vel_std * n0
-            nvy = ovy + vel_std * n1
-            sp2 = nvx * nvx + nvy * nvy
-            if sp2 > max_speed * max_speed:
-                s = max_speed / math.sqrt(sp2)
-                nvx *= s
-                nvy *= s
-            x[i] = px
-            y[i] = py
-            vx[i] = nvx
-            vy[i] = nvy
-            w[i] = float(w[i]) * survival
-            c = _cell_of(float(x[i]), float(y[i]), half_m, inv_res, size)
-            cell_out[i] = c
-            if c >= 0:
-                h[c] += 1
+        for b in range(blo, bhi):
+            # one hashed table offset per block of particles (L2-resident table)
+            base = np.int64(_hash(key, b) & _TABLE_MASK)
+            i0 = b * PARTICLE_BLOCK
+            for k in range(min(PARTICLE_BLOCK, n - i0)):
+                i = i0 + k
+                j = base + 4 * k
+                n0 = float(normals[j])
+                n1 = float(normals[j + 1])
+                n2 = float(normals[j + 2])
+                n3 = float(normals[j + 3])
+                ovx = float(vx[i])
+                ovy = float(vy[i])
+                pxf = np.float32(
+                    float(x[i]) - shift_x_m + ovx * dt_s + pos_corr * n0 + pos_std * n2
+                )
+                pyf = np.float32(
+                    float(y[i]) - shift_y_m + ovy * dt_s + pos_corr * n1 + pos_std * n3
+                )
+                nvx = ovx + vel_std * n0
+                nvy = ovy + vel_std * n1
+                sp2 = nvx * nvx + nvy * nvy
+                if sp2 > max_speed * max_speed:
+                    s = max_speed / math.sqrt(sp2)
+                    nvx *= s
+                    nvy *= s
+                x[i] = pxf
+                y[i] = pyf
+                vx[i] = nvx
+                vy[i] = nvy
+                w[i] = float(w[i]) * survival
+                c = _cell_of(float(pxf), float(pyf), half_m, inv_res, size)
+                cell_out[i] = c
+                if c >= 0:
+                    h[c] += 1
 
 
 @njit(parallel=True, cache=True)
@@ -208,9 +220,11 @@ def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow):
     """Stable scatter of the first ``n`` particles into cell order (``offsets`` from
     :func:`sort_offsets_kernel`, consumed). Particles with cell -1 are dropped."""
     nchunks = offsets.shape[0]
+    nblocks = (n + PARTICLE_BLOCK - 1) // PARTICLE_BLOCK
     for ch in prange(nchunks):
-        lo = n * ch // nchunks
-        hi = n * (ch + 1) // nchunks
+        blo, bhi = _chunk_blocks(nblocks, ch, nchunks)
+        lo = blo * PARTICLE_BLOCK
+        hi = min(bhi * PARTICLE_BLOCK, n)
         off = offsets[ch]
         for i in range(lo, hi):
             c = cell[i]

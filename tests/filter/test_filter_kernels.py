@@ -91,7 +91,9 @@ def test_counting_sort_matches_stable_argsort(nchunks, normals):
     n = cell.size
     hist = np.zeros((nchunks, NCELLS), np.int32)
     for ch in range(nchunks):
-        lo, hi = n * ch // nchunks, n * (ch + 1) // nchunks
+        nblocks = -(-n // K.PARTICLE_BLOCK)
+        lo = nblocks * ch // nchunks * K.PARTICLE_BLOCK
+        hi = min(nblocks * (ch + 1) // nchunks * K.PARTICLE_BLOCK, n)
         c = cell[lo:hi]
         hist[ch] = np.bincount(c[c >= 0], minlength=NCELLS)
     cell_start = np.zeros(NCELLS + 1, np.int64)

@@ -100,7 +100,7 @@ def _update_suite(suite: MetricSuite, batch: WindowBatch, pred: Prediction) -> N
         )
     suite.update(
         target_vehicle=batch.vehicle.float().cpu().numpy(),
-        pred_present=np_(pred.present[:, 0]),
+        pred_present=np_(pred.present[:, 0]) if pred.present_predicted else None,
         pred_semantic=np_(None if pred.semantic is None else pred.semantic[:, :, 0]),
         pred_warped=np_(None if pred.warped is None else pred.warped[:, :, 0]),
         pred_flow_cells=np_(flow_cells),
@@ -122,7 +122,11 @@ def _mean_prediction(outputs: list[ModelOutput]) -> Prediction:
     present = mean("present")
     assert present is not None
     return Prediction(
-        present=present, semantic=mean("semantic"), warped=mean("warped"), flow=mean("flow")
+        present=present,
+        semantic=mean("semantic"),
+        warped=mean("warped"),
+        flow=mean("flow"),
+        present_predicted=preds[0].present_predicted,
     )
 
 

@@ -98,7 +98,7 @@ class PredRNN(nn.Module):
 
         Returns:
             :class:`ModelOutput` with ``future_logits`` (B, P, 1, H, W) and
-            ``present_probs`` = the input semantics at t.
+            ``present_probs`` = the input semantics at t (``present_predicted`` False).
         """
         del future_gt, latent
         cfg = self.config
@@ -132,4 +132,5 @@ class PredRNN(nn.Module):
             future_logits=future_logits,
             flow=None,
             warped=None,
+            present_predicted=False,
         )

@@ -23,6 +23,8 @@ class Prediction:
 
     Attributes:
         present: (B, 1, H, W) float32 in [0, 1], Y_hat_t.
+        present_predicted: False when ``present`` is the input semantics passed through
+            (PredRNN predicts no present grid); evaluation then does not report it.
         semantic: (B, P, 1, H, W) float32 in [0, 1], Y_hat_{t+1..t+P}, or None.
         warped: (B, P, 1, H, W) float32 in [0, 1], W_hat_{t+1..t+P}, or None.
         flow: (B, P, 2, H, W) float32 normalised backward flow (d_col / W, d_row / H),
@@ -33,6 +35,7 @@ class Prediction:
     semantic: torch.Tensor | None
     warped: torch.Tensor | None
     flow: torch.Tensor | None
+    present_predicted: bool = True
 
 
 @dataclass
@@ -49,6 +52,8 @@ class ModelOutput:
         future_mu, future_log_sigma: (B, L) future Gaussian (training only), or None.
         future_probs: (B, P, 1, H, W) probabilities of models without logits (baselines);
             when None, :meth:`prediction` uses sigmoid(future_logits).
+        present_predicted: False when ``present_probs`` is the input semantics passed
+            through rather than a prediction (PredRNN).
     """
 
     present_logits: torch.Tensor | None
@@ -61,6 +66,7 @@ class ModelOutput:
     future_mu: torch.Tensor | None = None
     future_log_sigma: torch.Tensor | None = None
     future_probs: torch.Tensor | None = None
+    present_predicted: bool = True
 
     def prediction(self) -> Prediction:
         """Detached float32 probabilities."""
@@ -76,6 +82,7 @@ class ModelOutput:
             semantic=f(semantic),
             warped=f(self.warped),
             flow=f(self.flow),
+            present_predicted=self.present_predicted,
         )
 
 

@@ -79,4 +79,5 @@ def test_samples_need_a_latent(data):
         evaluate(model, data, EvalConfig(samples=4, device="cpu"))
     out = evaluate(model, data, EvalConfig(device="cpu", max_windows=2))
     assert out["metrics"]["semantic"]["mean"]["iou"] >= 0
+    assert out["metrics"]["present"] is None  # PredRNN predicts no present grid
     assert np.isfinite(out["metrics"]["semantic"]["mean"]["pr_auc"])

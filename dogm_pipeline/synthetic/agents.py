@@ -6,7 +6,7 @@ route, turns at intersections (yaw rate <= 0.3 rad/s) and waits once, preferably
 intersection. Moving vehicles take turns in TRAFFIC_ROLES: ahead of the ego in its lane,
 queueing behind it, oncoming, crossing the intersection it waits at, or anywhere near its
 route. Parked vehicles stand in the parking lanes, pedestrians walk (or stand) on the
-sidewalks around a block, cyclists ride at the road edge. Candidates that would overlap an
+sidewalks around a block or cross a street at a corner, cyclists ride at the road edge. Candidates that would overlap an
 accepted agent at any time are redrawn (up to 25 times, then dropped).
 """
 
@@ -140,7 +140,12 @@ def plan_scene(rng: np.random.Generator, world: network.StaticWorld, cfg: SynthC
     for i in range(cfg.num_cyclists):
         _try(lambda i=i: _cyclist(rng, streets, near_edges, i, duration), checker, accepted)
     for i in range(cfg.num_pedestrians):
-        _try(lambda i=i: _pedestrian(rng, streets, near_edges, i, duration), checker, accepted)
+        if i % 4 == 3:
+            # Every fourth pedestrian crosses a street, where the ego waits when it does.
+            make = lambda i=i: _crossing_pedestrian(rng, streets, near_edges, route, i, duration)  # noqa: E731
+        else:
+            make = lambda i=i: _pedestrian(rng, streets, near_edges, i, duration)  # noqa: E731
+        _try(make, checker, accepted)
     return ScenePlan(ego=ego, agents=tuple(accepted))
 
 
@@ -405,13 +410,68 @@ def _parked_vehicle(rng, streets, near_edges, index: int, duration: float) -> Ag
     )
 
 
+def _crossing_pedestrian(
+    rng: np.random.Generator,
+    streets: NDArray[np.float64],
+    near_edges: list[tuple[tuple[int, int], int]],
+    route: _EgoRoute,
+    index: int,
+    duration: float,
+) -> Agent:
+    """A pedestrian who walks along a sidewalk line straight across a street at a corner.
+
+    At the intersection the ego waits at (while it waits) when there is one, else at a
+    random intersection near the ego's route at a random time.
+    """
+    speed = float(rng.uniform(1.1, 1.6))
+    if route.stop_node_m is not None:
+        centre = route.stop_node_m
+        t_cross = route.stop_time_s + float(rng.uniform(0.0, 0.5 * route.wait_s))
+    else:
+        (i, j), _ = near_edges[int(rng.integers(len(near_edges)))]
+        centre = np.array([streets[i], streets[j]], dtype=np.float64)
+        t_cross = float(rng.uniform(0.0, duration))
+    sx, sy = (1.0 if rng.uniform() < 0.5 else -1.0), (1.0 if rng.uniform() < 0.5 else -1.0)
+    along_x = rng.uniform() < 0.5  # cross the east-west street (walking along x = const)
+    lateral = network.SIDEWALK_OFFSET_M + float(rng.uniform(-0.3, 0.5))
+    # Start on the sidewalk, so far back that the road edge is reached at t_cross.
+    back = network.ROAD_HALF_WIDTH_M + speed * t_cross
+    ahead = network.ROAD_HALF_WIDTH_M + 40.0
+    if along_x:
+        a = centre + np.array([sx * lateral, sy * back])
+        b = centre + np.array([sx * lateral, -sy * ahead])
+    else:
+        a = centre + np.array([sy * back, sx * lateral])
+        b = centre + np.array([-sy * ahead, sx * lateral])
+    # Stay on the sidewalks of the network (they end 10 m beyond the outer streets).
+    edge = network.SIDEWALK_OUTER_M - 1.0
+    a = np.clip(a, streets[0] - edge, streets[-1] + edge)
+    b = np.clip(b, streets[0] - edge, streets[-1] + edge)
+    path = filleted_path(np.array([a, b]), 1.5)
+    t = np.arange(int(math.ceil(duration / 0.01)) + 1, dtype=np.float64) * 0.01
+    s = np.minimum(speed * t, path.length_m)
+    v = np.where(s < path.length_m, speed, 0.0)
+    return Agent(
+        name=f"pedestrian-{index}",
+        category="human.pedestrian.adult",
+        kind=KIND_PEDESTRIAN,
+        size_wlh_m=_jitter_size(rng, (0.62, 0.68, 1.72), 0.08),
+        parked=False,
+        path=path,
+        t_s=t,
+        s_m=s,
+        v_mps=v,
+        vanishes=False,
+    )
+
+
 def _pedestrian(rng, streets, near_edges, index: int, duration: float) -> Agent:
     """A pedestrian walking around a block on its sidewalk (or standing on it)."""
     n = len(streets)
     (i, j), _ = near_edges[int(rng.integers(len(near_edges)))]
     i = min(max(i, 0), n - 2)
     j = min(max(j, 0), n - 2)
-    inset = network.SIDEWALK_OFFSET_M + float(rng.uniform(-0.2, 1.1))
+    inset = network.SIDEWALK_OFFSET_M + float(rng.uniform(-0.2, 0.8))
     x0, x1 = streets[i] + inset, streets[i + 1] - inset
     y0, y1 = streets[j] + inset, streets[j + 1] - inset
     loop = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])

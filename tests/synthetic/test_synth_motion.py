@@ -33,7 +33,10 @@ def test_scene_plan_limits(seed: int) -> None:
         assert s.max(initial=0.0) <= 15.0 + 1e-9, agent.name
         surface = network.surface_class(WORLD, p[present, 0], p[present, 1])
         if agent.kind == KIND_PEDESTRIAN:
-            assert np.all(surface == 1), agent.name  # sidewalks
+            # On the sidewalks, but for at most one street crossing (one run on the road).
+            on_road = np.nonzero(surface == 0)[0]
+            assert np.all(np.diff(on_road) == 1), agent.name
+            assert np.all(surface[surface != 0] == 1), agent.name
         elif agent.category != "vehicle.bicycle" or not agent.parked:
             assert np.all(surface == 0), agent.name
         if agent.parked:

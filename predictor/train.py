@@ -234,11 +234,15 @@ def train(
     step = epoch = batch_in_epoch = 0
     if config.resume:
         state = load_checkpoint(ckpt_file)
-        if state["config"] != run.to_json():
+        try:
+            saved = RunConfig.from_json(state["config"])
+        except (ValueError, KeyError, TypeError) as exc:
+            raise CheckpointError(f"bad config in {ckpt_file}: {exc}") from exc
+        if saved != run:
             raise CheckpointError(
-                f"{ckpt_file} was trained with another config (preset "
-                f"{RunConfig.from_json(state['config']).preset!r}); resume with the same "
-                "preset and batch size, or train into a new --out"
+                f"{ckpt_file} was trained with another config (preset {saved.preset!r}, "
+                f"batch {saved.optim.batch_size}); resume with the same preset and batch "
+                "size, or train into a new --out"
             )
         if state["dataset_len"] != num_windows or state["seed"] != config.seed:
             raise CheckpointError(

@@ -33,6 +33,9 @@ from dogm_pipeline.geometry import FlatPose, GridSpec
 from dogm_pipeline.storage.codecs import compressor
 from dogm_pipeline.storage.records import SceneArrays, ScenePlan, WindowArrays
 
+#: Suffix of a store being created (renamed to its name when complete).
+CREATING_SUFFIX = ".creating"
+
 _WINDOW_SHAPES: dict[str, tuple[int, ...]] = {
     d.name: (d.size,) for d in v1.WINDOW_DIMENSIONS if d.size is not None
 }
@@ -105,6 +108,10 @@ def create_store(
     ``attributes`` holds the root attributes except ``schema_version``, ``counts`` and
     ``scenes``, which follow from the plan.
     """
+    # built beside its place and renamed in: a run killed while creating leaves no store
+    # that looks usable, only ``<name>.creating``, which the next creation removes
+    final = path
+    path = final.with_name(final.name + CREATING_SUFFIX)
     if path.exists():
         shutil.rmtree(path)
     n = plans[-1].window_stop if plans else 0
@@ -133,6 +140,9 @@ def create_store(
         arrays["present_keyframe"][:] = np.array(
             [2 + i for p in plans for i in range(p.num_windows)], dtype=np.int32
         )
+    if final.exists():
+        shutil.rmtree(final)
+    os.replace(path, final)
 
 
 def read_root_attributes(path: Path) -> dict[str, Any]:
@@ -233,7 +243,12 @@ def remove_stale_partials(path: Path) -> list[str]:
     scenes = path / v1.SCENES_GROUP
     removed = []
     for d in sorted(scenes.glob(f"*{v1.PARTIAL_SUFFIX}")) if scenes.is_dir() else []:
-        shutil.rmtree(d)
+        # zarr writes every file through a ``<name>.<uuid>.partial`` temporary, which a kill
+        # can leave behind: those are files, staged scenes are folders
+        if d.is_dir():
+            shutil.rmtree(d)
+        else:
+            d.unlink(missing_ok=True)
         removed.append(d.name)
     return removed
 

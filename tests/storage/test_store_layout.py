@@ -177,3 +177,21 @@ def test_regen_swap_is_atomic_and_resumes_after_a_kill(store) -> None:
         write_staged(staging, i, {n: getattr(make_window(1), n) for n in GROUND_TRUTH_ARRAYS})
     commit_staging(path)
     assert read_window_arrays(path, 0, ["vehicle"])["vehicle"].max() == 1.0
+
+
+def test_creation_is_atomic_and_stray_temporaries_are_cleaned(tmp_path: Path) -> None:
+    from dogm_pipeline.storage import remove_stale_partials
+
+    path = tmp_path / "s.zarr"
+    # a creation killed half way leaves only the sibling folder, never a store at `path`
+    (tmp_path / "s.zarr.creating" / "windows").mkdir(parents=True)
+    create_store(path, plans(8), ATTRS)
+    assert not (tmp_path / "s.zarr.creating").exists()
+    assert validate_store(path)[0].message.startswith("scene missing")
+    # zarr's own write temporaries (files) and a staged scene (folder) left by a kill
+    (path / "scenes" / "zarr.json.0123abcd.partial").write_bytes(b"{")
+    (path / "scenes" / "scene-0000.partial").mkdir()
+    assert sorted(remove_stale_partials(path)) == [
+        "scene-0000.partial",
+        "zarr.json.0123abcd.partial",
+    ]

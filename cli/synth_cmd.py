@@ -109,7 +109,8 @@ def bench_synth(
         num_images = sum(1 for r in records if r["fileformat"] == "jpg")
         num_anns = len(json.loads((out / VERSION / "sample_annotation.json").read_text()))
         size_mb = sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1e6
-    table = Table(title=f"dogm bench synth: one {seconds:g} s scene, camera scale {camera_scale:g}")
+    cams = f"camera scale {camera_scale:g}" if cameras else "no cameras"
+    table = Table(title=f"dogm bench synth: one {seconds:g} s scene, {cams}")
     table.add_column("quantity")
     table.add_column("value", justify="right")
     for key, value in (

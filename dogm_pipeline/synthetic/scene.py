@@ -233,12 +233,12 @@ def simulate_scene(
     out.truth = {
         "sweep_timestamps_us": sweep_ts.astype(np.int64),
         "sweep_is_keyframe": (np.arange(num_sweeps) % rig.KEYFRAME_EVERY_SWEEPS) == 0,
-        "ego_pose": ego_flat.astype(np.float64),
+        "ego_pose": _wrap_yaw(ego_flat),
         "ego_velocity_mps": ego_vel.astype(np.float64),
         "object_instance_token": np.array(instance_tokens, dtype="<U32"),
         "object_category": np.array([a.category for a in agents], dtype="<U40"),
         "object_size_wlh_m": size_wlh,
-        "object_pose": pose,
+        "object_pose": _wrap_yaw(pose),
         "object_z_m": center_z[first_present, np.arange(len(agents))].astype(np.float64),
         "object_center_z_m": center_z,
         "object_velocity_mps": vel,
@@ -423,6 +423,13 @@ def _sample_data_record(
         "prev": "",
         "next": "",
     }
+
+
+def _wrap_yaw(flat_pose: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Copy of (..., 3) (x, y, yaw) poses with yaw wrapped into (-pi, pi] (NaN stays NaN)."""
+    out = np.array(flat_pose, dtype=np.float64)
+    out[..., 2] = np.arctan2(np.sin(out[..., 2]), np.cos(out[..., 2]))
+    return out
 
 
 def _rigid_inverse(transform: NDArray[np.float64]) -> NDArray[np.float64]:

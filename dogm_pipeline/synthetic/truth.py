@@ -3,7 +3,8 @@
 Arrays (T sweeps at 20 Hz, M objects, S static boxes; world frame, metres, radians, m/s):
     sweep_timestamps_us (T,) int64        every LIDAR_TOP sweep
     sweep_is_keyframe (T,) bool
-    ego_pose (T, 3) float64               (x, y, yaw) of the ego at each sweep timestamp
+    ego_pose (T, 3) float64               (x, y, yaw) of the ego at each sweep timestamp;
+                                          every yaw here is wrapped into (-pi, pi]
     ego_velocity_mps (T, 2) float64
     object_instance_token (M,) str        instance token (also for objects never annotated)
     object_category (M,) str              nuScenes category name

@@ -253,6 +253,9 @@ def test_truth_file_matches_tables(nusc: NuScenes, truth: dict[str, np.ndarray])
         np.testing.assert_allclose(z, ground_height_m(truth["ground_params"], x, y), atol=1e-9)
     speed = np.hypot(*truth["ego_velocity_mps"].T)
     assert speed.max() > 5.0 and speed.min() < 0.1  # the ego drives and stops
+    yaws = np.concatenate([truth["ego_pose"][:, 2], truth["object_pose"][..., 2].ravel()])
+    yaws = yaws[np.isfinite(yaws)]
+    assert np.all((yaws > -np.pi - 1e-12) & (yaws <= np.pi + 1e-12))
 
 
 def test_multisweep_and_interpolated_boxes(nusc: NuScenes, truth: dict[str, np.ndarray]) -> None:

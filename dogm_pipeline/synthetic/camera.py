@@ -116,6 +116,13 @@ def render_kernel(
     gh = (height + step - 1) // step + 1
     gw = (width + step - 1) // step + 1
     grid_t = np.empty((gh, gw), dtype=np.float64)
+    # Unit world ray of every pixel centre, shared by the ground and all box faces.
+    rays = np.empty((height, width, 3), dtype=np.float64)
+    for v in range(height):
+        for u in range(width):
+            rays[v, u, 0], rays[v, u, 1], rays[v, u, 2] = _pixel_ray(
+                r, fx, fy, cx, cy, u + 0.5, v + 0.5
+            )
     for gv in range(gh):
         for gu in range(gw):
             dx, dy, dz = _pixel_ray(r, fx, fy, cx, cy, gu * step, gv * step)
@@ -128,7 +135,7 @@ def render_kernel(
         for u in range(width):
             gu = u // step
             fu = (u + 0.5) / step - gu
-            dx, dy, dz = _pixel_ray(r, fx, fy, cx, cy, u + 0.5, v + 0.5)
+            dx, dy, dz = rays[v, u, 0], rays[v, u, 1], rays[v, u, 2]
             t00 = grid_t[gv, gu]
             t01 = grid_t[gv, gu + 1]
             t10 = grid_t[gv + 1, gu]
@@ -264,7 +271,7 @@ def render_kernel(
             shade = 0.45 + 0.55 * lambert
             for v in range(v0, v1 + 1):
                 for u in range(u0, u1 + 1):
-                    dx, dy, dz = _pixel_ray(r, fx, fy, cx, cy, u + 0.5, v + 0.5)
+                    dx, dy, dz = rays[v, u, 0], rays[v, u, 1], rays[v, u, 2]
                     denom = nx * dx + ny * dy + nz * dz
                     if denom >= 0.0:
                         continue
@@ -351,7 +358,9 @@ def render_image(
         & (left > -radius)
         & (right > -radius)
     )
+    # Nearest first, so that the z-test rejects hidden faces before they are shaded.
     idx = np.nonzero(keep)[0]
+    idx = idx[np.argsort(dist[idx] - radius[idx], kind="stable")]
     rgb = np.empty((height, width, 3), dtype=np.uint8)
     instance = np.empty((height, width), dtype=np.int32)
     depth = np.empty((height, width), dtype=np.float64)

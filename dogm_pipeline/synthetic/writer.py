@@ -100,7 +100,9 @@ def _write_world(out_dir: Path, cfg: SynthConfig) -> list[str]:
     scene_names: list[str] = []
     scene_period_us = (cfg.num_sweeps - 1) * rig.SWEEP_PERIOD_US + SCENE_GAP_US
     for index in range(cfg.num_scenes):
-        name = f"scene-{index + 1:04d}"
+        # "synth-" rather than nuScenes' "scene-": a real scene name would be given its
+        # official split (sensors/splits.py), which a synthetic scene must not get
+        name = f"synth-{index + 1:04d}"
         ids = SceneIds(
             seed=cfg.seed,
             index=index,

@@ -170,3 +170,10 @@ def test_info_cli_verbose_shows_traceback(tmp_path: Path) -> None:
     result = runner.invoke(app, ["--verbose", "info", str(tmp_path / "nope")])
     assert result.exit_code == 1
     assert "Traceback" in result.output
+
+
+def test_synthetic_scenes_get_the_hashed_split(synth_dataroot: Path) -> None:
+    reader = NuScenesReader(synth_dataroot, "v1.0-synthetic")
+    name = reader.scene_names()[0]
+    assert name.startswith("synth-")
+    assert reader.split_of_scene(name) == hashed_split(name)

@@ -60,7 +60,7 @@ def _digest(root: Path) -> dict[str, str]:
 def test_same_seed_gives_identical_bytes(tmp_path: Path) -> None:
     cfg = SynthConfig(num_scenes=2, duration_s=1.0, seed=11, camera_scale=0.05)
     a, b = tmp_path / "a", tmp_path / "b"
-    assert write_world(a, cfg) == write_world(b, cfg) == ["scene-0001", "scene-0002"]
+    assert write_world(a, cfg) == write_world(b, cfg) == ["synth-0001", "synth-0002"]
     da, db = _digest(a), _digest(b)
     assert len(da) > 100
     assert da == db
@@ -75,7 +75,7 @@ def _digest_of_seed(out: Path, seed: int) -> dict[str, str]:
 
 def test_truth_has_the_required_arrays(tmp_path: Path) -> None:
     write_world(tmp_path, SynthConfig(duration_s=1.0, seed=2, cameras=False))
-    with np.load(tmp_path / TRUTH_DIR / "scene-0001.npz") as f:
+    with np.load(tmp_path / TRUTH_DIR / "synth-0001.npz") as f:
         assert set(REQUIRED_ARRAYS) <= set(f.files)
         assert f["object_instance_token"].dtype.kind == "U"
         assert f["object_pose"].dtype == np.float64
@@ -89,9 +89,9 @@ def test_cli_synth_end_to_end(tmp_path: Path) -> None:
               "--camera-scale", "0.05"],
     )  # fmt: skip
     assert result.exit_code == 0, result.output
-    assert "scene-0001" in result.output
+    assert "synth-0001" in result.output
     assert (out / VERSION / "scene.json").is_file()
-    assert (out / TRUTH_DIR / "scene-0001.npz").is_file()
+    assert (out / TRUTH_DIR / "synth-0001.npz").is_file()
     assert len(list((out / "samples" / "CAM_FRONT").glob("*.jpg"))) == 3
 
 

@@ -47,7 +47,7 @@ def truth(world: tuple[Path, list[str]]) -> dict[str, np.ndarray]:
 
 
 def test_tables_and_scene(nusc: NuScenes, world: tuple[Path, list[str]]) -> None:
-    assert world[1] == ["scene-0001"]
+    assert world[1] == ["synth-0001"]
     for name in TABLE_NAMES:
         assert len(getattr(nusc, name)) > 0, name
     nusc.list_scenes()

@@ -32,8 +32,23 @@ def source_pixel_from_target_pixel(
         # x = half - row * res, y = half - col * res
         return np.array([[-res, 0.0, half], [0.0, -res, half], [0.0, 0.0, 1.0]])
 
-    source_from_target = np.linalg.inv(world_from_source.matrix()) @ world_from_target.matrix()
-    return np.linalg.inv(local_from_pixel(source)) @ source_from_target @ local_from_pixel(target)
+    def pixel_from_local(g: GridSpec) -> NDArray[np.float64]:
+        half, res = 0.5 * g.length_m, g.resolution_m
+        return np.array(
+            [[-1.0 / res, 0.0, half / res], [0.0, -1.0 / res, half / res], [0.0, 0.0, 1.0]]
+        )
+
+    source_from_world = _se2_inverse(world_from_source.matrix())
+    source_from_target = source_from_world @ world_from_target.matrix()
+    return pixel_from_local(source) @ source_from_target @ local_from_pixel(target)
+
+
+def _se2_inverse(m: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Inverse of a (3, 3) SE(2) matrix (exact, no general matrix inversion)."""
+    out = np.eye(3)
+    out[:2, :2] = m[:2, :2].T
+    out[:2, 2] = -m[:2, :2].T @ m[:2, 2]
+    return out
 
 
 def vector_rotation(

@@ -40,6 +40,7 @@ def rasterize_footprints(boxes_local: FlatBoxes, grid: GridSpec, supersample: in
     owner = np.full((h, w), -1, dtype=np.int32)
     corners_px = grid.local_to_pixel(boxes_local.corners()) if len(boxes_local) else None
     res = grid.resolution_m
+    touched: list[tuple[int, int, int, int]] = []
     for i in range(len(boxes_local)):
         assert corners_px is not None
         rc = corners_px[i]
@@ -60,14 +61,19 @@ def rasterize_footprints(boxes_local: FlatBoxes, grid: GridSpec, supersample: in
             np.abs(across) <= 0.5 * boxes_local.width_m[i]
         )
         union[r0 * s : r1 * s, c0 * s : c1 * s] |= inside
+        touched.append((r0, r1, c0, c1))
         counts = inside.reshape(r1 - r0, s, c1 - c0, s).sum(axis=(1, 3), dtype=np.int32)
         window_best = best[r0:r1, c0:c1]
         better = counts > window_best
         window_best[better] = counts[better]
         owner[r0:r1, c0:c1][better] = i
-    coverage = union.reshape(h, s, w, s).mean(axis=(1, 3), dtype=np.float32)
+    # coverage only where a box was drawn (a full-grid reduction costs more than all boxes)
+    coverage = np.zeros((h, w), np.float32)
+    for r0, r1, c0, c1 in touched:
+        block = union[r0 * s : r1 * s, c0 * s : c1 * s].reshape(r1 - r0, s, c1 - c0, s)
+        coverage[r0:r1, c0:c1] = block.sum(axis=(1, 3), dtype=np.int32) / np.float32(s * s)
     return Footprints(
-        coverage=coverage.astype(np.float32),
+        coverage=coverage,
         owner=owner,
         owner_coverage=(best.astype(np.float32) / (s * s)),
     )

@@ -3,7 +3,8 @@
 Synthetic worlds: against ``synthetic_truth/<scene>.npz``. Real data: against the keyframe
 annotations (moving vehicles: >= 20 LiDAR points, devkit velocity >= 0.5 m/s; parked
 vehicles: attribute ``vehicle.parked``). Only keyframes after an object's first second in
-view count (in view: present and inside the grid; for annotations: >= 1 LiDAR point).
+view count (in view: synthetic, its footprint holds an occupied cell of the output; real, the
+annotation has >= 1 LiDAR point).
 
 Definitions (cells in the filter grid; a cell is *occupied* when P_S + P_D >= 0.5 and
 *dynamic* when P_D > P_S; box footprints are grown by ``margin_m`` for occupied cells,
@@ -181,16 +182,21 @@ def score_synthetic(
     static_boxes = (
         np.column_stack([sb[:, 0], sb[:, 1], sb[:, 2], sb[:, 3], sb[:, 4]]) if len(sb) else None
     )
-    ego = t["ego_pose"]
-    first_us = np.full(cats.shape[0], np.iinfo(np.int64).max, dtype=np.int64)
-    half = 0.5 * frames[0].grid.length_m if frames else 0.0
-    for ti in range(stamps.shape[0]):
-        inside = (
-            present[ti]
-            & (np.abs(pose[ti, :, 0] - ego[ti, 0]) < half)
-            & (np.abs(pose[ti, :, 1] - ego[ti, 1]) < half)
-        )
-        first_us = np.where(inside & (first_us == np.iinfo(np.int64).max), stamps[ti], first_us)
+    # "in view": the first keyframe where the object's (grown) footprint holds an occupied
+    # cell of the filter output (the truth file has no per-object LiDAR point counts)
+    never = np.iinfo(np.int64).max
+    first_us = np.full(cats.shape[0], never, dtype=np.int64)
+    for fr in frames:
+        idx = np.flatnonzero(stamps == fr.timestamp_us)
+        if idx.size == 0:
+            continue
+        ti = int(idx[0])
+        occ = (fr.states[1] + fr.states[2]) >= 0.5
+        center = (fr.grid_pose.x_m, fr.grid_pose.y_m)
+        for j in np.flatnonzero(present[ti] & (first_us == never)):
+            box = np.array([pose[ti, j, 0], pose[ti, j, 1], pose[ti, j, 2], size[j, 1], size[j, 0]])
+            if (box_mask(fr.grid, center, _grown(box, margin_m)) & occ).any():
+                first_us[j] = fr.timestamp_us
     for fr in frames:
         idx = np.flatnonzero(stamps == fr.timestamp_us)
         if idx.size == 0:

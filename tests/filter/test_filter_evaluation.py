@@ -1,0 +1,71 @@
+"""eval-filter scoring on hand-made frames and truth."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dogm_pipeline.filter import DogmFrame
+from dogm_pipeline.filter.evaluation import EvalCounts, score_synthetic
+from dogm_pipeline.filter.perfect_sensor import box_mask
+from dogm_pipeline.geometry import FlatPose, GridSpec, world_vectors_to_grid_channels
+
+GRID = GridSpec(size_cells=100, resolution_m=0.2)
+
+
+def _frame(
+    t_us: int, mover_xy: tuple[float, float], mover_dynamic: bool, parked_dynamic: bool
+) -> DogmFrame:
+    center = (0.0, 0.0)
+    st = np.zeros((4, 100, 100), np.float32)
+    st[0] = 1.0  # free everywhere
+    vel = np.zeros((2, 100, 100), np.float32)
+    mover = box_mask(GRID, center, np.array([[*mover_xy, 0.0, 4.0, 2.0]]))
+    parked = box_mask(GRID, center, np.array([[-5.0, 5.0, 0.0, 4.0, 2.0]]))
+    wall = box_mask(GRID, center, np.array([[0.0, -8.0, 0.0, 10.0, 0.6]]))
+    for m, dyn in ((mover, mover_dynamic), (parked, parked_dynamic), (wall, False)):
+        st[:, m] = 0.0
+        st[2 if dyn else 1, m] = 1.0
+    vel[:, mover] = world_vectors_to_grid_channels(np.array([9.0, 0.0]), 0.0)[:, None]
+    return DogmFrame(
+        timestamp_us=t_us, sample_token=f"s{t_us}", grid=GRID, grid_pose=FlatPose(x_m=0.0, y_m=0.0, yaw_rad=0.0),
+        states=st, velocity=vel, velocity_cov=np.zeros((3, 100, 100), np.float32),
+        velocity_valid=np.ones((100, 100), bool),
+    )  # fmt: skip
+
+
+def _truth(path, stamps):
+    t = len(stamps)
+    pose = np.zeros((t, 2, 3))
+    pose[:, 0, :2] = [[2.0 + 0.5 * i, 0.0] for i in range(t)]
+    pose[:, 1, :2] = [-5.0, 5.0]
+    vel = np.zeros((t, 2, 2))
+    vel[:, 0] = [10.0, 0.0]
+    np.savez(
+        path, sweep_timestamps_us=np.array(stamps, np.int64), ego_pose=np.zeros((t, 3)),
+        object_instance_token=np.array(["a", "b"]), object_category=np.array(["vehicle.car", "vehicle.car"]),
+        object_size_wlh_m=np.array([[2.0, 4.0, 1.5], [2.0, 4.0, 1.5]]), object_pose=pose,
+        object_velocity_mps=vel, object_present=np.ones((t, 2), bool), object_parked=np.array([False, True]),
+        static_boxes=np.array([[0.0, -8.0, 0.0, 10.0, 0.6, 3.0]]),
+    )  # fmt: skip
+
+
+def test_scores_of_a_perfect_and_a_wrong_filter(tmp_path):
+    stamps = [i * 500_000 for i in range(5)]
+    _truth(tmp_path / "t.npz", stamps)
+    good = [_frame(t, (2.0 + 0.5 * i, 0.0), True, False) for i, t in enumerate(stamps)]
+    c = EvalCounts()
+    score_synthetic(good, tmp_path / "t.npz", c, margin_m=0.0)
+    rep = c.report()
+    # keyframes 2..4 are >= 1 s after first in view
+    assert rep["moving_vehicle_keyframes"] == 3
+    assert rep["dynamic_detection_rate"] == 1.0
+    assert math.isclose(rep["velocity_error_median_mps"], 1.0, abs_tol=1e-5)
+    assert rep["parked_false_dynamic_rate"] == 0.0 and rep["static_false_dynamic_rate"] == 0.0
+    assert rep["occupied_agreement"] == 1.0 and rep["free_agreement"] == 1.0
+    bad = [_frame(t, (2.0 + 0.5 * i, 0.0), False, True) for i, t in enumerate(stamps)]
+    c = EvalCounts()
+    score_synthetic(bad, tmp_path / "t.npz", c, margin_m=0.0)
+    rep = c.report()
+    assert rep["dynamic_detection_rate"] == 0.0 and rep["parked_false_dynamic_rate"] == 1.0

@@ -6,7 +6,7 @@ vehicles: attribute ``vehicle.parked``). Only keyframes after an object's first 
 view count (in view: synthetic, its footprint holds an occupied cell of the output; real, the
 annotation has >= 1 LiDAR point).
 
-Definitions (cells in the filter grid; a cell is *occupied* when P_S + P_D >= 0.5 and
+Definitions (objects whose centre lies in the grid; cells in the filter grid; a cell is *occupied* when P_S + P_D >= 0.5 and
 *dynamic* when P_D > P_S; box footprints are grown by ``margin_m`` for occupied cells,
 since LiDAR evidence spreads past the box edge):
     dynamic_detection_rate: of moving-vehicle keyframes with >= 1 occupied footprint cell
@@ -129,9 +129,12 @@ def _score_frame(
     dyn = st[2] > st[1]
     v_world = grid_channels_to_world_vectors(np.moveaxis(frame.velocity, 0, -1), 0.0)
     counts.keyframes += 1
+    half = 0.5 * grid.length_m
     for ob in objects:
         if ob.kind == "other":
             continue
+        if abs(ob.box[0] - center[0]) >= half or abs(ob.box[1] - center[1]) >= half:
+            continue  # centre outside the grid
         m = box_mask(grid, center, _grown(ob.box, margin_m)) & occ
         if ob.kind == "moving":
             counts.moving_seen += 1

@@ -109,16 +109,16 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
     def __getitems__(self, items: Sequence[int]) -> WindowBatch:
         """A whole batch at once (the DataLoader calls this when batching): every window is
         decoded into a reused float16 buffer and converted straight into the batch tensors,
-        which live in shared memory inside DataLoader workers, so the batch crosses to the
-        main process without the usual stack-and-copy."""
+        without the per-item tensors and the stack of the usual collate.
+
+        (Allocating the batch in shared memory here was measured slower than letting the
+        DataLoader move it: 35 vs 54 windows/s with 2 workers on the loaded 2-core machine.)"""
         arrays = self._open()
         b, c = len(items), len(self.channels)
         h = w = v1.WINDOW_GRID_CELLS
-        shared = torch.utils.data.get_worker_info() is not None
 
         def alloc(shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
-            t = torch.empty(shape, dtype=dtype)
-            return t.share_memory_() if shared else t
+            return torch.empty(shape, dtype=dtype)
 
         out = WindowBatch(
             inputs=alloc((b, 3, c, h, w), torch.float32),

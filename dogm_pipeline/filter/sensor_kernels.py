@@ -251,3 +251,49 @@ def cartesian_kernel(lut, off_r, off_c, polar, z_occ, z_free):
             else:
                 z_occ[r, c] = 0.0
                 z_free[r, c] = 0.0
+
+
+@njit(cache=True, inline="always")
+def _bin_masses(k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip):  # type: ignore[no-untyped-def]
+    """(m_occ, m_free) of polar bin (range bin k, azimuth bin a), as polar_masses_kernel."""
+    r = (k + 0.5) * dr_m
+    ro = r_obs[a]
+    mo = 0.0
+    mf = 0.0
+    if ro < math.inf:
+        d = r - ro
+        g = math.exp(-d * d * inv2s2) if abs(d) < reach else 0.0
+        mo = occ_mass * g
+        if r < ro:
+            mf = free_mass * (1.0 - g)
+    elif r_gnd[a] >= 0.0 and r <= r_gnd[a]:
+        mf = free_mass
+    mo = min(max(mo, clip), 1.0 - clip)
+    mf = max(clip, min(mf, 1.0 - mo - clip))
+    return mo, mf
+
+
+@njit(parallel=True, cache=True)
+def polar_grid_kernel(
+    lut_range, lut_az, off_r, off_c, r_obs, r_gnd, dr_m, occ_mass, sigma_m, free_mass, clip,
+    z_occ, z_free,
+):  # fmt: skip
+    """polar_masses_kernel + cartesian_kernel in one pass: each grid cell evaluates the
+    masses of its polar bin (lookup tables lut_range / lut_az (S, S) int32, -1 out of range)
+    from the per-azimuth extremes, without materialising the polar grid."""
+    h, w = z_occ.shape
+    inv2s2 = 0.5 / (sigma_m * sigma_m)
+    reach = 5.0 * sigma_m
+    for r in prange(h):
+        for c in range(w):
+            k = lut_range[r + off_r, c + off_c]
+            if k >= 0:
+                a = lut_az[r + off_r, c + off_c]
+                mo, mf = _bin_masses(
+                    k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip
+                )
+                z_occ[r, c] = mo
+                z_free[r, c] = mf
+            else:
+                z_occ[r, c] = 0.0
+                z_free[r, c] = 0.0

@@ -60,8 +60,9 @@ class InverseSensorModel:
             sc.range_resolution_m,
             self.num_range,
         )
+        self.lut_range = np.where(self.lut >= 0, self.lut // self.num_azimuth, -1).astype(np.int32)
+        self.lut_az = np.where(self.lut >= 0, self.lut % self.num_azimuth, -1).astype(np.int32)
         self.ground_cells = int(math.ceil(2.0 * self.max_range_m / sc.ground_cell_m))
-        self.polar = np.zeros((self.num_range, self.num_azimuth, 2), np.float32)
         self.r_obs = np.zeros(self.num_azimuth, np.float64)
         self.r_gnd = np.zeros(self.num_azimuth, np.float64)
         self.ground = np.zeros((self.ground_cells, self.ground_cells), np.float64)
@@ -127,15 +128,13 @@ class InverseSensorModel:
             sc.obstacle_max_height_m, sc.below_ground_m, 2 * math.pi / self.num_azimuth,
             sc.azimuth_fill_bins, self.r_obs, self.r_gnd,
         )  # fmt: skip
-        S.polar_masses_kernel(
-            self.r_obs, self.r_gnd, sc.range_resolution_m, sc.occupied_mass, sc.occupied_sigma_m,
-            sc.free_mass, sc.mass_clip, self.polar,
-        )  # fmt: skip
         size = cfg.size_cells
         z_occ = np.empty((size, size), np.float32)
         z_free = np.empty((size, size), np.float32)
-        S.cartesian_kernel(
-            self.lut, kx + self.pad_cells, ky + self.pad_cells,
-            self.polar.reshape(-1, 2), z_occ, z_free,
+        # the polar masses (polar_masses_kernel) evaluated straight into the grid cells
+        S.polar_grid_kernel(
+            self.lut_range, self.lut_az, kx + self.pad_cells, ky + self.pad_cells, self.r_obs,
+            self.r_gnd, sc.range_resolution_m, sc.occupied_mass, sc.occupied_sigma_m,
+            sc.free_mass, sc.mass_clip, z_occ, z_free,
         )  # fmt: skip
         return z_occ, z_free

@@ -202,3 +202,26 @@ def test_sensor_kernels_match_twins(model):
     ro2, rf2 = SR.cartesian_reference(model.lut, 3, 7, polar.reshape(-1, 2), size, size)
     np.testing.assert_array_equal(zo, ro2)
     np.testing.assert_array_equal(zf, rf2)
+
+
+def test_fused_polar_grid_kernel_matches_polar_then_cartesian(model):
+    sc = model.config.sensor
+    rng = np.random.default_rng(1)
+    na = model.num_azimuth
+    r_obs = np.where(rng.random(na) < 0.6, rng.uniform(2, 50, na), np.inf)
+    r_gnd = np.where(rng.random(na) < 0.7, rng.uniform(0, 40, na), -1.0)
+    margs = (
+        sc.range_resolution_m,
+        sc.occupied_mass,
+        sc.occupied_sigma_m,
+        sc.free_mass,
+        sc.mass_clip,
+    )
+    polar = SR.polar_masses_reference(r_obs, r_gnd, model.num_range, *margs)
+    size = model.config.size_cells
+    want = SR.cartesian_reference(model.lut, 5, 2, polar.reshape(-1, 2), size, size)
+    zo = np.zeros((size, size), np.float32)
+    zf = np.zeros((size, size), np.float32)
+    S.polar_grid_kernel(model.lut_range, model.lut_az, 5, 2, r_obs, r_gnd, *margs, zo, zf)
+    np.testing.assert_allclose(zo, want[0], atol=1e-6)
+    np.testing.assert_allclose(zf, want[1], atol=1e-6)

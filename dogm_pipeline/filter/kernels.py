@@ -5,7 +5,7 @@ Conventions shared by every kernel:
     particles: structure of arrays, float32, positions (x, y) in metres relative to the grid
     centre along the world axes, velocities (vx, vy) in m/s in the world frame, weights w;
     cells: flat index ``row * W + col`` of the GridSpec layout (row grows along -x, col
-    along -y); ``cell_start`` (ncells + 1,) int64 marks each cell's particles in a
+    along -y); ``cell_start`` (ncells + 1,) int32 (or int64) marks each cell's particles in a
     cell-ordered array.
 
 Random numbers are counter based, so no result depends on thread scheduling: a uniform is

@@ -95,9 +95,9 @@ class ParticleFilter:
         self._nblocks = (self.ncells + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK
         self._block_i = np.zeros(self._nblocks, np.int64)
         self._block_f = np.zeros(self._nblocks, np.float64)
-        self.cell_start = np.zeros(self.ncells + 1, np.int64)
-        self.born_start = np.zeros(self.ncells + 1, np.int64)
-        self._out_start = np.zeros(self.ncells + 1, np.int64)
+        self.cell_start = np.zeros(self.ncells + 1, np.int32)
+        self.born_start = np.zeros(self.ncells + 1, np.int32)
+        self._out_start = np.zeros(self.ncells + 1, np.int32)
         self.m_occ = np.zeros(self.ncells, f32)
         self.m_free = np.zeros(self.ncells, f32)
         self.m_occ_pred = np.zeros(self.ncells, f32)

@@ -49,7 +49,7 @@ def demo(
 
     out = out.expanduser().resolve()
     world, dogm_dir, store = out / "world", out / "dogm", out / "store.zarr"
-    run_dir, report = out / "run-tiny", out / "evaluation.md"
+    run_dir, report = out / "run-tiny", out / "evaluation.json"
     timings: dict[str, float] = {}
     timings["synth"] = _run_step(
         app,
@@ -132,7 +132,7 @@ def demo(
         ("DOGM grids and pictures", dogm_dir),
         ("store", store),
         ("training run", run_dir),
-        ("evaluation table", report),
+        ("evaluation (JSON)", report),
     ):
         console.print(f"  {label:<24} {path}", highlight=False)
 

@@ -22,91 +22,30 @@ import math
 import numpy as np
 from numba import njit, prange
 
-#: normals table: 2**16 float32 (256 KiB, stays in L2) plus a pad so a particle block
-#: never wraps; each block of particles reads its normals at a hashed offset
-NORMAL_TABLE_BITS = 16
-NORMAL_TABLE_SIZE = 1 << NORMAL_TABLE_BITS
+from dogm_pipeline.filter.rng import (
+    _DISK_MASK,
+    _M2,
+    _TABLE_MASK,
+    _hash,
+    _uniform,
+)
+from dogm_pipeline.filter.rng import DISK_TABLE_BITS as DISK_TABLE_BITS
+from dogm_pipeline.filter.rng import DISK_TABLE_SIZE as DISK_TABLE_SIZE
+from dogm_pipeline.filter.rng import NORMAL_TABLE_BITS as NORMAL_TABLE_BITS
+from dogm_pipeline.filter.rng import NORMAL_TABLE_PAD as NORMAL_TABLE_PAD
+from dogm_pipeline.filter.rng import NORMAL_TABLE_SIZE as NORMAL_TABLE_SIZE
+from dogm_pipeline.filter.rng import counter_uniform_scalar as counter_uniform_scalar
+from dogm_pipeline.filter.rng import make_disk_table as make_disk_table
+from dogm_pipeline.filter.rng import make_normal_table as make_normal_table
+from dogm_pipeline.filter.rng import stream_key as stream_key
+
 #: particles share one hashed table offset per block of this many (4 normals each)
 PARTICLE_BLOCK = 16
-NORMAL_TABLE_PAD = 4 * PARTICLE_BLOCK
 #: fixed block size of the deterministic scans over cells
 SCAN_BLOCK = 4096
 #: new-born positions are jittered over [margin, 1 - margin] of their cell
 JITTER_MARGIN = 1e-3
 JITTER_SPAN = 1.0 - 2.0 * JITTER_MARGIN
-
-_M1 = np.uint64(0xBF58476D1CE4E5B9)
-_M2 = np.uint64(0x94D049BB133111EB)
-_GOLDEN = np.uint64(0x9E3779B97F4A7C15)
-_S30 = np.uint64(30)
-_S27 = np.uint64(27)
-_S31 = np.uint64(31)
-_S11 = np.uint64(11)
-_TABLE_MASK = np.uint64(NORMAL_TABLE_SIZE - 1)
-#: table of points uniform in the unit disk (birth velocity prior)
-DISK_TABLE_BITS = 18
-DISK_TABLE_SIZE = 1 << DISK_TABLE_BITS
-_DISK_MASK = np.uint64(DISK_TABLE_SIZE - 1)
-_INV53 = 1.0 / 9007199254740992.0
-
-
-def make_normal_table(seed: int) -> np.ndarray:
-    """(NORMAL_TABLE_SIZE + NORMAL_TABLE_PAD,) float32 standard normals from ``seed``."""
-    rng = np.random.Generator(np.random.PCG64(seed))
-    return rng.standard_normal(NORMAL_TABLE_SIZE + NORMAL_TABLE_PAD).astype(np.float32)
-
-
-def make_disk_table(seed: int) -> np.ndarray:
-    """(DISK_TABLE_SIZE, 2) float32 points uniform in the unit disk from ``seed``."""
-    rng = np.random.Generator(np.random.PCG64(seed + 0x5EED))
-    rad = np.sqrt(rng.random(DISK_TABLE_SIZE))
-    ang = 2.0 * np.pi * rng.random(DISK_TABLE_SIZE)
-    return np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1).astype(np.float32)
-
-
-def stream_key(seed: int, cycle: int, stream: int) -> np.uint64:
-    """The 64-bit key of one random stream of one cycle (numpy, used by kernels and twins)."""
-    with np.errstate(over="ignore"):
-        k = np.uint64(seed) * _GOLDEN + np.uint64(cycle) * _M1 + np.uint64(stream) * _M2
-    return np.uint64(_mix64_py(int(k)))
-
-
-def counter_uniform_scalar(key: np.uint64, index: int = 0) -> float:
-    """The uniform in [0, 1) of (key, index), as the kernels compute it."""
-    with np.errstate(over="ignore"):
-        h = int(key) ^ ((index * int(_GOLDEN)) & ((1 << 64) - 1))
-    return float(_mix64_py(h) >> 11) * _INV53
-
-
-def _mix64_py(x: int) -> int:
-    m = (1 << 64) - 1
-    x &= m
-    x ^= x >> 30
-    x = (x * 0xBF58476D1CE4E5B9) & m
-    x ^= x >> 27
-    x = (x * 0x94D049BB133111EB) & m
-    x ^= x >> 31
-    return x
-
-
-@njit(cache=True, inline="always")
-def _mix64(x):  # type: ignore[no-untyped-def]
-    x ^= x >> _S30
-    x *= _M1
-    x ^= x >> _S27
-    x *= _M2
-    x ^= x >> _S31
-    return x
-
-
-@njit(cache=True, inline="always")
-def _hash(key, index):  # type: ignore[no-untyped-def]
-    return _mix64(key ^ (np.uint64(index) * _GOLDEN))
-
-
-@njit(cache=True, inline="always")
-def _uniform(key, index):  # type: ignore[no-untyped-def]
-    return float(_hash(key, index) >> _S11) * _INV53
 
 
 @njit(cache=True, inline="always")

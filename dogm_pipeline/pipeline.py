@@ -14,6 +14,7 @@ import time
 import traceback
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -536,9 +537,8 @@ def _run_pool(
     with ctx.Manager() as manager:
         q = manager.Queue()
         with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            pending: set[Future[SceneResult]] = {
-                pool.submit(process_scene, task(p, q)) for p in todo
-            }
+            names = {pool.submit(process_scene, task(p, q)): p.name for p in todo}
+            pending: set[Future[SceneResult]] = set(names)
             try:
                 while pending:
                     done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
@@ -548,7 +548,17 @@ def _run_pool(
                         except queue_mod.Empty:
                             break
                     for f in done:
-                        finish(f.result())
+                        try:
+                            result = f.result()
+                        except BrokenProcessPool:
+                            # a worker died (killed, out of memory): never drop it silently
+                            result = SceneResult(
+                                name=names[f],
+                                status="failed",
+                                reason="its worker process died (killed or out of memory?); "
+                                "rerun to resume, with fewer --workers if memory is short",
+                            )
+                        finish(result)
             except BaseException:
                 for f in pending:
                     f.cancel()

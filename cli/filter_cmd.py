@@ -139,7 +139,11 @@ def eval_filter(
     names = [s.strip() for s in scenes.split(",") if s.strip()] or None
     if as_json:
         report = evaluate_dataset(dataroot, version, cfg, scenes=names)
-        print(json.dumps(report, allow_nan=True))
+        # strict JSON: metrics that do not apply (e.g. free/occupied agreement on real data) are null
+        clean = {
+            k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in report.items()
+        }
+        print(json.dumps(clean))
         return
     with console.status("filtering and scoring"):
         report = evaluate_dataset(

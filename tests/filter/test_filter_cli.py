@@ -188,3 +188,18 @@ def test_bench_filter_json_small():
         "resample",
     }
     assert rep["median_ms"] > 0 and rep["floor_ms"] > 0
+
+
+@pytest.mark.real
+def test_eval_filter_on_the_real_scene(real_dataroot, tiny_config):
+    res = CliRunner().invoke(app, ["eval-filter", str(real_dataroot), "--version", "v1.0-extract", "--json",
+                                   "--config", str(tiny_config)])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    rep = json.loads(res.output.strip().splitlines()[-1])
+    assert (
+        rep["truth"] == "annotations"
+        and rep["lidar_rate"] == "keyframes"
+        and rep["keyframes"] == 41
+    )
+    assert rep["occupied_agreement"] is None and rep["moving_vehicle_keyframes"] > 0
+    assert 0.0 <= rep["static_false_dynamic_rate"] <= 1.0

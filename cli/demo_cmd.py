@@ -97,6 +97,9 @@ def demo(
         ],
     )
     timings["validate"] = _run_step(app, "validate the store", ["validate", str(store)])
+    from cli.store_cmd import print_store_summary
+
+    print_store_summary(store)
     timings["train"] = _run_step(
         app,
         "train the tiny predictor",

@@ -341,8 +341,7 @@ def moments_kernel(
             sw += wk
             sx += wk * a
             sy += wk * b
-            if a * a + b * b > vmin2:
-                sf += wk
+            sf += wk if a * a + b * b > vmin2 else 0.0  # a select, not a branch
         if hi - lo < 2 or sw <= 0.0:
             mean_out[0, c] = 0.0
             mean_out[1, c] = 0.0
@@ -423,30 +422,39 @@ def resample_kernel(
         target = (u * step) if tot > 0.0 else 0.0
         j = 0
         cum = 0.0
-        npers = phi - plo
-        ncand = npers + (bhi - blo)
-        for k in range(ncand):
-            if k < npers:
-                wk = float(w[plo + k])
-            else:
-                wk = float(bw[blo + k - npers])
-            cum += wk
-            if k == ncand - 1:
-                cum = math.inf
+        # persistent candidates, then new-born ones, in order (keeps cell order)
+        for k in range(plo, phi):
+            cum += float(w[k])
             while j < nout and target < cum:
                 o = olo + j
-                if k < npers:
-                    src = plo + k
-                    ox[o] = x[src]
-                    oy[o] = y[src]
-                    ovx[o] = vx[src]
-                    ovy[o] = vy[src]
-                else:
-                    src = blo + k - npers
-                    ox[o] = bx[src]
-                    oy[o] = by[src]
-                    ovx[o] = bvx[src]
-                    ovy[o] = bvy[src]
+                ox[o] = x[k]
+                oy[o] = y[k]
+                ovx[o] = vx[k]
+                ovy[o] = vy[k]
                 ow[o] = wout
                 j += 1
                 target = (u + j) * step
+        for k in range(blo, bhi):
+            cum += float(bw[k])
+            while j < nout and target < cum:
+                o = olo + j
+                ox[o] = bx[k]
+                oy[o] = by[k]
+                ovx[o] = bvx[k]
+                ovy[o] = bvy[k]
+                ow[o] = wout
+                j += 1
+                target = (u + j) * step
+        # targets left by rounding go to the last candidate
+        if j < nout:
+            if bhi > blo:
+                lx, ly, lvx, lvy = bx[bhi - 1], by[bhi - 1], bvx[bhi - 1], bvy[bhi - 1]
+            else:
+                lx, ly, lvx, lvy = x[phi - 1], y[phi - 1], vx[phi - 1], vy[phi - 1]
+            for jj in range(j, nout):
+                o = olo + jj
+                ox[o] = lx
+                oy[o] = ly
+                ovx[o] = lvx
+                ovy[o] = lvy
+                ow[o] = wout

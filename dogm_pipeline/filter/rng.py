@@ -25,7 +25,7 @@ _S31 = np.uint64(31)
 _S11 = np.uint64(11)
 _TABLE_MASK = np.uint64(NORMAL_TABLE_SIZE - 1)
 #: table of points uniform in the unit disk (birth velocity prior)
-DISK_TABLE_BITS = 18
+DISK_TABLE_BITS = 15  # 256 KiB: stays in L2
 DISK_TABLE_SIZE = 1 << DISK_TABLE_BITS
 _DISK_MASK = np.uint64(DISK_TABLE_SIZE - 1)
 _INV53 = 1.0 / 9007199254740992.0

@@ -38,7 +38,7 @@ class DogmFrame:
     velocity: NDArray[np.float32] = field(repr=False)
     #: (3, H, W) float32 (var along col, var along row, cov), (m/s)^2
     velocity_cov: NDArray[np.float32] = field(repr=False)
-    #: (H, W) bool: the cell had >= 2 persistent particles
+    #: (H, W) bool: the cell had >= 2 persistent particles (with weight)
     velocity_valid: NDArray[np.bool_] = field(repr=False)
 
 
@@ -68,7 +68,7 @@ def frame_from_filter(pf: ParticleFilter, timestamp_us: int, sample_token: str) 
         states=states.reshape(4, size, size),
         velocity=velocity.reshape(2, size, size),
         velocity_cov=velocity_cov.reshape(3, size, size),
-        velocity_valid=(mom.count >= 2).reshape(size, size),
+        velocity_valid=((mom.count >= 2) & (pf.rho_p > 0)).reshape(size, size),
     )
 
 

@@ -3,8 +3,9 @@
 Per-frame spatial encoder -> ConvLSTM stack over t-2..t -> present/future Gaussians ->
 ConvGRU decoder (``gru_units_per_step`` units, unrolled over t+1..t+P, each unit fed the
 broadcast latent sample) -> two heads: the present grid Y_t, and per future step the grid
-Y_{t+k} and/or the normalised backward flow F_{t+k}. The warped grids W are the recursive
-backward warp of sigmoid(Y_t) by F (CONVENTIONS.md §5, :func:`predictor.warp.recursive_warp`).
+Y_{t+k} and/or the normalised backward flow F_{t+k} (one upsampling branch each). The
+warped grids W are the recursive backward warp of sigmoid(Y_t) by F (CONVENTIONS.md §5,
+:func:`predictor.warp.recursive_warp`).
 
 The heads upsample with skip connections from the encoder features of frame t, so the
 input grid must be divisible by ``2 ** len(encoder_channels)``.
@@ -182,8 +183,15 @@ class FlowGuidedPredictor(nn.Module):
         )
         skip_channels = (c_in, *widths[:-1])
         self.present_head = UpsamplingHead(hidden, skip_channels, 1, g)
-        future_out = (1 if config.predicts_semantics else 0) + (2 if config.predicts_flow else 0)
-        self.future_head = UpsamplingHead(hidden, skip_channels, future_out, g)
+        # The future head has one branch per output: sharing its convolutions between the
+        # grids and the flows let the warp's gradient drown the grids' (the semantic
+        # channel stalled below 0.5 on a store), as it did before flows were output in cells.
+        self.future_head: UpsamplingHead | None = None
+        self.flow_head: UpsamplingHead | None = None
+        if config.predicts_semantics:
+            self.future_head = UpsamplingHead(hidden, skip_channels, 1, g)
+        if config.predicts_flow:
+            self.flow_head = UpsamplingHead(hidden, skip_channels, 2, g)
 
     def encode(self, inputs: torch.Tensor) -> Encoding:
         """Encoder, ConvLSTM, present Gaussian and present head (no latent needed).
@@ -241,18 +249,20 @@ class FlowGuidedPredictor(nn.Module):
         future_feats = torch.stack(outs, dim=1)  # (B, P, hidden, h/D, w/D)
         p = cfg.horizon
         rep_skips = [s.unsqueeze(1).expand(-1, p, *s.shape[1:]).flatten(0, 1) for s in enc.skips]
-        fut = self.future_head(future_feats.flatten(0, 1), rep_skips)  # (B P, out, h, w)
+        feats_flat = future_feats.flatten(0, 1)  # (B P, hidden, h/D, w/D)
 
         present_probs = torch.sigmoid(enc.present_logits.float())
         future_logits = flow = warped = None
-        if cfg.predicts_semantics:
-            future_logits = _upsample(fut[:, :1], full).reshape(b, p, 1, *full)
-        if cfg.predicts_flow:
+        if self.future_head is not None:
+            sem = self.future_head(feats_flat, rep_skips)  # (B P, 1, h, w)
+            future_logits = _upsample(sem, full).reshape(b, p, 1, *full)
+        if self.flow_head is not None:
+            flow_cells = self.flow_head(feats_flat, rep_skips).float()  # (B P, 2, h, w)
             # The head outputs cells of its grid; normalising here keeps the gradient that
             # the warp sends back (about W / 2 per unit of normalised flow) on the scale of
             # the semantic logits', so the flow does not drown the shared head. Normalised
             # flow does not depend on the resolution, so it is upsampled as it is.
-            flow = _upsample(flow_cells_to_normalised(fut[:, -2:].float()), full)
+            flow = _upsample(flow_cells_to_normalised(flow_cells), full)
             flow = flow.reshape(b, p, 2, *full)
             warped = recursive_warp(present_probs, flow)
         return ModelOutput(

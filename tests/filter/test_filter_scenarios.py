@@ -149,14 +149,15 @@ def test_moving_box_heading_after_one_second(mover_run):
 
 
 def test_moving_box_speed_converges(mover_run):
-    # regression bar: what the filter reaches today (0.67-0.73 m/s at 1 s, ~0.3 at 2 s)
+    # regression bar: what the filter reaches today (0.80-0.84 m/s at 1 s, ~0.5 at 2 s)
     for rec in _after_1s(mover_run):
         assert rec.speed_err < 1.0, rec
     assert mover_run[-1].speed_err < 0.6, mover_run[-1]
 
 
 @pytest.mark.xfail(
-    strict=True, reason="issue bar not met yet: speed error 0.67-0.73 m/s at 1 s (see report)"
+    strict=True,
+    reason="issue bar not met yet: speed error 0.80-0.84 m/s at 1 s, ~0.5 at 2 s (see report)",
 )
 def test_moving_box_speed_error_below_half_mps_after_one_second(mover_run):
     for rec in _after_1s(mover_run):
@@ -174,13 +175,14 @@ def test_static_world_under_one_percent_dynamic(static_world_run):
 
 
 def test_static_world_velocity_small(static_world_run):
-    # regression bar: median |v| of static cells is ~0.3 m/s today
+    # regression bar: median |v| of static cells is 0.30-0.39 m/s today
     for rec in static_world_run:
         assert rec.static_median_speed < 0.5, rec
 
 
 @pytest.mark.xfail(
-    strict=True, reason="issue bar not met yet: median |v| of static cells ~0.33 m/s (see report)"
+    strict=True,
+    reason="issue bar not met yet: median |v| of static cells 0.30-0.39 m/s (see report)",
 )
 def test_static_world_median_speed_below_0p2(static_world_run):
     for rec in static_world_run:

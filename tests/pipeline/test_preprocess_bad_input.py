@@ -77,9 +77,7 @@ def test_library_raises_sensor_data_error(
 ) -> None:
     root = shadow_dataroot(synth_dataroot, tmp_path / "root", replace={bad_file: b"\x00" * 22})
     cfg = PreprocessConfig(filter=FilterConfig.small(), lidar_rate="keyframes")
-    with pytest.raises(
-        PreprocessError, match=r"scene \S+ failed: LiDAR file .* is truncated"
-    ):
+    with pytest.raises(PreprocessError, match=r"scene \S+ failed: LiDAR file .* is truncated"):
         preprocess(root, SYNTH_VERSION, tmp_path / "s.zarr", cfg)
     # the reader's own error type, for library users
     with pytest.raises(SensorDataError, match="truncated"):

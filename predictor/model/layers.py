@@ -21,14 +21,20 @@ def group_norm(channels: int, groups: int) -> nn.GroupNorm:
     return nn.GroupNorm(g, channels)
 
 
+#: Slope of the leaky ReLU. With a plain ReLU the few vehicle cells of a grid can fall into
+#: a region where every channel before the output layer is off; no gradient then reaches
+#: them and the future head's grid stalls at sigmoid(bias) < 0.5 (seen on a store).
+LEAKY_SLOPE = 0.1
+
+
 class ConvBlock(nn.Sequential):
-    """Conv (kernel 3) -> GroupNorm -> ReLU, optionally with stride 2."""
+    """Conv (kernel 3) -> GroupNorm -> leaky ReLU, optionally with stride 2."""
 
     def __init__(self, in_channels: int, out_channels: int, *, stride: int = 1, groups: int = 8):
         super().__init__(
             nn.Conv2d(in_channels, out_channels, 3, stride=stride, padding=1, bias=False),
             group_norm(out_channels, groups),
-            nn.ReLU(inplace=True),
+            nn.LeakyReLU(LEAKY_SLOPE, inplace=True),
         )
 
 

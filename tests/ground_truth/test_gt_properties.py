@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from dogm_pipeline.geometry import OUTPUT_GRID, FlatPose
@@ -26,6 +26,8 @@ DT = 0.5
     length=st.floats(3.0, 8.0),
     width=st.floats(1.5, 2.8),
 )
+# a box that leaves the turned grid while its world offset stays under 30 m (found by CI)
+@example(ego_yaw=1.0, box_yaw=0.0, vx=11.0, vy=-6.0, x=3.0, y=-3.0, length=3.0, width=2.0)
 def test_centroid_flow_is_the_displacement_and_coverage_the_area(
     ego_yaw: float,
     box_yaw: float,
@@ -60,7 +62,9 @@ def test_centroid_flow_is_the_displacement_and_coverage_the_area(
     for k in range(5):
         inside = gt.vehicle[k].sum()
         # boxes can leave the 60 m grid at high speed; when fully inside the area is kept
-        centre = np.array([x + vx * DT * k, y + vy * DT * k])
+        # the grid is turned with the ego: test the centre in the ego frame, not the world's
+        wx, wy = x + vx * DT * k, y + vy * DT * k
+        centre = np.array([c * wx - s * wy, s * wx + c * wy])
         if np.abs(centre).max() + 0.5 * math.hypot(length, width) < 30.0:
             assert abs(inside - area_cells) <= 0.04 * area_cells + 2
     for k in range(4):

@@ -39,8 +39,8 @@ def _run_step(app: typer.Typer, title: str, args: list[str]) -> float:
 
 def demo(
     out: Path = typer.Option(Path("demo_out"), "--out", help="Folder for everything written."),
-    scenes: int = typer.Option(3, "--scenes", help="Synthetic scenes."),
-    seconds: float = typer.Option(10.0, "--seconds", help="Length of each scene in seconds."),
+    scenes: int = typer.Option(2, "--scenes", help="Synthetic scenes."),
+    seconds: float = typer.Option(8.0, "--seconds", help="Length of each scene in seconds."),
     steps: int = typer.Option(300, "--steps", help="Training steps of the tiny predictor."),
     seed: int = typer.Option(0, "--seed", help="Seed of the world and of training."),
 ) -> None:

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from dogm_pipeline.categories import VEHICLE_CATEGORIES
 from dogm_pipeline.filter.config import FilterConfig
 from dogm_pipeline.filter.errors import FilterError
 from dogm_pipeline.filter.frames import DogmFrame, run_scene
@@ -40,17 +41,6 @@ from dogm_pipeline.filter.perfect_sensor import box_mask
 from dogm_pipeline.geometry import grid_channels_to_world_vectors
 from dogm_pipeline.sensors.records import SceneRecord
 
-#: CONVENTIONS.md §4 vehicle classes
-VEHICLE_CATEGORIES: tuple[str, ...] = (
-    "vehicle.car",
-    "vehicle.truck",
-    "vehicle.bus.bendy",
-    "vehicle.bus.rigid",
-    "vehicle.trailer",
-    "vehicle.construction",
-    "vehicle.emergency.ambulance",
-    "vehicle.emergency.police",
-)
 MOVING_SPEED_MPS = 0.5
 MIN_LIDAR_POINTS = 20
 FIRST_SECOND_US = 1_000_000

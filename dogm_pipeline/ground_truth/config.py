@@ -5,19 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-#: Vehicle classes of CONVENTIONS.md §4 (default).
-VEHICLE_CATEGORIES: tuple[str, ...] = (
-    "vehicle.car",
-    "vehicle.truck",
-    "vehicle.bus.bendy",
-    "vehicle.bus.rigid",
-    "vehicle.trailer",
-    "vehicle.construction",
-    "vehicle.emergency.ambulance",
-    "vehicle.emergency.police",
-)
-#: Added when ``include_two_wheelers`` is set (FIERY and LSS count them as vehicles).
-TWO_WHEELER_CATEGORIES: tuple[str, ...] = ("vehicle.bicycle", "vehicle.motorcycle")
+from dogm_pipeline.categories import TWO_WHEELER_CATEGORIES, VEHICLE_CATEGORIES
+
+__all__ = ["TWO_WHEELER_CATEGORIES", "VEHICLE_CATEGORIES", "GroundTruthConfig"]
 
 FlowMode = Literal["centroid", "rigid"]
 

@@ -10,15 +10,10 @@ from dataclasses import dataclass, fields
 
 import torch
 
-#: Input channel names in the stored order (CONVENTIONS.md §3).
-INPUT_CHANNELS: tuple[str, ...] = (
-    "unknown",
-    "dynamic",
-    "static",
-    "velocity_u",
-    "velocity_v",
-    "semantics",
-)
+from data_schemas import v1
+
+#: Input channel names in the stored order (CONVENTIONS.md §3), as the schema declares them.
+INPUT_CHANNELS: tuple[str, ...] = v1.INPUT_CHANNELS
 
 
 @dataclass

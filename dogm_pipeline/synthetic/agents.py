@@ -410,6 +410,27 @@ def _parked_vehicle(rng, streets, near_edges, index: int, duration: float) -> Ag
     )
 
 
+def _walker(
+    rng: np.random.Generator, path: Path, speed_mps: float, index: int, duration: float
+) -> Agent:
+    """A pedestrian walking ``path`` at a constant speed, standing still at its end."""
+    t = np.arange(int(math.ceil(duration / 0.01)) + 1, dtype=np.float64) * 0.01
+    s = np.minimum(speed_mps * t, path.length_m)
+    v = np.where(s < path.length_m, speed_mps, 0.0)
+    return Agent(
+        name=f"pedestrian-{index}",
+        category="human.pedestrian.adult",
+        kind=KIND_PEDESTRIAN,
+        size_wlh_m=_jitter_size(rng, (0.62, 0.68, 1.72), 0.08),
+        parked=False,
+        path=path,
+        t_s=t,
+        s_m=s,
+        v_mps=v,
+        vanishes=False,
+    )
+
+
 def _crossing_pedestrian(
     rng: np.random.Generator,
     streets: NDArray[np.float64],
@@ -447,22 +468,7 @@ def _crossing_pedestrian(
     edge = network.SIDEWALK_OUTER_M - 1.0
     a = np.clip(a, streets[0] - edge, streets[-1] + edge)
     b = np.clip(b, streets[0] - edge, streets[-1] + edge)
-    path = filleted_path(np.array([a, b]), 1.5)
-    t = np.arange(int(math.ceil(duration / 0.01)) + 1, dtype=np.float64) * 0.01
-    s = np.minimum(speed * t, path.length_m)
-    v = np.where(s < path.length_m, speed, 0.0)
-    return Agent(
-        name=f"pedestrian-{index}",
-        category="human.pedestrian.adult",
-        kind=KIND_PEDESTRIAN,
-        size_wlh_m=_jitter_size(rng, (0.62, 0.68, 1.72), 0.08),
-        parked=False,
-        path=path,
-        t_s=t,
-        s_m=s,
-        v_mps=v,
-        vanishes=False,
-    )
+    return _walker(rng, filleted_path(np.array([a, b]), 1.5), speed, index, duration)
 
 
 def _pedestrian(rng, streets, near_edges, index: int, duration: float) -> Agent:
@@ -485,21 +491,7 @@ def _pedestrian(rng, streets, near_edges, index: int, duration: float) -> Agent:
     path = filleted_path(corners, 1.5)
     standing = rng.uniform() < 0.3
     cruise = 0.0 if standing else float(rng.uniform(0.9, 1.7))
-    t = np.arange(int(math.ceil(duration / 0.01)) + 1, dtype=np.float64) * 0.01
-    s = np.minimum(cruise * t, path.length_m)
-    v = np.where(s < path.length_m, cruise, 0.0)
-    return Agent(
-        name=f"pedestrian-{index}",
-        category="human.pedestrian.adult",
-        kind=KIND_PEDESTRIAN,
-        size_wlh_m=_jitter_size(rng, (0.62, 0.68, 1.72), 0.08),
-        parked=False,
-        path=path,
-        t_s=t,
-        s_m=s,
-        v_mps=v,
-        vanishes=False,
-    )
+    return _walker(rng, path, cruise, index, duration)
 
 
 def _truncate(path: Path, length_m: float) -> Path:

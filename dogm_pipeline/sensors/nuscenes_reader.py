@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from pyquaternion import Quaternion
 
 from dogm_pipeline.errors import DataRootError
+from dogm_pipeline.sensors.layout import CAMERA_CHANNELS, LIDAR_CHANNEL, TABLES
 from dogm_pipeline.sensors.records import (
     BoxAnnotation,
     CameraFrame,
@@ -32,30 +33,6 @@ from dogm_pipeline.sensors.splits import scene_split
 
 log = logging.getLogger(__name__)
 
-TABLES: tuple[str, ...] = (
-    "category",
-    "attribute",
-    "visibility",
-    "instance",
-    "sensor",
-    "calibrated_sensor",
-    "ego_pose",
-    "log",
-    "scene",
-    "sample",
-    "sample_data",
-    "sample_annotation",
-    "map",
-)
-CAMERA_CHANNELS: tuple[str, ...] = (
-    "CAM_FRONT",
-    "CAM_FRONT_RIGHT",
-    "CAM_BACK_RIGHT",
-    "CAM_BACK",
-    "CAM_BACK_LEFT",
-    "CAM_FRONT_LEFT",
-)
-LIDAR_CHANNEL = "LIDAR_TOP"
 LidarRate = Literal["auto", "sweeps", "keyframes"]
 
 

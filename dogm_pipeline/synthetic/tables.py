@@ -15,23 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from dogm_pipeline.sensors.layout import TABLES
 from dogm_pipeline.synthetic import rig
-
-TABLE_NAMES = (
-    "category",
-    "attribute",
-    "visibility",
-    "instance",
-    "sensor",
-    "calibrated_sensor",
-    "ego_pose",
-    "log",
-    "scene",
-    "sample",
-    "sample_data",
-    "sample_annotation",
-    "map",
-)
 
 Record = dict[str, Any]
 
@@ -202,6 +187,6 @@ def link_chain(records: list[Record]) -> None:
 def write_tables(table_dir: Path, tables: dict[str, list[Record]]) -> None:
     """Write every table as ``<name>.json`` (deterministic text)."""
     table_dir.mkdir(parents=True, exist_ok=True)
-    for name in TABLE_NAMES:
+    for name in TABLES:
         text = json.dumps(tables[name], indent=1, ensure_ascii=True)
         (table_dir / f"{name}.json").write_text(text + "\n", encoding="utf-8")

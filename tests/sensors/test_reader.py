@@ -19,7 +19,7 @@ from dogm_pipeline.sensors import (
     read_lidar_file,
     scene_split,
 )
-from dogm_pipeline.sensors.nuscenes_reader import TABLES
+from dogm_pipeline.sensors.layout import TABLES
 from dogm_pipeline.sensors.splits import hashed_split
 from tests.conftest import REAL_VERSION
 

@@ -16,6 +16,7 @@ from nuscenes.utils.data_classes import LidarPointCloud  # noqa: E402
 from nuscenes.utils.geometry_utils import BoxVisibility, view_points  # noqa: E402
 from pyquaternion import Quaternion  # noqa: E402
 
+from dogm_pipeline.sensors.layout import TABLES  # noqa: E402
 from dogm_pipeline.synthetic import (  # noqa: E402
     TRUTH_DIR,
     VERSION,
@@ -24,7 +25,6 @@ from dogm_pipeline.synthetic import (  # noqa: E402
     read_truth,
     write_world,
 )
-from dogm_pipeline.synthetic.tables import TABLE_NAMES  # noqa: E402
 
 CFG = SynthConfig(num_scenes=1, duration_s=4.0, seed=3, camera_scale=0.1, instance_masks=True)
 
@@ -48,7 +48,7 @@ def truth(world: tuple[Path, list[str]]) -> dict[str, np.ndarray]:
 
 def test_tables_and_scene(nusc: NuScenes, world: tuple[Path, list[str]]) -> None:
     assert world[1] == ["synth-0001"]
-    for name in TABLE_NAMES:
+    for name in TABLES:
         assert len(getattr(nusc, name)) > 0, name
     nusc.list_scenes()
     scene = nusc.scene[0]

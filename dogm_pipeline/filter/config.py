@@ -115,6 +115,9 @@ class FilterConfig:
     free_discount: float = 0.9
     #: birth probability p_B of the persistent/new-born split
     birth_prob: float = 0.02
+    #: no new-born mass in cells whose posterior occupied mass is below this: the clipped
+    #: masses of free and unobserved cells (~1e-4) would otherwise draw most of the births
+    birth_min_occ: float = 0.0
     #: white-acceleration process noise: spectral density q = accel_noise_mps2**2 * 0.1 s,
     #: i.e. a velocity random walk of accel_noise_mps2 * 0.1 m/s per 0.1 s (at any rate)
     accel_noise_mps2: float = 2.0
@@ -150,6 +153,7 @@ class FilterConfig:
             raise ConfigError(f"survival_prob must be < 1, got {self.survival_prob}")
         _check_range("free_discount", self.free_discount, 0.0, 1.0)
         _check_range("birth_prob", self.birth_prob, 0.0, 1.0, open_lo=True)
+        _check_range("birth_min_occ", self.birth_min_occ, 0.0, 1.0)
         _check_range("accel_noise_mps2", self.accel_noise_mps2, 0.0, 100.0)
         _check_range("max_speed_mps", self.max_speed_mps, 0.0, 200.0, open_lo=True)
         _check_range("birth_narrow_weight", self.birth_narrow_weight, 0.0, 1.0)

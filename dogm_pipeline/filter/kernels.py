@@ -193,14 +193,18 @@ def ds_combine(mo_p: float, mf_p: float, mo_z: float, mf_z: float) -> tuple[floa
 
 @njit(parallel=True, cache=True)
 def update_kernel(
-    cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob,
-    m_occ_out, m_free_out, m_occ_pred_out, rho_b_out, rho_p_out,
+    cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob, birth_min_occ,
+    m_occ_out, m_free_out, m_occ_pred_out, rho_b_out, rho_p_out, ratio_out,
 ):  # fmt: skip
     """Occupancy prediction, Dempster update and persistent/new-born split in every cell.
 
     Every cell is updated, also those where no particle was predicted. Per-cell weight sums
-    are float64. Persistent weights are rescaled in place so that they sum to rho_p.
-    Grids are flat (ncells,) float32.
+    are float64. The persistent weights are not rewritten: ``ratio_out`` (ncells,) float64
+    receives rho_p / sum(w) of each cell (0 without particles), the factor that makes the
+    cell's persistent weights sum to rho_p; the moments (where it cancels) and the
+    resampling apply it. Cells whose posterior m_occ is below ``birth_min_occ`` get no
+    new-born mass (their mass stays with the persistent particles, if any). Grids are flat
+    (ncells,) float32.
     """
     ncells = m_free_prev.shape[0]
     for c in prange(ncells):
@@ -213,12 +217,9 @@ def update_kernel(
         mf_p = min(alpha * float(m_free_prev[c]), 1.0 - mo_p)
         mo, mf = ds_combine(mo_p, mf_p, float(z_occ[c]), float(z_free[c]))
         den = mo_p + birth_prob * (1.0 - mo_p)
-        rho_b = mo * birth_prob * (1.0 - mo_p) / den
+        rho_b = mo * birth_prob * (1.0 - mo_p) / den if mo >= birth_min_occ else 0.0
         rho_p = max(mo - rho_b, 0.0)
-        if s > 0.0:
-            ratio = rho_p / s
-            for k in range(lo, hi):
-                w[k] = float(w[k]) * ratio
+        ratio_out[c] = rho_p / s if s > 0.0 else 0.0
         m_occ_out[c] = mo
         m_free_out[c] = mf
         m_occ_pred_out[c] = mo_p
@@ -314,12 +315,13 @@ def birth_kernel(
 
 @njit(parallel=True, cache=True)
 def moments_kernel(
-    cell_start, vx, vy, w, dyn_speed, maha_sq, cov_floor,
+    cell_start, vx, vy, w, ratio, dyn_speed, maha_sq, cov_floor,
     mean_out, cov_out, count_out, pi_dyn_out,
 ):  # fmt: skip
     """Per-cell velocity moments of the persistent particles (after the weight update).
 
-    mean_out (2, ncells) world (vx, vy) m/s; cov_out (3, ncells) (var_x, var_y, cov_xy)
+    ``w`` are the predicted weights; the update's per-cell factor ``ratio`` cancels in every
+    moment, so it only marks cells without persistent weight (ratio 0). mean_out (2, ncells) world (vx, vy) m/s; cov_out (3, ncells) (var_x, var_y, cov_xy)
     (m/s)^2, weighted and biased; count_out (ncells,) int32; pi_dyn_out (ncells,) the weight
     fraction faster than ``dyn_speed`` when mu^T (Sigma + floor I)^-1 mu >= ``maha_sq``, else
     0. Cells with < 2 particles or zero weight get zeros.
@@ -330,19 +332,7 @@ def moments_kernel(
         lo = cell_start[c]
         hi = cell_start[c + 1]
         count_out[c] = hi - lo
-        sw = 0.0
-        sx = 0.0
-        sy = 0.0
-        sf = 0.0
-        for k in range(lo, hi):
-            wk = float(w[k])
-            a = float(vx[k])
-            b = float(vy[k])
-            sw += wk
-            sx += wk * a
-            sy += wk * b
-            sf += wk if a * a + b * b > vmin2 else 0.0  # a select, not a branch
-        if hi - lo < 2 or sw <= 0.0:
+        if hi - lo < 2 or ratio[c] <= 0.0:
             mean_out[0, c] = 0.0
             mean_out[1, c] = 0.0
             cov_out[0, c] = 0.0
@@ -350,21 +340,45 @@ def moments_kernel(
             cov_out[2, c] = 0.0
             pi_dyn_out[c] = 0.0
             continue
-        mx = sx / sw
-        my = sy / sw
-        cxx = 0.0
-        cyy = 0.0
-        cxy = 0.0
+        # one pass of float64 sums about the first particle's velocity (shifted data keeps
+        # the second moments well conditioned)
+        ax = float(vx[lo])
+        ay = float(vy[lo])
+        sw = 0.0
+        sx = 0.0
+        sy = 0.0
+        sxx = 0.0
+        syy = 0.0
+        sxy = 0.0
+        sf = 0.0
         for k in range(lo, hi):
             wk = float(w[k])
-            a = float(vx[k]) - mx
-            b = float(vy[k]) - my
-            cxx += wk * a * a
-            cyy += wk * b * b
-            cxy += wk * a * b
-        cxx /= sw
-        cyy /= sw
-        cxy /= sw
+            a = float(vx[k])
+            b = float(vy[k])
+            sf += wk if a * a + b * b > vmin2 else 0.0  # a select, not a branch
+            a -= ax
+            b -= ay
+            sw += wk
+            sx += wk * a
+            sy += wk * b
+            sxx += wk * a * a
+            syy += wk * b * b
+            sxy += wk * a * b
+        if sw <= 0.0:
+            mean_out[0, c] = 0.0
+            mean_out[1, c] = 0.0
+            cov_out[0, c] = 0.0
+            cov_out[1, c] = 0.0
+            cov_out[2, c] = 0.0
+            pi_dyn_out[c] = 0.0
+            continue
+        dx = sx / sw
+        dy = sy / sw
+        cxx = max(sxx / sw - dx * dx, 0.0)
+        cyy = max(syy / sw - dy * dy, 0.0)
+        cxy = sxy / sw - dx * dy
+        mx = ax + dx
+        my = ay + dy
         mean_out[0, c] = mx
         mean_out[1, c] = my
         cov_out[0, c] = cxx
@@ -391,14 +405,15 @@ def resample_mass_kernel(cell_start, born_start, m_occ, rho_p, mass_out):
 
 @njit(parallel=True, cache=True)
 def resample_kernel(
-    cell_start, x, y, vx, vy, w, born_start, bx, by, bvx, bvy, bw, m_occ, out_start, key,
-    ox, oy, ovx, ovy, ow,
+    cell_start, x, y, vx, vy, w, ratio, born_start, bx, by, bvx, bvy, bw, m_occ, out_start,
+    key, ox, oy, ovx, ovy, ow,
 ):  # fmt: skip
     """Order-preserving systematic resampling per cell from persistent + new-born particles.
 
     Cell c receives ``out_start[c+1] - out_start[c]`` particles drawn systematically (offset
     hashed from the cell) from its persistent then its new-born particles, in order, so the
-    output stays in cell order. Each gets weight m_occ[c] / count.
+    output stays in cell order. Each gets weight m_occ[c] / count. Persistent particle k
+    weighs ``w[k] * ratio[c]`` (the update's factor, see :func:`update_kernel`).
     """
     ncells = m_occ.shape[0]
     for c in prange(ncells):
@@ -411,9 +426,10 @@ def resample_kernel(
         phi = cell_start[c + 1]
         blo = born_start[c]
         bhi = born_start[c + 1]
+        rc = float(ratio[c])
         tot = 0.0
         for k in range(plo, phi):
-            tot += float(w[k])
+            tot += float(w[k]) * rc
         for k in range(blo, bhi):
             tot += float(bw[k])
         wout = float(m_occ[c]) / nout
@@ -424,7 +440,7 @@ def resample_kernel(
         cum = 0.0
         # persistent candidates, then new-born ones, in order (keeps cell order)
         for k in range(plo, phi):
-            cum += float(w[k])
+            cum += float(w[k]) * rc
             while j < nout and target < cum:
                 o = olo + j
                 ox[o] = x[k]

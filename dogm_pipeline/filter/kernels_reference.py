@@ -99,8 +99,11 @@ def ds_combine_reference(mo_p, mf_p, mo_z, mf_z):
     return mo, mf
 
 
-def update_reference(cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob):
-    """Returns (w_new, m_occ, m_free, m_occ_pred, rho_b, rho_p) (float32 like the kernel)."""
+def update_reference(
+    cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob, birth_min_occ=0.0
+):
+    """Returns (ratio, m_occ, m_free, m_occ_pred, rho_b, rho_p): ratio (float64) = rho_p / sum
+    of the cell's weights (0 without particles), the masses float32 like the kernel."""
     ncells = m_free_prev.shape[0]
     counts = np.diff(cell_start)
     cell_of_particle = np.repeat(np.arange(ncells), counts)
@@ -109,12 +112,12 @@ def update_reference(cell_start, w, m_free_prev, z_occ, z_free, alpha, survival,
     mf_p = np.minimum(alpha * m_free_prev.astype(np.float64), 1.0 - mo_p)
     mo, mf = ds_combine_reference(mo_p, mf_p, z_occ.astype(np.float64), z_free.astype(np.float64))
     rho_b = mo * birth_prob * (1.0 - mo_p) / (mo_p + birth_prob * (1.0 - mo_p))
+    rho_b = np.where(mo >= birth_min_occ, rho_b, 0.0)
     rho_p = np.maximum(mo - rho_b, 0.0)
     ratio = np.where(s > 0, rho_p / np.where(s > 0, s, 1.0), 0.0)
-    w_new = (w.astype(np.float64) * ratio[cell_of_particle]).astype(np.float32)
     f32 = np.float32
     return (
-        w_new,
+        ratio,
         mo.astype(f32),
         mf.astype(f32),
         mo_p.astype(f32),
@@ -174,12 +177,13 @@ def birth_reference(
     return bx, by, (v0 * scale).astype(f32), (v1 * scale).astype(f32), bw
 
 
-def moments_reference(cell_start, vx, vy, w, dyn_speed, maha_sq, cov_floor):
-    """Returns (mean (2, ncells), cov (3, ncells), count, pi_dyn) as float64 / int arrays."""
+def moments_reference(cell_start, vx, vy, w, ratio, dyn_speed, maha_sq, cov_floor):
+    """Returns (mean (2, ncells), cov (3, ncells), count, pi_dyn) as float64 / int arrays
+    (two-pass moments with the update's factor ``ratio`` applied to the weights)."""
     ncells = cell_start.shape[0] - 1
     counts = np.diff(cell_start)
     cid = np.repeat(np.arange(ncells), counts)
-    wf = w.astype(np.float64)
+    wf = w.astype(np.float64) * np.asarray(ratio, np.float64)[cid]
     a = vx.astype(np.float64)
     b = vy.astype(np.float64)
     sw = np.bincount(cid, weights=wf, minlength=ncells)
@@ -205,7 +209,7 @@ def moments_reference(cell_start, vx, vy, w, dyn_speed, maha_sq, cov_floor):
 
 
 def resample_reference(
-    cell_start, x, y, vx, vy, w, born_start, bx, by, bvx, bvy, bw, m_occ, out_start, key
+    cell_start, x, y, vx, vy, w, ratio, born_start, bx, by, bvx, bvy, bw, m_occ, out_start, key
 ):
     """Returns (x, y, vx, vy, w) of the resampled particles, cell by cell."""
     outs: list[list[np.ndarray]] = [[], [], [], [], []]
@@ -214,7 +218,7 @@ def resample_reference(
         nout = int(out_start[c + 1] - out_start[c])
         p = slice(cell_start[c], cell_start[c + 1])
         b = slice(born_start[c], born_start[c + 1])
-        cw = np.concatenate([w[p], bw[b]]).astype(np.float64)
+        cw = np.concatenate([w[p].astype(np.float64) * float(ratio[c]), bw[b].astype(np.float64)])
         cand = [np.concatenate([x[p], bx[b]]), np.concatenate([y[p], by[b]]),
                 np.concatenate([vx[p], bvx[b]]), np.concatenate([vy[p], bvy[b]])]  # fmt: skip
         tot = 0.0

@@ -87,9 +87,9 @@ class ParticleFilter:
         nb = config.num_birth
         f32 = np.float32
         self._p = [np.zeros(cap, f32) for _ in range(5)]  # x, y, vx, vy, w (cell order)
+        self._cell = np.zeros(cap, np.int32)
         self._s = [np.zeros(cap, f32) for _ in range(5)]  # sorted scratch
         self._b = [np.zeros(nb, f32) for _ in range(5)]  # new-born
-        self._cell = np.zeros(cap, np.int32)
         self._nchunks = max(1, numba.get_num_threads())
         self._hist = np.zeros((self._nchunks, self.ncells), np.int32)
         self._nblocks = (self.ncells + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK
@@ -104,6 +104,7 @@ class ParticleFilter:
         self.rho_b = np.zeros(self.ncells, f32)
         self.rho_p = np.zeros(self.ncells, f32)
         self._res_mass = np.zeros(self.ncells, f32)
+        self.ratio = np.zeros(self.ncells, np.float64)
         self._mean = np.zeros((2, self.ncells), f32)
         self._cov = np.zeros((3, self.ncells), f32)
         self._count = np.zeros(self.ncells, np.int32)
@@ -207,7 +208,8 @@ class ParticleFilter:
         # occupancy prediction, Dempster update, birth/persistent split (every cell)
         K.update_kernel(
             self.cell_start, sw, m_free_prev, zo, zf, alpha, survival, cfg.birth_prob,
-            self.m_occ, self.m_free, self.m_occ_pred, self.rho_b, self.rho_p,
+            cfg.birth_min_occ,
+            self.m_occ, self.m_free, self.m_occ_pred, self.rho_b, self.rho_p, self.ratio,
         )  # fmt: skip
         t3 = time.perf_counter()
         t["update"] = t3 - t2
@@ -240,7 +242,8 @@ class ParticleFilter:
         u1 = float(K.counter_uniform_scalar(K.stream_key(seed, cyc, STREAM_RESAMPLE_ALLOC)))
         K.allocate_kernel(self._res_mass, cfg.num_persistent, u1, self._out_start, self._block_f)
         K.resample_kernel(
-            self.cell_start, sx, sy, svx, svy, sw, self.born_start, bx, by, bvx, bvy, bw,
+            self.cell_start, sx, sy, svx, svy, sw, self.ratio, self.born_start,
+            bx, by, bvx, bvy, bw,
             self.m_occ, self._out_start, K.stream_key(seed, cyc, STREAM_RESAMPLE),
             x, y, vx, vy, w,
         )  # fmt: skip
@@ -254,7 +257,7 @@ class ParticleFilter:
         """Velocity moments of the persistent particles of the last update."""
         cfg = self.config
         K.moments_kernel(
-            self.cell_start, self._s[2], self._s[3], self._s[4], cfg.dynamic_speed_mps,
+            self.cell_start, self._s[2], self._s[3], self._s[4], self.ratio, cfg.dynamic_speed_mps,
             cfg.dynamic_mahalanobis_sq, cfg.velocity_cov_floor_mps2,
             self._mean, self._cov, self._count, self._pi,
         )  # fmt: skip
@@ -269,9 +272,12 @@ class ParticleFilter:
         return tuple(a[: self.n] for a in self._p)
 
     def persistent(self) -> tuple[NDArray[np.float32], ...]:
-        """(x, y, vx, vy, w) of the sorted, updated persistent particles of the last cycle."""
+        """(x, y, vx, vy, w) of the sorted, updated persistent particles of the last cycle
+        (w with the update's per-cell factor applied: each cell's weights sum to rho_p)."""
         n = int(self.cell_start[-1])
-        return tuple(a[:n] for a in self._s)
+        x, y, vx, vy, w = (a[:n] for a in self._s)
+        cells = np.repeat(np.arange(self.ncells), np.diff(self.cell_start))
+        return x, y, vx, vy, (w.astype(np.float64) * self.ratio[cells]).astype(np.float32)
 
     def born(self) -> tuple[NDArray[np.float32], ...]:
         """(x, y, vx, vy, w) of the new-born particles of the last cycle."""

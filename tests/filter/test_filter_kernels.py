@@ -121,24 +121,28 @@ def _update_inputs(seed: int = 2):
 
 
 def _run_update(w, cell_start, m_free_prev, z_occ, z_free, alpha=0.9, ps=0.99, pb=0.02):
+    """Runs the update; returns the persistent weights with the per-cell factor applied."""
     outs = [np.zeros(NCELLS, np.float32) for _ in range(5)]
+    ratio = np.zeros(NCELLS, np.float64)
     wk = w.copy()
-    K.update_kernel(cell_start, wk, m_free_prev, z_occ, z_free, alpha, ps, pb, *outs)
-    return wk, outs
+    K.update_kernel(cell_start, wk, m_free_prev, z_occ, z_free, alpha, ps, pb, 0.0, *outs, ratio)
+    np.testing.assert_array_equal(wk, w)  # the weights themselves are not rewritten
+    cid = np.repeat(np.arange(NCELLS), np.diff(cell_start))
+    return w.astype(np.float64) * ratio[cid], outs, ratio
 
 
 def test_update_kernel_matches_twin():
     (_, _, _, _, w), cs, mfp, zo, zf = _update_inputs()
-    wk, outs = _run_update(w, cs, mfp, zo, zf)
+    _, outs, ratio = _run_update(w, cs, mfp, zo, zf)
     ref = R.update_reference(cs, w, mfp, zo, zf, 0.9, 0.99, 0.02)
-    np.testing.assert_allclose(wk, ref[0], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(ratio, ref[0], rtol=1e-6, atol=1e-9)
     for got, want in zip(outs, ref[1:], strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
 
 
 def test_update_bookkeeping_and_split_identities():
     (_, _, _, _, w), cs, mfp, zo, zf = _update_inputs(seed=5)
-    wk, (mo, mf, mo_pred, rho_b, rho_p) = _run_update(w, cs, mfp, zo, zf)
+    wk, (mo, mf, mo_pred, rho_b, rho_p), _ = _run_update(w, cs, mfp, zo, zf)
     counts = np.diff(cs)
     cid = np.repeat(np.arange(NCELLS), counts)
     sums = np.bincount(cid, weights=wk.astype(np.float64), minlength=NCELLS)
@@ -200,7 +204,7 @@ def test_birth_persistent_split_identities(m_o, m_pred, p_b):
     outs = [np.zeros(1, np.float32) for _ in range(5)]
     # a measurement that gives m_O exactly m_o when nothing else is known
     K.update_kernel(cs, w, np.zeros(1, np.float32), np.array([m_o], np.float32),
-                    np.zeros(1, np.float32), 1.0, 0.99, p_b, *outs)  # fmt: skip
+                    np.zeros(1, np.float32), 1.0, 0.99, p_b, 0.0, *outs, np.zeros(1))  # fmt: skip
     mo, _, mo_pred, rho_b, rho_p = (float(o[0]) for o in outs)
     assert math.isclose(rho_b + rho_p, mo, abs_tol=1e-6)
     want_b = mo * p_b * (1 - mo_pred) / (mo_pred + p_b * (1 - mo_pred))
@@ -261,14 +265,18 @@ def test_moments_kernel_matches_numpy():
     cov = np.zeros((3, NCELLS), np.float32)
     cnt = np.zeros(NCELLS, np.int32)
     pi = np.zeros(NCELLS, np.float32)
-    K.moments_kernel(cs, vx, vy, w, 0.5, 4.0, 0.01, mean, cov, cnt, pi)
-    rm, rc, rn, rp = R.moments_reference(cs, vx, vy, w, 0.5, 4.0, 0.01)
+    # the update's per-cell factor cancels in the moments; 0 marks cells without weight
+    ratio = np.random.default_rng(8).uniform(0.2, 3.0, NCELLS)
+    ratio[::7] = 0.0
+    K.moments_kernel(cs, vx, vy, w, ratio, 0.5, 4.0, 0.01, mean, cov, cnt, pi)
+    rm, rc, rn, rp = R.moments_reference(cs, vx, vy, w, ratio, 0.5, 4.0, 0.01)
     np.testing.assert_allclose(mean, rm, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(cov, rc, rtol=1e-4, atol=1e-4)
     np.testing.assert_array_equal(cnt, rn)
     np.testing.assert_allclose(pi, rp, atol=1e-5)
     # against np.average / np.cov on one well-filled cell
-    c = int(np.argmax(np.diff(cs)))
+    assert not mean[:, ::7].any() and not pi[::7].any()
+    c = int(np.argmax(np.diff(cs) * (ratio > 0)))
     sl = slice(cs[c], cs[c + 1])
     v = np.stack([vx[sl], vy[sl]]).astype(np.float64)
     ww = w[sl].astype(np.float64)
@@ -287,15 +295,17 @@ def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
     )
     counts = np.diff(cs)
     cid = np.repeat(np.arange(NCELLS), counts)
-    rho_p = np.bincount(cid, weights=w.astype(np.float64), minlength=NCELLS).astype(np.float32)
+    ratio = rng.uniform(0.5, 1.5, NCELLS)  # the update's per-cell factor on the weights
+    wr = w.astype(np.float64) * ratio[cid]
+    rho_p = np.bincount(cid, weights=wr, minlength=NCELLS).astype(np.float32)
     m_occ = (rho_p + rho_b).astype(np.float32)
     mass = np.zeros(NCELLS, np.float32)
     K.resample_mass_kernel(cs, bs, m_occ, rho_p, mass)
     out_start = R.allocate_reference(mass, 15000, 0.6)
     out = [np.zeros(15000, np.float32) for _ in range(5)]
     key = K.stream_key(0, 0, 5)
-    K.resample_kernel(cs, x, y, vx, vy, w, bs, *born, m_occ, out_start, key, *out)
-    ref = R.resample_reference(cs, x, y, vx, vy, w, bs, *born, m_occ, out_start, key)
+    K.resample_kernel(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *out)
+    ref = R.resample_reference(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key)
     for g, r in zip(out, ref, strict=True):
         np.testing.assert_array_equal(g, r)
     # cell order kept; every cell with particles carries exactly its mass (1e-6)

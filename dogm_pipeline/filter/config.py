@@ -113,21 +113,27 @@ class FilterConfig:
     #: survival probability p_S and free-space discount alpha per 0.1 s
     survival_prob: float = 0.99
     free_discount: float = 0.9
-    #: birth probability p_B of the persistent/new-born split
+    #: birth probability p_B of the persistent/new-born split, per 0.1 s: a cycle of dt
+    #: seconds uses 1 - (1 - p_B) ** (dt / 0.1) (0.01 at 20 Hz, 0.096 at 2 Hz keyframes)
     birth_prob: float = 0.02
     #: no new-born mass in cells whose posterior occupied mass is below this: the clipped
     #: masses of free and unobserved cells (~1e-4) would otherwise draw most of the births
-    birth_min_occ: float = 0.0
+    birth_min_occ: float = 0.1
     #: white-acceleration process noise: spectral density q = accel_noise_mps2**2 * 0.1 s,
     #: i.e. a velocity random walk of accel_noise_mps2 * 0.1 m/s per 0.1 s (at any rate)
     accel_noise_mps2: float = 2.0
     #: particle speeds are clamped to this
     max_speed_mps: float = 25.0
+    #: particles with exactly zero velocity (the narrow birth component when
+    #: birth_narrow_std_mps is 0) get no process noise: a static hypothesis stays static
+    #: instead of random-walking (which leaves static cells with |v| ~ 0.3 m/s)
+    static_particles: bool = True
     #: birth velocity prior (world frame): a mixture of a narrow static-like zero-mean
-    #: Gaussian (weight, std) and a broad component: uniform in the disk of radius
-    #: birth_broad_std_mps (birth_broad_uniform) or a zero-mean Gaussian of that std
-    birth_narrow_weight: float = 0.15
-    birth_narrow_std_mps: float = 0.3
+    #: Gaussian (weight, std; std 0: exactly static particles, see static_particles) and a
+    #: broad component: uniform in the disk of radius birth_broad_std_mps
+    #: (birth_broad_uniform) or a zero-mean Gaussian of that std
+    birth_narrow_weight: float = 0.11
+    birth_narrow_std_mps: float = 0.0
     birth_broad_std_mps: float = 20.0
     birth_broad_uniform: bool = True
     #: a cell's dynamic share pi_dyn is the persistent weight faster than dynamic_speed_mps,

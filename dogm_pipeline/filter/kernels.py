@@ -70,9 +70,12 @@ def _cell_of(px: float, py: float, half_m: float, inv_res: float, size: int) -> 
 @njit(parallel=True, cache=True)
 def predict_kernel(
     x, y, vx, vy, w, n, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
-    max_speed, normals, key, half_m, inv_res, size, cell_out, hist,
+    max_speed, keep_static, normals, key, half_m, inv_res, size, cell_out, hist,
 ):  # fmt: skip
     """Constant velocity + white-acceleration noise, in place on the first ``n`` particles.
+
+    With ``keep_static``, particles whose velocity is exactly (0, 0) get no noise: they stay
+    exactly where and what they are (the static hypothesis of the birth prior).
 
     Also moves particles into the shifted grid (``shift_*_m``: new centre - old centre,
     metres), multiplies weights by ``survival``, writes each particle's new cell (-1 when it
@@ -98,6 +101,12 @@ def predict_kernel(
                 n3 = float(normals[j + np.uint64(3)])
                 ovx = float(vx[i])
                 ovy = float(vy[i])
+                if keep_static and ovx == 0.0 and ovy == 0.0:
+                    # a static hypothesis: exactly zero velocity, no process noise
+                    n0 = 0.0
+                    n1 = 0.0
+                    n2 = 0.0
+                    n3 = 0.0
                 pxf = np.float32(
                     float(x[i]) - shift_x_m + ovx * dt_s + pos_corr * n0 + pos_std * n2
                 )
@@ -192,8 +201,9 @@ def ds_combine(mo_p: float, mf_p: float, mo_z: float, mf_z: float) -> tuple[floa
     if norm <= 1e-12:
         return mo_p, mf_p
     mu_p = 1.0 - mo_p - mf_p
-    mo = (mo_p * (1.0 - mf_z) + mu_p * mo_z) / norm
-    mf = (mf_p * (1.0 - mo_z) + mu_p * mf_z) / norm
+    inv = 1.0 / norm  # one division per cell (this runs on every cell of the grid)
+    mo = (mo_p * (1.0 - mf_z) + mu_p * mo_z) * inv
+    mf = (mf_p * (1.0 - mo_z) + mu_p * mf_z) * inv
     return mo, mf
 
 
@@ -222,8 +232,9 @@ def update_kernel(
         mo_p = min(s, survival)
         mf_p = min(alpha * float(m_free_prev[c]), 1.0 - mo_p)
         mo, mf = ds_combine(mo_p, mf_p, float(z_occ[c]), float(z_free[c]))
-        den = mo_p + birth_prob * (1.0 - mo_p)
-        rho_b = mo * birth_prob * (1.0 - mo_p) / den if mo >= birth_min_occ else 0.0
+        rho_b = 0.0
+        if mo >= birth_min_occ:  # free cells skip the division
+            rho_b = mo * birth_prob * (1.0 - mo_p) / (mo_p + birth_prob * (1.0 - mo_p))
         rho_p = max(mo - rho_b, 0.0)
         ratio_out[c] = rho_p / s if s > 0.0 else 0.0
         m_occ_out[c] = mo

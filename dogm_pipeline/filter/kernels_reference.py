@@ -50,7 +50,7 @@ def cell_of(px: np.ndarray, py: np.ndarray, half_m: float, inv_res: float, size:
 
 def predict_reference(
     x, y, vx, vy, w, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
-    max_speed, normals, key, half_m, inv_res, size,
+    max_speed, keep_static, normals, key, half_m, inv_res, size,
 ):  # fmt: skip
     """Returns (x, y, vx, vy, w, cell) after the prediction of every given particle."""
     i = np.arange(x.shape[0], dtype=np.int64)
@@ -61,6 +61,9 @@ def predict_reference(
     n0, n1, n2, n3 = (normals[j + k].astype(np.float64) for k in range(4))
     ovx = vx.astype(np.float64)
     ovy = vy.astype(np.float64)
+    if keep_static:
+        moving = (ovx != 0.0) | (ovy != 0.0)
+        n0, n1, n2, n3 = (np.where(moving, g, 0.0) for g in (n0, n1, n2, n3))
     px = (x.astype(np.float64) - shift_x_m + ovx * dt_s + pos_corr * n0 + pos_std * n2).astype(
         np.float32
     )

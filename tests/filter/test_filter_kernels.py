@@ -47,10 +47,13 @@ def _sorted_state(n: int = 20000, seed: int = 1):
     return [a[order].copy() for a in (x, y, vx, vy, w)], cell_start
 
 
-def test_predict_kernel_matches_twin(normals):
+@pytest.mark.parametrize("keep_static", [False, True])
+def test_predict_kernel_matches_twin(normals, keep_static):
     p = _particles(5000)
+    p[2][::3] = 0.0  # every third particle exactly static
+    p[3][::3] = 0.0
     args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, survival=0.995, vel_std=0.3,
-                pos_corr=0.01, pos_std=0.002, max_speed=12.0)  # fmt: skip
+                pos_corr=0.01, pos_std=0.002, max_speed=12.0, keep_static=keep_static)  # fmt: skip
     key = K.stream_key(5, 7, 1)
     ref = R.predict_reference(
         *[a.copy() for a in p], *args.values(), normals, key, HALF, 1 / RES, SIZE
@@ -64,6 +67,14 @@ def test_predict_kernel_matches_twin(normals):
     np.testing.assert_array_equal(cell, ref[5])
     np.testing.assert_array_equal(hist.sum(0), np.bincount(ref[5][ref[5] >= 0], minlength=NCELLS))
     assert np.hypot(work[2], work[3]).max() <= 12.0 + 1e-4
+    static = (p[2] == 0) & (p[3] == 0)
+    if keep_static:
+        # a static particle keeps v = 0 exactly and only follows the grid shift
+        assert not work[2][static].any() and not work[3][static].any()
+        want_x = (p[0][static].astype(np.float64) - 0.4).astype(np.float32)
+        np.testing.assert_array_equal(work[0][static], want_x)
+    else:
+        assert np.hypot(work[2][static], work[3][static]).min() > 0.0  # they diffuse
 
 
 def test_zero_noise_prediction_is_exact_constant_velocity(normals):
@@ -71,7 +82,7 @@ def test_zero_noise_prediction_is_exact_constant_velocity(normals):
     work = [a.copy() for a in (x, y, vx, vy, w)]
     cell = np.zeros(1000, np.int32)
     hist = np.zeros((1, NCELLS), np.int32)
-    K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, normals,
+    K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, True, normals,
                      K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist)  # fmt: skip
     np.testing.assert_array_equal(
         work[0], (x.astype(np.float64) + vx.astype(np.float64) * 0.1).astype(np.float32)
@@ -345,3 +356,40 @@ def test_birth_in_a_cell_where_no_particle_was_predicted():
     x, y, _, _, w = pf.particles()
     cells = R.cell_of(x, y, 0.5 * 16 * cfg.resolution_m, 1 / cfg.resolution_m, 16)
     assert (cells == c).all() and math.isclose(float(w.astype(np.float64).sum()), 0.9, rel_tol=1e-6)
+
+
+@pytest.mark.parametrize("dt_us", [50_000, 500_000])
+def test_birth_probability_is_per_tenth_of_a_second(dt_us):
+    # static births only, no noise: the particles stay in their cell, so m_O,pred is known
+    cfg = FilterConfig.small(
+        size_cells=16, num_persistent=1000, num_birth=100, birth_narrow_weight=1.0,
+        accel_noise_mps2=0.0, birth_min_occ=0.0,
+    )  # fmt: skip
+    pf = ParticleFilter(cfg)
+    z_occ = np.zeros((16, 16), np.float32)
+    z_occ[3, 5] = 0.6
+    z_free = np.zeros((16, 16), np.float32)
+    for t in (0, dt_us):
+        pf.place_grid(0.0, 0.0)
+        pf.step(z_occ, z_free, t)
+    c = 3 * 16 + 5
+    mo, mo_p, rho_b = (float(a[c]) for a in (pf.m_occ, pf.m_occ_pred, pf.rho_b))
+    assert 0.0 < mo_p < 1.0
+    pb = 1.0 - (1.0 - cfg.birth_prob) ** (dt_us / 1e5)
+    assert math.isclose(rho_b, mo * pb * (1 - mo_p) / (mo_p + pb * (1 - mo_p)), rel_tol=1e-5)
+    x, y, vx, vy, _ = pf.particles()
+    assert not vx.any() and not vy.any()  # static births stay exactly static
+
+
+def test_births_skip_cells_below_birth_min_occ():
+    cfg = FilterConfig.small(size_cells=16, num_persistent=1000, num_birth=100)
+    pf = ParticleFilter(cfg)
+    pf.place_grid(0.0, 0.0)
+    z_occ = np.full((16, 16), 1e-4, np.float32)  # clipped masses everywhere ...
+    z_occ[3, 5] = 0.05  # ... weak evidence here (below birth_min_occ = 0.1)
+    z_occ[9, 9] = 0.8
+    pf.step(z_occ, np.full((16, 16), 1e-4, np.float32), 0)
+    born = np.diff(pf.born_start).reshape(16, 16)
+    assert born[9, 9] == 100 and born.sum() == 100  # every new-born in the one strong cell
+    assert pf.rho_b.reshape(16, 16)[3, 5] == 0.0
+    np.testing.assert_allclose(pf.m_occ.reshape(16, 16)[3, 5], 0.05, rtol=1e-3)

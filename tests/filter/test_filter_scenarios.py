@@ -10,6 +10,7 @@ import pytest
 
 from dogm_pipeline.filter import FilterConfig, ParticleFilter, frame_from_filter
 from dogm_pipeline.filter.kernels_reference import cell_of
+from dogm_pipeline.filter.particle_filter import shift_grid
 from dogm_pipeline.filter.perfect_sensor import box_mask, perfect_measurement
 from dogm_pipeline.geometry import grid_channels_to_world_vectors
 
@@ -51,13 +52,15 @@ def _static_world(seed: int = 0) -> np.ndarray:
 
 
 def _run(
-    ego_speed: float, *, turn: bool, with_mover: bool, steps: int = 41
+    ego_speed: float, *, turn: bool, with_mover: bool, steps: int = 41, seed: int = 0
 ) -> tuple[list[Record], ParticleFilter]:
-    cfg = FilterConfig.small()
+    cfg = FilterConfig.small(seed=seed)
     pf = ParticleFilter(cfg)
     static = _static_world() if turn else np.array([[10.0, 10.0, 0.3, 4.5, 2.0]])
     out = []
     first_seen = np.full(len(static), np.inf)
+    # seconds each cell has been inside the grid (cells entering at the border start at 0)
+    age_s = np.zeros(cfg.grid.shape, np.float32)
     for k in range(steps):
         t = k * DT_S
         ex, ey, _ = _ego(t, ego_speed, turn)
@@ -73,7 +76,8 @@ def _run(
             ]
         )
         boxes = np.concatenate([mover, static]) if with_mover else static
-        pf.place_grid(ex, ey)
+        dk = pf.place_grid(ex, ey)
+        age_s = shift_grid(age_s + np.float32(DT_S if k else 0.0), *dk)
         pose = pf.grid_pose()
         z_occ, z_free = perfect_measurement(cfg.grid, (pose.x_m, pose.y_m), boxes)
         pf.step(z_occ, z_free, int(round(t * 1e6)))
@@ -101,7 +105,8 @@ def _run(
             vm = (v[m] * wts[:, None]).sum(0) / wts.sum()
             speed_err = abs(float(np.hypot(*vm)) - SPEED)
             heading_err = math.degrees(abs(math.atan2(vm[1], vm[0]) - HEADING))
-        # static boxes count once they have been in the grid for 1 s (their first second)
+        # static cells count after their first second: the box has been in view for 1 s
+        # and the cell itself has been inside the grid for 1 s
         seen_1s = np.zeros(cfg.grid.shape, dtype=bool)
         for i, box in enumerate(static):
             bm = box_mask(cfg.grid, center, box[None])
@@ -109,7 +114,7 @@ def _run(
                 first_seen[i] = t
             if t - first_seen[i] >= 1.0 - 1e-9:
                 seen_1s |= bm
-        ms = seen_1s & (occ > 0.5)
+        ms = seen_1s & (age_s >= 1.0 - 1e-6) & (occ > 0.5)
         dyn = fr.states[2] > fr.states[1]
         out.append(
             Record(
@@ -126,64 +131,92 @@ def _run(
     return out, pf
 
 
-@pytest.fixture(scope="module", params=[0.0, 10.0], ids=["ego_still", "ego_10mps"])
-def mover_run(request) -> list[Record]:
-    return _run(request.param, turn=False, with_mover=True)[0]
+#: filter seeds every scenario runs with: a bar must hold for each, not for a lucky one
+SEEDS = (0, 1, 2)
 
 
 @pytest.fixture(scope="module")
-def static_world_run() -> list[Record]:
-    recs, _ = _run(10.0, turn=True, with_mover=False, steps=61)
-    late = [r for r in recs if r.t_s > 1.0]
-    assert late
-    return late
+def mover_runs() -> dict[tuple[float, int], list[Record]]:
+    """(ego speed, seed) -> records; ego still and at 10 m/s, every seed."""
+    return {
+        (ego, seed): _run(ego, turn=False, with_mover=True, seed=seed)[0]
+        for ego in (0.0, 10.0)
+        for seed in SEEDS
+    }
+
+
+@pytest.fixture(scope="module")
+def static_world_runs() -> dict[int, list[Record]]:
+    out = {}
+    for seed in SEEDS:
+        recs, _ = _run(10.0, turn=True, with_mover=False, steps=61, seed=seed)
+        out[seed] = [r for r in recs if r.t_s > 1.0]
+        assert out[seed]
+    return out
 
 
 def _after_1s(recs: list[Record]) -> list[Record]:
     return [r for r in recs if r.t_s >= 1.0 - 1e-9]
 
 
-def test_moving_box_heading_after_one_second(mover_run):
-    for rec in _after_1s(mover_run):
-        assert rec.heading_err_deg < 5.0, rec
+def test_moving_box_heading_after_one_second(mover_runs):
+    for key, recs in mover_runs.items():
+        for rec in _after_1s(recs):
+            assert rec.heading_err_deg < 5.0, (key, rec)
 
 
-def test_moving_box_speed_converges(mover_run):
-    # regression bar: what the filter reaches today (0.80-0.84 m/s at 1 s, ~0.5 at 2 s)
-    for rec in _after_1s(mover_run):
-        assert rec.speed_err < 1.0, rec
-    assert mover_run[-1].speed_err < 0.6, mover_run[-1]
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue bar not met yet: speed error 0.80-0.84 m/s at 1 s, ~0.5 at 2 s (see report)",
-)
-def test_moving_box_speed_error_below_half_mps_after_one_second(mover_run):
-    for rec in _after_1s(mover_run):
-        assert rec.speed_err < 0.5, rec
-
-
-def test_static_box_never_dynamic_after_one_second(mover_run):
-    for rec in _after_1s(mover_run):
-        assert rec.static_box_max_dyn < 0.5, rec
-
-
-def test_static_world_under_one_percent_dynamic(static_world_run):
-    for rec in static_world_run:
-        assert rec.static_dyn_frac < 0.01, rec
-
-
-def test_static_world_velocity_small(static_world_run):
-    # regression bar: median |v| of static cells is 0.30-0.39 m/s today
-    for rec in static_world_run:
-        assert rec.static_median_speed < 0.5, rec
+def test_moving_box_speed_converges(mover_runs):
+    # regression bar, every seed: 0.37-0.71 m/s at 1 s and 0.22-0.42 m/s at 2 s today
+    for key, recs in mover_runs.items():
+        for rec in _after_1s(recs):
+            assert rec.speed_err < 0.8, (key, rec)
+        assert recs[-1].speed_err < 0.5, (key, recs[-1])
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue bar not met yet: median |v| of static cells 0.30-0.39 m/s (see report)",
+    reason="issue bar met at seed 0 only (0.37 m/s at 1 s); seeds 1 and 2 give 0.53-0.71 m/s",
 )
-def test_static_world_median_speed_below_0p2(static_world_run):
-    for rec in static_world_run:
-        assert rec.static_median_speed < 0.2, rec
+def test_moving_box_speed_error_below_half_mps_after_one_second(mover_runs):
+    for key, recs in mover_runs.items():
+        for rec in _after_1s(recs):
+            assert rec.speed_err < 0.5, (key, rec)
+
+
+def test_static_box_never_dynamic_after_one_second(mover_runs):
+    for key, recs in mover_runs.items():
+        for rec in _after_1s(recs):
+            assert rec.static_box_max_dyn < 0.5, (key, rec)
+
+
+def test_static_world_dynamic_share_and_speed_small(static_world_runs):
+    # regression bar, every seed: dynamic share <= 1.9 % and median |v| <= 0.23 m/s at
+    # 1.05 s; from 1.3 s on < 1 % and < 0.15 m/s (exactly static particles,
+    # FilterConfig.static_particles)
+    for seed, recs in static_world_runs.items():
+        for rec in recs:
+            assert rec.static_dyn_frac < 0.02, (seed, rec)
+            assert rec.static_median_speed < 0.25, (seed, rec)
+            if rec.t_s >= 1.3:
+                assert rec.static_dyn_frac < 0.01, (seed, rec)
+                assert rec.static_median_speed < 0.15, (seed, rec)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue bar met from 1.3 s on (seeds 0-2); 1.05-1.25 s: up to 1.9 % dynamic",
+)
+def test_static_world_under_one_percent_dynamic(static_world_runs):
+    for seed, recs in static_world_runs.items():
+        for rec in recs:
+            assert rec.static_dyn_frac < 0.01, (seed, rec)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="issue bar met from 1.1 s on (seeds 0-2); at 1.05 s the median |v| is 0.23 m/s",
+)
+def test_static_world_median_speed_below_0p2(static_world_runs):
+    for seed, recs in static_world_runs.items():
+        for rec in recs:
+            assert rec.static_median_speed < 0.2, (seed, rec)

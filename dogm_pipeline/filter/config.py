@@ -113,8 +113,9 @@ class FilterConfig:
     #: survival probability p_S and free-space discount alpha per 0.1 s
     survival_prob: float = 0.99
     free_discount: float = 0.9
-    #: birth probability p_B of the persistent/new-born split, per 0.1 s: a cycle of dt
-    #: seconds uses 1 - (1 - p_B) ** (dt / 0.1) (0.01 at 20 Hz, 0.096 at 2 Hz keyframes)
+    #: birth probability p_B of the persistent/new-born split, per cycle (not scaled with
+    #: dt: per 0.1 s it would be 0.096 at 2 Hz keyframes, and on the real scene that cut
+    #: the dynamic detection from 60 % to 4 %)
     birth_prob: float = 0.02
     #: no new-born mass in cells whose posterior occupied mass is below this: the clipped
     #: masses of free and unobserved cells (~1e-4) would otherwise draw most of the births

@@ -101,12 +101,13 @@ def predict_kernel(
                 n3 = float(normals[j + np.uint64(3)])
                 ovx = float(vx[i])
                 ovy = float(vy[i])
-                if keep_static and ovx == 0.0 and ovy == 0.0:
-                    # a static hypothesis: exactly zero velocity, no process noise
-                    n0 = 0.0
-                    n1 = 0.0
-                    n2 = 0.0
-                    n3 = 0.0
+                # a static hypothesis (exactly zero velocity) gets no process noise; a
+                # select, not a branch (static and moving particles share cells)
+                g = 0.0 if keep_static and ovx == 0.0 and ovy == 0.0 else 1.0
+                n0 *= g
+                n1 *= g
+                n2 *= g
+                n3 *= g
                 pxf = np.float32(
                     float(x[i]) - shift_x_m + ovx * dt_s + pos_corr * n0 + pos_std * n2
                 )

@@ -175,8 +175,6 @@ class ParticleFilter:
         scale = dt / RATE_REFERENCE_S
         survival = cfg.survival_prob**scale
         alpha = cfg.free_discount**scale
-        # p_B is per 0.1 s too; the first cycle (no particles yet) takes it as given
-        birth_prob = 1.0 - (1.0 - cfg.birth_prob) ** scale if dt > 0.0 else cfg.birth_prob
         dkx, dky = self._pending_shift
         self._pending_shift = (0, 0)
         res = cfg.resolution_m
@@ -209,7 +207,7 @@ class ParticleFilter:
 
         # occupancy prediction, Dempster update, birth/persistent split (every cell)
         K.update_kernel(
-            self.cell_start, sw, m_free_prev, zo, zf, alpha, survival, birth_prob,
+            self.cell_start, sw, m_free_prev, zo, zf, alpha, survival, cfg.birth_prob,
             cfg.birth_min_occ,
             self.m_occ, self.m_free, self.m_occ_pred, self.rho_b, self.rho_p, self.ratio,
         )  # fmt: skip

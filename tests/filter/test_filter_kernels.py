@@ -359,7 +359,7 @@ def test_birth_in_a_cell_where_no_particle_was_predicted():
 
 
 @pytest.mark.parametrize("dt_us", [50_000, 500_000])
-def test_birth_probability_is_per_tenth_of_a_second(dt_us):
+def test_birth_probability_is_per_cycle_and_static_births_stay(dt_us):
     # static births only, no noise: the particles stay in their cell, so m_O,pred is known
     cfg = FilterConfig.small(
         size_cells=16, num_persistent=1000, num_birth=100, birth_narrow_weight=1.0,
@@ -375,7 +375,7 @@ def test_birth_probability_is_per_tenth_of_a_second(dt_us):
     c = 3 * 16 + 5
     mo, mo_p, rho_b = (float(a[c]) for a in (pf.m_occ, pf.m_occ_pred, pf.rho_b))
     assert 0.0 < mo_p < 1.0
-    pb = 1.0 - (1.0 - cfg.birth_prob) ** (dt_us / 1e5)
+    pb = cfg.birth_prob  # the same at 20 Hz and at 2 Hz
     assert math.isclose(rho_b, mo * pb * (1 - mo_p) / (mo_p + pb * (1 - mo_p)), rel_tol=1e-5)
     x, y, vx, vy, _ = pf.particles()
     assert not vx.any() and not vy.any()  # static births stay exactly static

@@ -84,6 +84,18 @@ def predict_kernel(
     """
     nchunks = hist.shape[0]
     nblocks = (n + PARTICLE_BLOCK - 1) // PARTICLE_BLOCK
+    # the state arithmetic is float32 like the state (no float64 round trips: about 25 %
+    # of this loop); the new cell is computed in float64 like everywhere else
+    sx = np.float32(shift_x_m)
+    sy = np.float32(shift_y_m)
+    dt = np.float32(dt_s)
+    ps = np.float32(survival)
+    vs = np.float32(vel_std)
+    pc = np.float32(pos_corr)
+    pp = np.float32(pos_std)
+    vmax2 = np.float32(max_speed * max_speed)
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
     for ch in prange(nchunks):
         blo, bhi = _chunk_blocks(nblocks, ch, nchunks)
         h = hist[ch]
@@ -95,37 +107,29 @@ def predict_kernel(
             for k in range(min(PARTICLE_BLOCK, n - i0)):
                 i = np.uint64(i0 + k)
                 j = base + np.uint64(4 * k)
-                n0 = float(normals[j])
-                n1 = float(normals[j + np.uint64(1)])
-                n2 = float(normals[j + np.uint64(2)])
-                n3 = float(normals[j + np.uint64(3)])
-                ovx = float(vx[i])
-                ovy = float(vy[i])
+                ovx = vx[i]
+                ovy = vy[i]
                 # a static hypothesis (exactly zero velocity) gets no process noise; a
                 # select, not a branch (static and moving particles share cells)
-                g = 0.0 if keep_static and ovx == 0.0 and ovy == 0.0 else 1.0
-                n0 *= g
-                n1 *= g
-                n2 *= g
-                n3 *= g
-                pxf = np.float32(
-                    float(x[i]) - shift_x_m + ovx * dt_s + pos_corr * n0 + pos_std * n2
-                )
-                pyf = np.float32(
-                    float(y[i]) - shift_y_m + ovy * dt_s + pos_corr * n1 + pos_std * n3
-                )
-                nvx = ovx + vel_std * n0
-                nvy = ovy + vel_std * n1
+                g = zero if keep_static and ovx == zero and ovy == zero else one
+                n0 = normals[j] * g
+                n1 = normals[j + np.uint64(1)] * g
+                n2 = normals[j + np.uint64(2)] * g
+                n3 = normals[j + np.uint64(3)] * g
+                pxf = x[i] - sx + ovx * dt + pc * n0 + pp * n2
+                pyf = y[i] - sy + ovy * dt + pc * n1 + pp * n3
+                nvx = ovx + vs * n0
+                nvy = ovy + vs * n1
                 sp2 = nvx * nvx + nvy * nvy
-                if sp2 > max_speed * max_speed:
-                    s = max_speed / math.sqrt(sp2)
-                    nvx *= s
-                    nvy *= s
+                if sp2 > vmax2:  # rare: the clamp in float64
+                    s = max_speed / math.sqrt(float(sp2))
+                    nvx = np.float32(float(nvx) * s)
+                    nvy = np.float32(float(nvy) * s)
                 x[i] = pxf
                 y[i] = pyf
                 vx[i] = nvx
                 vy[i] = nvy
-                w[i] = float(w[i]) * survival
+                w[i] = w[i] * ps
                 c = _cell_of(float(pxf), float(pyf), half_m, inv_res, size)
                 cell_out[i] = c
                 if c >= 0:

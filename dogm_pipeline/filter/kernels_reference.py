@@ -58,25 +58,24 @@ def predict_reference(
         np.int64
     )
     j = base + 4 * (i % PARTICLE_BLOCK)
-    n0, n1, n2, n3 = (normals[j + k].astype(np.float64) for k in range(4))
-    ovx = vx.astype(np.float64)
-    ovy = vy.astype(np.float64)
+    f32 = np.float32
+    n0, n1, n2, n3 = (normals[j + k].astype(f32) for k in range(4))
+    ovx = vx.astype(f32)
+    ovy = vy.astype(f32)
     if keep_static:
-        moving = (ovx != 0.0) | (ovy != 0.0)
-        n0, n1, n2, n3 = (np.where(moving, g, 0.0) for g in (n0, n1, n2, n3))
-    px = (x.astype(np.float64) - shift_x_m + ovx * dt_s + pos_corr * n0 + pos_std * n2).astype(
-        np.float32
-    )
-    py = (y.astype(np.float64) - shift_y_m + ovy * dt_s + pos_corr * n1 + pos_std * n3).astype(
-        np.float32
-    )
-    nvx = ovx + vel_std * n0
-    nvy = ovy + vel_std * n1
-    sp = np.sqrt(nvx * nvx + nvy * nvy)
-    scale = np.where(sp > max_speed, max_speed / np.maximum(sp, 1e-30), 1.0)
-    nvx = (nvx * scale).astype(np.float32)
-    nvy = (nvy * scale).astype(np.float32)
-    nw = (w.astype(np.float64) * survival).astype(np.float32)
+        g = np.where((ovx == 0) & (ovy == 0), f32(0.0), f32(1.0))
+        n0, n1, n2, n3 = (a * g for a in (n0, n1, n2, n3))
+    # float32 arithmetic in the kernel's order
+    px = x.astype(f32) - f32(shift_x_m) + ovx * f32(dt_s) + f32(pos_corr) * n0 + f32(pos_std) * n2
+    py = y.astype(f32) - f32(shift_y_m) + ovy * f32(dt_s) + f32(pos_corr) * n1 + f32(pos_std) * n3
+    nvx = ovx + f32(vel_std) * n0
+    nvy = ovy + f32(vel_std) * n1
+    sp2 = nvx * nvx + nvy * nvy
+    fast = sp2 > f32(max_speed * max_speed)
+    scale = max_speed / np.sqrt(np.where(fast, sp2, f32(1.0)).astype(np.float64))
+    nvx = np.where(fast, (nvx.astype(np.float64) * scale).astype(f32), nvx)
+    nvy = np.where(fast, (nvy.astype(np.float64) * scale).astype(f32), nvy)
+    nw = w.astype(f32) * f32(survival)
     return px, py, nvx, nvy, nw, cell_of(px, py, half_m, inv_res, size)
 
 

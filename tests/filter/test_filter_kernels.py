@@ -62,8 +62,12 @@ def test_predict_kernel_matches_twin(normals, keep_static):
     hist = np.zeros((3, NCELLS), np.int32)
     work = [a.copy() for a in p]
     K.predict_kernel(*work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist)
-    for got, want in zip(work, ref[:5], strict=True):
-        np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+    # float32 arithmetic in the same order: positions and weights bit-identical,
+    # velocities too except the speed clamp (within 1 ulp)
+    for k in (0, 1, 4):
+        np.testing.assert_array_equal(work[k], ref[k])
+    for k in (2, 3):
+        np.testing.assert_allclose(work[k], ref[k], rtol=3e-7, atol=0)
     np.testing.assert_array_equal(cell, ref[5])
     np.testing.assert_array_equal(hist.sum(0), np.bincount(ref[5][ref[5] >= 0], minlength=NCELLS))
     assert np.hypot(work[2], work[3]).max() <= 12.0 + 1e-4
@@ -71,7 +75,7 @@ def test_predict_kernel_matches_twin(normals, keep_static):
     if keep_static:
         # a static particle keeps v = 0 exactly and only follows the grid shift
         assert not work[2][static].any() and not work[3][static].any()
-        want_x = (p[0][static].astype(np.float64) - 0.4).astype(np.float32)
+        want_x = p[0][static] - np.float32(0.4)
         np.testing.assert_array_equal(work[0][static], want_x)
     else:
         assert np.hypot(work[2][static], work[3][static]).min() > 0.0  # they diffuse
@@ -84,12 +88,9 @@ def test_zero_noise_prediction_is_exact_constant_velocity(normals):
     hist = np.zeros((1, NCELLS), np.int32)
     K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, True, normals,
                      K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist)  # fmt: skip
-    np.testing.assert_array_equal(
-        work[0], (x.astype(np.float64) + vx.astype(np.float64) * 0.1).astype(np.float32)
-    )
-    np.testing.assert_array_equal(
-        work[1], (y.astype(np.float64) + vy.astype(np.float64) * 0.1).astype(np.float32)
-    )
+    # float32 arithmetic, like the state
+    np.testing.assert_array_equal(work[0], x + vx * np.float32(0.1))
+    np.testing.assert_array_equal(work[1], y + vy * np.float32(0.1))
     np.testing.assert_array_equal(work[2], vx)
     np.testing.assert_array_equal(work[3], vy)
     np.testing.assert_array_equal(work[4], w)

@@ -350,13 +350,18 @@ def test_birth_in_a_cell_where_no_particle_was_predicted():
     z_occ = np.zeros((16, 16), np.float32)
     z_occ[3, 5] = 0.9
     pf.step(z_occ, np.zeros((16, 16), np.float32), 0)
-    assert pf.n == 1000 and pf.born_start[-1] == 100
+    # the first cycle has no persistent particles: the whole budget is drawn as new-born
+    assert pf.n == 1000 and pf.born_start[-1] == 1000
     c = 3 * 16 + 5
-    assert pf.born_start[c + 1] - pf.born_start[c] == 100
+    assert pf.born_start[c + 1] - pf.born_start[c] == 1000
     assert math.isclose(float(pf.m_occ[c]), 0.9, rel_tol=1e-6)
     x, y, _, _, w = pf.particles()
     cells = R.cell_of(x, y, 0.5 * 16 * cfg.resolution_m, 1 / cfg.resolution_m, 16)
     assert (cells == c).all() and math.isclose(float(w.astype(np.float64).sum()), 0.9, rel_tol=1e-6)
+    # later cycles draw num_birth
+    pf.place_grid(0.0, 0.0)
+    pf.step(z_occ, np.zeros((16, 16), np.float32), 50_000)
+    assert pf.born_start[-1] == 100
 
 
 @pytest.mark.parametrize("dt_us", [50_000, 500_000])
@@ -391,6 +396,6 @@ def test_births_skip_cells_below_birth_min_occ():
     z_occ[9, 9] = 0.8
     pf.step(z_occ, np.full((16, 16), 1e-4, np.float32), 0)
     born = np.diff(pf.born_start).reshape(16, 16)
-    assert born[9, 9] == 100 and born.sum() == 100  # every new-born in the one strong cell
+    assert born[9, 9] == 1000 and born.sum() == 1000  # every new-born in the one strong cell
     assert pf.rho_b.reshape(16, 16)[3, 5] == 0.0
     np.testing.assert_allclose(pf.m_occ.reshape(16, 16)[3, 5], 0.05, rtol=1e-3)

@@ -335,6 +335,16 @@ def birth_kernel(
             bw[j] = wc
 
 
+@njit(cache=True, inline="always")
+def _zero_moments(c, mean_out, cov_out, pi_dyn_out):  # type: ignore[no-untyped-def]
+    mean_out[0, c] = 0.0
+    mean_out[1, c] = 0.0
+    cov_out[0, c] = 0.0
+    cov_out[1, c] = 0.0
+    cov_out[2, c] = 0.0
+    pi_dyn_out[c] = 0.0
+
+
 @njit(parallel=True, cache=True)
 def moments_kernel(
     cell_start, vx, vy, w, ratio, dyn_speed, maha_sq, cov_floor,
@@ -355,12 +365,7 @@ def moments_kernel(
         hi = cell_start[c + 1]
         count_out[c] = hi - lo
         if hi - lo < 2 or ratio[c] <= 0.0:
-            mean_out[0, c] = 0.0
-            mean_out[1, c] = 0.0
-            cov_out[0, c] = 0.0
-            cov_out[1, c] = 0.0
-            cov_out[2, c] = 0.0
-            pi_dyn_out[c] = 0.0
+            _zero_moments(c, mean_out, cov_out, pi_dyn_out)
             continue
         # one pass of float64 sums about the first particle's velocity (shifted data keeps
         # the second moments well conditioned)
@@ -387,12 +392,7 @@ def moments_kernel(
             syy += wk * b * b
             sxy += wk * a * b
         if sw <= 0.0:
-            mean_out[0, c] = 0.0
-            mean_out[1, c] = 0.0
-            cov_out[0, c] = 0.0
-            cov_out[1, c] = 0.0
-            cov_out[2, c] = 0.0
-            pi_dyn_out[c] = 0.0
+            _zero_moments(c, mean_out, cov_out, pi_dyn_out)
             continue
         dx = sx / sw
         dy = sy / sw

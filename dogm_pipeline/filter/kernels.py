@@ -122,9 +122,9 @@ def predict_kernel(
                 nvy = ovy + vs * n1
                 sp2 = nvx * nvx + nvy * nvy
                 if sp2 > vmax2:  # rare: the clamp in float64
-                    s = max_speed / math.sqrt(float(sp2))
-                    nvx = np.float32(float(nvx) * s)
-                    nvy = np.float32(float(nvy) * s)
+                    s = max_speed / math.sqrt(np.float64(sp2))
+                    nvx = np.float32(np.float64(nvx) * s)
+                    nvy = np.float32(np.float64(nvy) * s)
                 x[i] = pxf
                 y[i] = pyf
                 vx[i] = nvx
@@ -224,8 +224,9 @@ def update_kernel(
     receives rho_p / sum(w) of each cell (0 without particles), the factor that makes the
     cell's persistent weights sum to rho_p; the moments (where it cancels) and the
     resampling apply it. Cells whose posterior m_occ is below ``birth_min_occ`` get no
-    new-born mass (their mass stays with the persistent particles, if any). Grids are flat
-    (ncells,) float32.
+    new-born mass: their mass stays with the persistent particles, and a cell without any
+    (rho_p = rho_b = 0) reports its m_occ for this cycle only. Grids are flat (ncells,)
+    float32.
     """
     ncells = m_free_prev.shape[0]
     for c in prange(ncells):
@@ -240,7 +241,9 @@ def update_kernel(
         rho_b = 0.0
         if mo >= birth_min_occ:  # free cells skip the division
             rho_b = mo * birth_prob * (1.0 - mo_p) / (mo_p + birth_prob * (1.0 - mo_p))
-        rho_p = max(mo - rho_b, 0.0)
+        # a cell without predicted particles carries only its new-born mass (none below
+        # birth_min_occ: that little mass is reported in m_occ but no particle keeps it)
+        rho_p = max(mo - rho_b, 0.0) if s > 0.0 else 0.0
         ratio_out[c] = rho_p / s if s > 0.0 else 0.0
         m_occ_out[c] = mo
         m_free_out[c] = mf
@@ -353,8 +356,9 @@ def moments_kernel(
     """Per-cell velocity moments of the persistent particles (after the weight update).
 
     ``w`` are the predicted weights; the update's per-cell factor ``ratio`` cancels in every
-    moment, so it only marks cells without persistent weight (ratio 0). mean_out (2, ncells) world (vx, vy) m/s; cov_out (3, ncells) (var_x, var_y, cov_xy)
-    (m/s)^2, weighted and biased; count_out (ncells,) int32; pi_dyn_out (ncells,) the weight
+    moment, so it only marks cells without persistent weight (ratio 0). mean_out (2, ncells)
+    world (vx, vy) m/s; cov_out (3, ncells) (var_x, var_y, cov_xy) (m/s)^2, weighted and
+    biased; count_out (ncells,) int32; pi_dyn_out (ncells,) the weight
     fraction faster than ``dyn_speed`` when mu^T (Sigma + floor I)^-1 mu >= ``maha_sq``, else
     0. Cells with < 2 particles or zero weight get zeros.
     """
@@ -369,20 +373,21 @@ def moments_kernel(
             continue
         # one pass of float64 sums about the first particle's velocity (shifted data keeps
         # the second moments well conditioned)
-        ax = float(vx[lo])
-        ay = float(vy[lo])
-        sw = 0.0
-        sx = 0.0
-        sy = 0.0
-        sxx = 0.0
-        syy = 0.0
-        sxy = 0.0
-        sf = 0.0
+        ax = np.float64(vx[lo])  # np.float64: float() of a float32 stays float32 in numba
+        ay = np.float64(vy[lo])
+        zero = np.float64(0.0)
+        sw = zero
+        sx = zero
+        sy = zero
+        sxx = zero
+        syy = zero
+        sxy = zero
+        sf = zero
         for k in range(np.uint64(lo), np.uint64(hi)):
-            wk = float(w[k])
-            a = float(vx[k])
-            b = float(vy[k])
-            sf += wk if a * a + b * b > vmin2 else 0.0  # a select, not a branch
+            wk = np.float64(w[k])
+            a = np.float64(vx[k])
+            b = np.float64(vy[k])
+            sf += wk if a * a + b * b > vmin2 else zero  # a select, not a branch
             a -= ax
             b -= ay
             sw += wk

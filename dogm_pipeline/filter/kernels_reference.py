@@ -115,7 +115,7 @@ def update_reference(
     mo, mf = ds_combine_reference(mo_p, mf_p, z_occ.astype(np.float64), z_free.astype(np.float64))
     rho_b = mo * birth_prob * (1.0 - mo_p) / (mo_p + birth_prob * (1.0 - mo_p))
     rho_b = np.where(mo >= birth_min_occ, rho_b, 0.0)
-    rho_p = np.maximum(mo - rho_b, 0.0)
+    rho_p = np.where(s > 0, np.maximum(mo - rho_b, 0.0), 0.0)
     ratio = np.where(s > 0, rho_p / np.where(s > 0, s, 1.0), 0.0)
     f32 = np.float32
     return (

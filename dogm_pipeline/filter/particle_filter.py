@@ -84,7 +84,8 @@ class ParticleFilter:
         size = config.size_cells
         self.ncells = size * size
         cap = config.num_persistent
-        # the first cycle (no persistent particles) draws the whole budget as new-born
+        # a cycle without persistent particles (the first one; or after everything left the
+        # grid) draws the whole budget as new-born
         nb = max(config.num_birth, config.num_persistent)
         f32 = np.float32
         self._p = [np.zeros(cap, f32) for _ in range(5)]  # x, y, vx, vy, w (cell order)
@@ -217,7 +218,9 @@ class ParticleFilter:
 
         # births: exact total, systematic allocation over rho_b
         u0 = float(K.counter_uniform_scalar(K.stream_key(seed, cyc, STREAM_BIRTH_ALLOC)))
-        n_birth = cfg.num_birth if self.n > 0 else max(cfg.num_birth, cfg.num_persistent)
+        # no persistent particle after the sort: the whole budget is drawn as new-born
+        no_persistent = int(self.cell_start[-1]) == 0
+        n_birth = max(cfg.num_birth, cfg.num_persistent) if no_persistent else cfg.num_birth
         K.allocate_kernel(self.rho_b, n_birth, u0, self.born_start, self._block_f)
         bx, by, bvx, bvy, bw = self._b
         K.birth_kernel(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -62,12 +63,9 @@ def test_predict_kernel_matches_twin(normals, keep_static):
     hist = np.zeros((3, NCELLS), np.int32)
     work = [a.copy() for a in p]
     K.predict_kernel(*work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist)
-    # float32 arithmetic in the same order: positions and weights bit-identical,
-    # velocities too except the speed clamp (within 1 ulp)
-    for k in (0, 1, 4):
-        np.testing.assert_array_equal(work[k], ref[k])
-    for k in (2, 3):
-        np.testing.assert_allclose(work[k], ref[k], rtol=3e-7, atol=0)
+    # float32 arithmetic in the same order (the speed clamp in float64): bit-identical
+    for got, want in zip(work, ref[:5], strict=True):
+        np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(cell, ref[5])
     np.testing.assert_array_equal(hist.sum(0), np.bincount(ref[5][ref[5] >= 0], minlength=NCELLS))
     assert np.hypot(work[2], work[3]).max() <= 12.0 + 1e-4
@@ -132,40 +130,52 @@ def _update_inputs(seed: int = 2):
     return (x, y, vx, vy, w), cell_start, m_free_prev, z_occ, z_free
 
 
-def _run_update(w, cell_start, m_free_prev, z_occ, z_free, alpha=0.9, ps=0.99, pb=0.02):
+def _run_update(
+    w, cell_start, m_free_prev, z_occ, z_free, alpha=0.9, ps=0.99, pb=0.02, min_occ=0.0
+):  # fmt: skip
     """Runs the update; returns the persistent weights with the per-cell factor applied."""
     outs = [np.zeros(NCELLS, np.float32) for _ in range(5)]
     ratio = np.zeros(NCELLS, np.float64)
     wk = w.copy()
-    K.update_kernel(cell_start, wk, m_free_prev, z_occ, z_free, alpha, ps, pb, 0.0, *outs, ratio)
+    K.update_kernel(
+        cell_start, wk, m_free_prev, z_occ, z_free, alpha, ps, pb, min_occ, *outs, ratio
+    )
     np.testing.assert_array_equal(wk, w)  # the weights themselves are not rewritten
     cid = np.repeat(np.arange(NCELLS), np.diff(cell_start))
     return w.astype(np.float64) * ratio[cid], outs, ratio
 
 
-def test_update_kernel_matches_twin():
+@pytest.mark.parametrize("min_occ", [0.0, 0.3])
+def test_update_kernel_matches_twin(min_occ):
     (_, _, _, _, w), cs, mfp, zo, zf = _update_inputs()
-    _, outs, ratio = _run_update(w, cs, mfp, zo, zf)
-    ref = R.update_reference(cs, w, mfp, zo, zf, 0.9, 0.99, 0.02)
+    _, outs, ratio = _run_update(w, cs, mfp, zo, zf, min_occ=min_occ)
+    ref = R.update_reference(cs, w, mfp, zo, zf, 0.9, 0.99, 0.02, min_occ)
     np.testing.assert_allclose(ratio, ref[0], rtol=1e-6, atol=1e-9)
     for got, want in zip(outs, ref[1:], strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
 
 
-def test_update_bookkeeping_and_split_identities():
+@pytest.mark.parametrize("min_occ", [0.0, 0.3])
+def test_update_bookkeeping_and_split_identities(min_occ):
     (_, _, _, _, w), cs, mfp, zo, zf = _update_inputs(seed=5)
-    wk, (mo, mf, mo_pred, rho_b, rho_p), _ = _run_update(w, cs, mfp, zo, zf)
+    wk, (mo, mf, mo_pred, rho_b, rho_p), _ = _run_update(w, cs, mfp, zo, zf, min_occ=min_occ)
     counts = np.diff(cs)
     cid = np.repeat(np.arange(NCELLS), counts)
     sums = np.bincount(cid, weights=wk.astype(np.float64), minlength=NCELLS)
     has = counts > 0
     # persistent weights of each cell sum to rho_p (1e-6)
     np.testing.assert_allclose(sums[has], rho_p[has], atol=1e-6)
-    # rho_b + rho_p = m_O; both non-negative
-    np.testing.assert_allclose(rho_b + rho_p, mo, atol=1e-6)
+    # rho_b + rho_p = m_O where particles or new-born ones carry the mass; both >= 0
+    gated = mo < min_occ
+    carried = has | ~gated
+    np.testing.assert_allclose((rho_b + rho_p)[carried], mo[carried], atol=1e-6)
     assert (rho_b >= 0).all() and (rho_p >= 0).all()
-    # no prediction: everything is new-born
-    np.testing.assert_allclose(rho_b[~has], mo[~has], atol=1e-7)
+    assert (rho_b[gated] == 0).all()  # no births below birth_min_occ
+    # no prediction: everything is new-born, or nothing where the gate holds
+    np.testing.assert_allclose(rho_b[~has & ~gated], mo[~has & ~gated], atol=1e-7)
+    assert (rho_p[~has] == 0).all()
+    if min_occ > 0:
+        assert (~has & gated & (mo > 0)).any()  # the gated, empty case is exercised
     # m_O,pred limited to p_S; masses valid
     assert mo_pred.max() <= 0.99 + 1e-7
     assert (mo >= 0).all() and (mf >= 0).all() and (mo + mf <= 1 + 1e-6).all()
@@ -308,6 +318,7 @@ def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
     counts = np.diff(cs)
     cid = np.repeat(np.arange(NCELLS), counts)
     ratio = rng.uniform(0.5, 1.5, NCELLS)  # the update's per-cell factor on the weights
+    ratio[::5] = 0.0  # cells whose persistent particles carry no weight (births only)
     wr = w.astype(np.float64) * ratio[cid]
     rho_p = np.bincount(cid, weights=wr, minlength=NCELLS).astype(np.float32)
     m_occ = (rho_p + rho_b).astype(np.float32)
@@ -320,6 +331,12 @@ def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
     ref = R.resample_reference(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key)
     for g, r in zip(out, ref, strict=True):
         np.testing.assert_array_equal(g, r)
+    # a cell whose persistent particles carry no weight resamples its new-born ones only
+    zero = np.flatnonzero((ratio == 0) & (counts > 0) & (np.diff(bs) > 0))
+    assert zero.size
+    for c in zero[:20]:
+        got = out[0][out_start[c] : out_start[c + 1]]
+        assert np.isin(got, born[0][bs[c] : bs[c + 1]]).all()
     # cell order kept; every cell with particles carries exactly its mass (1e-6)
     cell = R.cell_of(out[0], out[1], HALF, 1 / RES, SIZE)
     assert (np.diff(cell) >= 0).all()
@@ -366,10 +383,11 @@ def test_birth_in_a_cell_where_no_particle_was_predicted():
 
 @pytest.mark.parametrize("dt_us", [50_000, 500_000])
 def test_birth_probability_is_per_cycle_and_static_births_stay(dt_us):
-    # static births only, no noise: the particles stay in their cell, so m_O,pred is known
+    # static births only, default process noise: static particles get none and stay in
+    # their cell, so m_O,pred is known
     cfg = FilterConfig.small(
         size_cells=16, num_persistent=1000, num_birth=100, birth_narrow_weight=1.0,
-        accel_noise_mps2=0.0, birth_min_occ=0.0,
+        birth_min_occ=0.0,
     )  # fmt: skip
     pf = ParticleFilter(cfg)
     z_occ = np.zeros((16, 16), np.float32)
@@ -385,6 +403,29 @@ def test_birth_probability_is_per_cycle_and_static_births_stay(dt_us):
     assert math.isclose(rho_b, mo * pb * (1 - mo_p) / (mo_p + pb * (1 - mo_p)), rel_tol=1e-5)
     x, y, vx, vy, _ = pf.particles()
     assert not vx.any() and not vy.any()  # static births stay exactly static
+    # without static particles the same births pick up process noise
+    moving = ParticleFilter(dataclasses.replace(cfg, static_particles=False))
+    for t in (0, dt_us):
+        moving.place_grid(0.0, 0.0)
+        moving.step(z_occ, z_free, t)
+    _, _, pvx, pvy, _ = moving.persistent()  # the predicted ones (this cycle's births are 0)
+    assert pvx.size > 0 and np.hypot(pvx, pvy).min() > 0.0
+
+
+def test_a_cycle_without_persistent_particles_draws_the_whole_budget():
+    cfg = FilterConfig.small(size_cells=16, num_persistent=1000, num_birth=100)
+    pf = ParticleFilter(cfg)
+    z_occ = np.zeros((16, 16), np.float32)
+    z_occ[3, 5] = 0.9
+    z_free = np.zeros((16, 16), np.float32)
+    for i, ego_x in enumerate((0.0, 0.0, 100.0)):  # the last move leaves every particle behind
+        pf.place_grid(ego_x, 0.0)
+        pf.step(z_occ, z_free, i * 50_000)
+        if i == 1:
+            assert pf.born_start[-1] == 100  # persistent particles: num_birth
+    assert pf.cell_start[-1] == 0 and pf.born_start[-1] == 1000
+    x, y, vx, vy, _ = pf.particles()
+    assert pf.n == 1000 and np.unique(np.stack([x, y, vx, vy]), axis=1).shape[1] > 900
 
 
 def test_births_skip_cells_below_birth_min_occ():

@@ -206,6 +206,27 @@ def polar_extremes_kernel(
                     r_gnd[a] = max(r_gnd[a], src_g[b])
 
 
+@njit(cache=True, inline="always")
+def _bin_masses(k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip):  # type: ignore[no-untyped-def]
+    """(m_occ, m_free) of polar bin (range bin k, azimuth bin a): the Gaussian around the
+    nearest obstacle, free before it or up to the farthest ground return, clipped."""
+    r = (k + 0.5) * dr_m
+    ro = r_obs[a]
+    mo = 0.0
+    mf = 0.0
+    if ro < math.inf:
+        d = r - ro
+        g = math.exp(-d * d * inv2s2) if abs(d) < reach else 0.0
+        mo = occ_mass * g
+        if r < ro:
+            mf = free_mass * (1.0 - g)
+    elif r_gnd[a] >= 0.0 and r <= r_gnd[a]:
+        mf = free_mass
+    mo = min(max(mo, clip), 1.0 - clip)
+    mf = max(clip, min(mf, 1.0 - mo - clip))
+    return mo, mf
+
+
 @njit(parallel=True, cache=True)
 def polar_masses_kernel(r_obs, r_gnd, dr_m, occ_mass, sigma_m, free_mass, clip, out):
     """(NR, NA, 2) float32 (m_occ, m_free) of the polar bins; range bin k has its centre at
@@ -214,22 +235,8 @@ def polar_masses_kernel(r_obs, r_gnd, dr_m, occ_mass, sigma_m, free_mass, clip, 
     inv2s2 = 0.5 / (sigma_m * sigma_m)
     reach = 5.0 * sigma_m
     for k in prange(nr):
-        r = (k + 0.5) * dr_m
         for a in range(na):
-            ro = r_obs[a]
-            rg = r_gnd[a]
-            mo = 0.0
-            mf = 0.0
-            if ro < math.inf:
-                d = r - ro
-                g = math.exp(-d * d * inv2s2) if abs(d) < reach else 0.0
-                mo = occ_mass * g
-                if r < ro:
-                    mf = free_mass * (1.0 - g)
-            elif rg >= 0.0 and r <= rg:
-                mf = free_mass
-            mo = min(max(mo, clip), 1.0 - clip)
-            mf = max(clip, min(mf, 1.0 - mo - clip))
+            mo, mf = _bin_masses(k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip)
             out[k, a, 0] = mo
             out[k, a, 1] = mf
 
@@ -251,26 +258,6 @@ def cartesian_kernel(lut, off_r, off_c, polar, z_occ, z_free):
             else:
                 z_occ[r, c] = 0.0
                 z_free[r, c] = 0.0
-
-
-@njit(cache=True, inline="always")
-def _bin_masses(k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip):  # type: ignore[no-untyped-def]
-    """(m_occ, m_free) of polar bin (range bin k, azimuth bin a), as polar_masses_kernel."""
-    r = (k + 0.5) * dr_m
-    ro = r_obs[a]
-    mo = 0.0
-    mf = 0.0
-    if ro < math.inf:
-        d = r - ro
-        g = math.exp(-d * d * inv2s2) if abs(d) < reach else 0.0
-        mo = occ_mass * g
-        if r < ro:
-            mf = free_mass * (1.0 - g)
-    elif r_gnd[a] >= 0.0 and r <= r_gnd[a]:
-        mf = free_mass
-    mo = min(max(mo, clip), 1.0 - clip)
-    mf = max(clip, min(mf, 1.0 - mo - clip))
-    return mo, mf
 
 
 @njit(parallel=True, cache=True)

@@ -430,6 +430,33 @@ def resample_mass_kernel(cell_start, born_start, m_occ, rho_p, mass_out):
         mass_out[c] = m_occ[c] if (has_p or has_b) else 0.0
 
 
+@njit(cache=True, inline="always")
+def _put(o, px, py, pvx, pvy, wout, ox, oy, ovx, ovy, ow):  # type: ignore[no-untyped-def]
+    """Write one resampled particle to output slot ``o``."""
+    ox[o] = px
+    oy[o] = py
+    ovx[o] = pvx
+    ovy[o] = pvy
+    ow[o] = wout
+
+
+@njit(cache=True, inline="always")
+def _walk(  # type: ignore[no-untyped-def]
+    lo, hi, w, scale, x, y, vx, vy, j, cum, u, step, nout, olo, wout, ox, oy, ovx, ovy, ow
+):
+    """The systematic walk of one cell over candidates lo..hi (weights ``w * scale``),
+    continuing at output ``j`` with cumulative weight ``cum``; returns the new (j, cum).
+    Target j sits at (u + j) * step; a candidate takes every target below its cum."""
+    target = (u + j) * step
+    for k in range(np.uint64(lo), np.uint64(hi)):
+        cum += float(w[k]) * scale
+        while j < nout and target < cum:
+            _put(np.uint64(olo + j), x[k], y[k], vx[k], vy[k], wout, ox, oy, ovx, ovy, ow)
+            j += 1
+            target = (u + j) * step
+    return j, cum
+
+
 @njit(parallel=True, cache=True)
 def resample_kernel(
     cell_start, x, y, vx, vy, w, ratio, born_start, bx, by, bvx, bvy, bw, m_occ, out_start,
@@ -462,32 +489,14 @@ def resample_kernel(
         wout = float(m_occ[c]) / nout
         step = tot / nout
         u = _uniform(key, c)
-        target = (u * step) if tot > 0.0 else 0.0
-        j = 0
-        cum = 0.0
         # persistent candidates, then new-born ones, in order (keeps cell order)
-        for k in range(np.uint64(plo), np.uint64(phi)):
-            cum += float(w[k]) * rc
-            while j < nout and target < cum:
-                o = np.uint64(olo + j)
-                ox[o] = x[k]
-                oy[o] = y[k]
-                ovx[o] = vx[k]
-                ovy[o] = vy[k]
-                ow[o] = wout
-                j += 1
-                target = (u + j) * step
-        for k in range(np.uint64(blo), np.uint64(bhi)):
-            cum += float(bw[k])
-            while j < nout and target < cum:
-                o = np.uint64(olo + j)
-                ox[o] = bx[k]
-                oy[o] = by[k]
-                ovx[o] = bvx[k]
-                ovy[o] = bvy[k]
-                ow[o] = wout
-                j += 1
-                target = (u + j) * step
+        j, cum = _walk(
+            plo, phi, w, rc, x, y, vx, vy, 0, 0.0, u, step, nout, olo, wout, ox, oy, ovx, ovy, ow
+        )
+        j, cum = _walk(
+            blo, bhi, bw, 1.0, bx, by, bvx, bvy, j, cum, u, step, nout, olo, wout,
+            ox, oy, ovx, ovy, ow,
+        )  # fmt: skip
         # targets left by rounding go to the last candidate
         if j < nout:
             if bhi > blo:
@@ -495,9 +504,4 @@ def resample_kernel(
             else:
                 lx, ly, lvx, lvy = x[phi - 1], y[phi - 1], vx[phi - 1], vy[phi - 1]
             for jj in range(j, nout):
-                o = olo + jj
-                ox[o] = lx
-                oy[o] = ly
-                ovx[o] = lvx
-                ovy[o] = lvy
-                ow[o] = wout
+                _put(np.uint64(olo + jj), lx, ly, lvx, lvy, wout, ox, oy, ovx, ovy, ow)

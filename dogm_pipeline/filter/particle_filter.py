@@ -86,7 +86,7 @@ class ParticleFilter:
         cap = config.num_persistent
         # a cycle without persistent particles (the first one; or after everything left the
         # grid) draws the whole budget as new-born
-        nb = max(config.num_birth, config.num_persistent)
+        self._full_birth = nb = max(config.num_birth, config.num_persistent)
         f32 = np.float32
         self._p = [np.zeros(cap, f32) for _ in range(5)]  # x, y, vx, vy, w (cell order)
         self._cell = np.zeros(cap, np.int32)
@@ -220,7 +220,7 @@ class ParticleFilter:
         u0 = float(K.counter_uniform_scalar(K.stream_key(seed, cyc, STREAM_BIRTH_ALLOC)))
         # no persistent particle after the sort: the whole budget is drawn as new-born
         no_persistent = int(self.cell_start[-1]) == 0
-        n_birth = max(cfg.num_birth, cfg.num_persistent) if no_persistent else cfg.num_birth
+        n_birth = self._full_birth if no_persistent else cfg.num_birth
         K.allocate_kernel(self.rho_b, n_birth, u0, self.born_start, self._block_f)
         bx, by, bvx, bvy, bw = self._b
         K.birth_kernel(

@@ -137,6 +137,11 @@ class FilterConfig:
     birth_narrow_std_mps: float = 0.0
     birth_broad_std_mps: float = 20.0
     birth_broad_uniform: bool = True
+    #: the narrow component's weight in a cell is scaled by 1 - the cell's predicted free
+    #: mass: occupancy appearing where the grid believed free space was brought by motion
+    #: (the DS conflict m_free,pred x m_occ,z), so the front of a moving object gets no
+    #: static hypotheses, while cells seen for the first time (unknown) still do
+    static_birth_free_gate: bool = True
     #: a cell's dynamic share pi_dyn is the persistent weight faster than dynamic_speed_mps,
     #: counted only when the mean velocity passes mu^T Sigma^-1 mu >= dynamic_mahalanobis_sq
     dynamic_speed_mps: float = 0.5

@@ -290,10 +290,14 @@ def allocate_kernel(mass, total, u0, starts, block_tot):
 @njit(parallel=True, cache=True)
 def birth_kernel(
     rho_b, born_start, normals, disk, key, half_m, res_m, size, narrow_weight, narrow_std,
-    broad_std, broad_uniform, max_speed, bx, by, bvx, bvy, bw,
+    broad_std, broad_uniform, max_speed, m_free_prev, alpha, free_gate, bx, by, bvx, bvy, bw,
 ):  # fmt: skip
     """New-born particles: ``born_start[c]..born_start[c+1]`` in cell c, uniformly jittered
-    inside the cell, velocity from the narrow/broad mixture prior, weights rho_b / count."""
+    inside the cell, velocity from the narrow/broad mixture prior, weights rho_b / count.
+
+    With ``free_gate`` the narrow component's weight in cell c is scaled by
+    1 - min(alpha * m_free_prev[c], 1), the cell's predicted free mass: occupancy that
+    appears in a cell believed free was brought there by motion."""
     ncells = rho_b.shape[0]
     for c in prange(ncells):
         lo = born_start[c]
@@ -301,6 +305,9 @@ def birth_kernel(
         if hi <= lo:
             continue
         wc = float(rho_b[c]) / (hi - lo)
+        nw = narrow_weight
+        if free_gate:
+            nw = narrow_weight * (1.0 - min(alpha * float(m_free_prev[c]), 1.0))
         r = c // size
         col = c % size
         for j in range(np.uint64(lo), np.uint64(hi)):
@@ -313,7 +320,7 @@ def birth_kernel(
             )
             u3 = float(h & np.uint64(0xFFFF)) * (1.0 / 65536.0)
             h2 = _hash(key ^ _M2, j)
-            if u3 < narrow_weight:
+            if u3 < nw:
                 t = np.int64(h2 & _TABLE_MASK)
                 v0 = narrow_std * float(normals[t])
                 v1 = narrow_std * float(normals[t + 1])

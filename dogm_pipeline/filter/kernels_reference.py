@@ -142,7 +142,7 @@ def allocate_reference(mass: np.ndarray, total: int, u0: float) -> np.ndarray:
 
 def birth_reference(
     rho_b, born_start, normals, disk, key, half_m, res_m, size, narrow_weight, narrow_std,
-    broad_std, broad_uniform, max_speed,
+    broad_std, broad_uniform, max_speed, m_free_prev, alpha, free_gate,
 ):  # fmt: skip
     """Returns (bx, by, bvx, bvy, bw) of all new-born particles."""
     counts = np.diff(born_start)
@@ -157,7 +157,10 @@ def birth_reference(
     u3 = (h & np.uint64(0xFFFF)).astype(np.float64) / 65536.0
     h2 = counter_hash(np.uint64(key) ^ _M2, j)
     t = (h2 & np.uint64(NORMAL_TABLE_SIZE - 1)).astype(np.int64)
-    narrow = u3 < narrow_weight
+    nw = np.full(rho_b.shape[0], float(narrow_weight))
+    if free_gate:
+        nw = narrow_weight * (1.0 - np.minimum(alpha * m_free_prev.astype(np.float64), 1.0))
+    narrow = u3 < nw[c]
     g0 = normals[t].astype(np.float64)
     g1 = normals[t + 1].astype(np.float64)
     if broad_uniform:

@@ -227,7 +227,7 @@ class ParticleFilter:
             self.rho_b, self.born_start, self.normals, self.disk, K.stream_key(seed, cyc, STREAM_BIRTH),
             half, res, size, cfg.birth_narrow_weight, cfg.birth_narrow_std_mps,
             cfg.birth_broad_std_mps, cfg.birth_broad_uniform, cfg.max_speed_mps,
-            bx, by, bvx, bvy, bw,
+            m_free_prev, alpha, cfg.static_birth_free_gate, bx, by, bvx, bvy, bw,
         )  # fmt: skip
         t4 = time.perf_counter()
         t["birth"] = t4 - t3

@@ -253,19 +253,21 @@ def test_allocate_kernel_exact_totals_and_twin():
 def test_birth_kernel_matches_twin_and_bookkeeping(normals, disk):
     rng = np.random.default_rng(1)
     rho_b = np.where(rng.random(NCELLS) < 0.2, rng.uniform(0, 1, NCELLS), 0).astype(np.float32)
+    free_prev = rng.uniform(0, 1, NCELLS).astype(np.float32)
     starts = R.allocate_reference(rho_b, 5000, 0.5)
     out = [np.zeros(5000, np.float32) for _ in range(5)]
     key = K.stream_key(1, 2, 3)
+    common = (HALF, RES, SIZE, 0.3, 0.3, 8.0)
     K.birth_kernel(
-        rho_b, starts, normals, disk, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, True, 20.0, *out
+        rho_b, starts, normals, disk, key, *common, True, 20.0, free_prev, 0.9, False, *out
     )
-    for uniform in (True, False):
+    for uniform, gate in ((True, False), (False, False), (True, True)):
         got = [np.zeros(5000, np.float32) for _ in range(5)]
         K.birth_kernel(
-            rho_b, starts, normals, disk, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, uniform, 20.0, *got
+            rho_b, starts, normals, disk, key, *common, uniform, 20.0, free_prev, 0.9, gate, *got
         )
         ref = R.birth_reference(
-            rho_b, starts, normals, disk, key, HALF, RES, SIZE, 0.3, 0.3, 8.0, uniform, 20.0
+            rho_b, starts, normals, disk, key, *common, uniform, 20.0, free_prev, 0.9, gate
         )
         for g, r in zip(got, ref, strict=True):
             np.testing.assert_allclose(g, r, rtol=1e-5, atol=1e-5)
@@ -279,6 +281,31 @@ def test_birth_kernel_matches_twin_and_bookkeeping(normals, disk):
     has = counts > 0
     np.testing.assert_allclose(sums[has], rho_b[has], atol=1e-6)
     assert np.hypot(bvx, bvy).max() <= 20.0 + 1e-4
+
+
+def test_birth_free_gate_scales_the_static_share(normals, disk):
+    # two halves of the grid: believed free (predicted free mass 1) and unknown (0); with the
+    # gate, exactly static new-borns (narrow std 0) appear only in the unknown half
+    rho_b = np.full(NCELLS, 0.5, np.float32)
+    free_prev = np.zeros(NCELLS, np.float32)
+    free_prev[: NCELLS // 2] = 1.0 / 0.9  # alpha * m_free_prev = 1
+    n = 40 * NCELLS
+    starts = R.allocate_reference(rho_b, n, 0.5)
+    cell = np.repeat(np.arange(NCELLS), np.diff(starts))
+    freed = cell < NCELLS // 2
+    for gate in (False, True):
+        out = [np.zeros(n, np.float32) for _ in range(5)]
+        key = K.stream_key(4, 0, 3)
+        K.birth_kernel(
+            rho_b, starts, normals, disk, key, HALF, RES, SIZE, 0.2, 0.0, 8.0, True, 20.0,
+            free_prev, 0.9, gate, *out,
+        )  # fmt: skip
+        static = (out[2] == 0) & (out[3] == 0)
+        assert abs(static[~freed].mean() - 0.2) < 0.02, gate
+        if gate:
+            assert not static[freed].any()
+        else:
+            assert abs(static[freed].mean() - 0.2) < 0.02
 
 
 def test_moments_kernel_matches_numpy():
@@ -313,8 +340,9 @@ def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
     rho_b = np.where(rng.random(NCELLS) < 0.2, rng.uniform(0, 0.5, NCELLS), 0).astype(np.float32)
     bs = R.allocate_reference(rho_b, 3000, 0.25)
     born = R.birth_reference(
-        rho_b, bs, normals, disk, K.stream_key(0, 0, 3), HALF, RES, SIZE, 0.3, 0.3, 8.0, True, 20.0
-    )
+        rho_b, bs, normals, disk, K.stream_key(0, 0, 3), HALF, RES, SIZE, 0.3, 0.3, 8.0, True,
+        20.0, np.zeros(NCELLS, np.float32), 1.0, False,
+    )  # fmt: skip
     counts = np.diff(cs)
     cid = np.repeat(np.arange(NCELLS), counts)
     ratio = rng.uniform(0.5, 1.5, NCELLS)  # the update's per-cell factor on the weights
@@ -440,3 +468,47 @@ def test_births_skip_cells_below_birth_min_occ():
     assert born[9, 9] == 1000 and born.sum() == 1000  # every new-born in the one strong cell
     assert pf.rho_b.reshape(16, 16)[3, 5] == 0.0
     np.testing.assert_allclose(pf.m_occ.reshape(16, 16)[3, 5], 0.05, rtol=1e-3)
+
+
+def test_occupancy_appearing_in_believed_free_space_gets_no_static_births():
+    # cell A is seen free for 0.5 s and then occupied (something drove in); cell B is seen
+    # for the first time occupied: only B's new-borns may be exactly static
+    cfg = FilterConfig.small(
+        size_cells=16, num_persistent=4000, num_birth=2000, birth_narrow_weight=0.5
+    )
+    a, b = 3 * 16 + 5, 9 * 16 + 9
+    z_free = np.zeros(16 * 16, np.float32)
+    z_free[a] = 0.8
+    z_occ = np.zeros(16 * 16, np.float32)
+    z_occ[12 * 16 + 2] = 0.9  # some persistent particles elsewhere: births are num_birth
+    pf = ParticleFilter(cfg)
+    for k in range(10):
+        pf.place_grid(0.0, 0.0)
+        pf.step(z_occ.reshape(16, 16), z_free.reshape(16, 16), k * 50_000)
+    assert pf.m_free[a] > 0.9
+    z_occ[a] = z_occ[b] = 0.9
+    z_free[a] = 0.0
+    pf.place_grid(0.0, 0.0)
+    pf.step(z_occ.reshape(16, 16), z_free.reshape(16, 16), 10 * 50_000)
+    assert pf.cell_start[-1] > 0 and pf.born_start[-1] == cfg.num_birth
+    _, _, bvx, bvy, _ = pf.born()
+    static = (bvx == 0) & (bvy == 0)
+    in_a = slice(pf.born_start[a], pf.born_start[a + 1])
+    in_b = slice(pf.born_start[b], pf.born_start[b + 1])
+    assert static[in_b].size > 200 and static[in_a].size > 200
+    assert abs(static[in_b].mean() - 0.5) < 0.1
+    assert static[in_a].mean() < 0.5 * (1 - 0.9 * 0.9**0.5) + 0.05  # 1 - alpha * m_free
+    # without the gate both cells draw the configured share
+    off = ParticleFilter(dataclasses.replace(cfg, static_birth_free_gate=False))
+    z_occ[a] = z_occ[b] = 0.0
+    z_free[a] = 0.8
+    for k in range(10):
+        off.place_grid(0.0, 0.0)
+        off.step(z_occ.reshape(16, 16), z_free.reshape(16, 16), k * 50_000)
+    z_occ[a] = z_occ[b] = 0.9
+    z_free[a] = 0.0
+    off.place_grid(0.0, 0.0)
+    off.step(z_occ.reshape(16, 16), z_free.reshape(16, 16), 10 * 50_000)
+    _, _, bvx, bvy, _ = off.born()
+    static = (bvx == 0) & (bvy == 0)
+    assert abs(static[off.born_start[a] : off.born_start[a + 1]].mean() - 0.5) < 0.1

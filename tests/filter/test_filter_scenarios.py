@@ -166,16 +166,16 @@ def test_moving_box_heading_after_one_second(mover_runs):
 
 
 def test_moving_box_speed_converges(mover_runs):
-    # regression bar, every seed: 0.77-0.86 m/s at 1 s and 0.42-0.44 m/s at 2 s today
+    # regression bar, every seed: 0.75-0.80 m/s at 1 s and 0.41-0.43 m/s at 2 s today
     for key, recs in mover_runs.items():
         for rec in _after_1s(recs):
-            assert rec.speed_err < 0.95, (key, rec)
+            assert rec.speed_err < 0.9, (key, rec)
         assert recs[-1].speed_err < 0.5, (key, recs[-1])
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue bar not met: at 1 s the speed error is 0.77-0.86 m/s (seeds 0-2); it "
+    reason="issue bar not met: at 1 s the speed error is 0.75-0.80 m/s (seeds 0-2); it "
     "falls below 0.5 m/s after about 1.7 s",
 )
 def test_moving_box_speed_error_below_half_mps_after_one_second(mover_runs):
@@ -191,7 +191,7 @@ def test_static_box_never_dynamic_after_one_second(mover_runs):
 
 
 def test_static_world_under_one_percent_dynamic(static_world_runs):
-    # every seed: at most 0.24 %
+    # every seed: at most 0.16 %
     for seed, recs in static_world_runs.items():
         for rec in recs:
             assert rec.static_dyn_frac < 0.01, (seed, rec)
@@ -199,7 +199,7 @@ def test_static_world_under_one_percent_dynamic(static_world_runs):
 
 def test_static_world_median_speed_below_0p2(static_world_runs):
     # exactly static particles (FilterConfig.static_particles) and a first cycle that draws
-    # the whole particle budget: at most 0.04 m/s, every seed
+    # the whole particle budget: at most 0.05 m/s, every seed
     for seed, recs in static_world_runs.items():
         for rec in recs:
             assert rec.static_median_speed < 0.2, (seed, rec)

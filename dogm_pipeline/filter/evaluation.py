@@ -14,6 +14,13 @@ since LiDAR evidence spreads past the box edge):
         fraction whose occupied cells have a dynamic share sum(P_D) / sum(P_S + P_D) >= 0.5;
     velocity_error_median_mps: median |v_cell - v_truth| over the occupied, velocity-valid
         footprint cells of moving vehicles;
+    velocity_error_along_median_mps: over the same cells, the signed median of the error's
+        component along the truth's direction of motion (< 0: the cells are slower than the
+        vehicle, e.g. lagging an acceleration); velocity_error_cross_median_mps: the median
+        absolute component across it;
+    object_velocity_error_median_mps: median over the moving-vehicle keyframes with such
+        cells of |occupancy-weighted mean cell velocity - v_truth| (the vehicle as a whole:
+        a velocity shear along the footprint cancels here, a bias does not);
     parked_false_dynamic_rate: dynamic fraction of the occupied footprint cells of parked
         vehicles;
     static_false_dynamic_rate: dynamic fraction of occupied static-world cells (synthetic:
@@ -54,6 +61,9 @@ class EvalCounts:
     moving_detected: int = 0
     moving_unobserved: int = 0
     velocity_errors: list[NDArray[np.float64]] = field(default_factory=list)
+    along_errors: list[NDArray[np.float64]] = field(default_factory=list)
+    cross_errors: list[NDArray[np.float64]] = field(default_factory=list)
+    object_errors: list[float] = field(default_factory=list)
     parked_cells: int = 0
     parked_dynamic: int = 0
     static_cells: int = 0
@@ -69,12 +79,20 @@ class EvalCounts:
         def rate(a: int, b: int) -> float:
             return float(a / b) if b else float("nan")
 
+        def median(parts: list[NDArray[np.float64]]) -> float:
+            return float(np.median(np.concatenate(parts))) if parts else float("nan")
+
         errs = np.concatenate(self.velocity_errors) if self.velocity_errors else np.zeros(0)
         return {
             "dynamic_detection_rate": rate(
                 self.moving_detected, self.moving_seen - self.moving_unobserved
             ),
             "velocity_error_median_mps": float(np.median(errs)) if errs.size else float("nan"),
+            "velocity_error_along_median_mps": median(self.along_errors),
+            "velocity_error_cross_median_mps": median(self.cross_errors),
+            "object_velocity_error_median_mps": (
+                float(np.median(self.object_errors)) if self.object_errors else float("nan")
+            ),
             "parked_false_dynamic_rate": rate(self.parked_dynamic, self.parked_cells),
             "static_false_dynamic_rate": rate(self.static_dynamic, self.static_cells),
             "occupied_agreement": rate(self.occupied_in_truth, self.occupied_cells),
@@ -135,7 +153,14 @@ def _score_frame(
             counts.moving_detected += int(share >= 0.5)
             mv = m & frame.velocity_valid
             if mv.any():
-                counts.velocity_errors.append(np.linalg.norm(v_world[mv] - ob.velocity, axis=1))
+                d = v_world[mv] - ob.velocity
+                counts.velocity_errors.append(np.linalg.norm(d, axis=1))
+                along = ob.velocity / np.linalg.norm(ob.velocity)  # moving: >= 0.5 m/s
+                counts.along_errors.append(d @ along)
+                counts.cross_errors.append(np.abs(d @ np.array([-along[1], along[0]])))
+                wts = (st[1] + st[2])[mv].astype(np.float64)
+                mean = (v_world[mv] * wts[:, None]).sum(0) / wts.sum()
+                counts.object_errors.append(float(np.linalg.norm(mean - ob.velocity)))
         else:
             counts.parked_cells += int(m.sum())
             counts.parked_dynamic += int((m & dyn).sum())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,7 +16,11 @@ GRID = GridSpec(size_cells=100, resolution_m=0.2)
 
 
 def _frame(
-    t_us: int, mover_xy: tuple[float, float], mover_dynamic: bool, parked_dynamic: bool
+    t_us: int,
+    mover_xy: tuple[float, float],
+    mover_dynamic: bool,
+    parked_dynamic: bool,
+    mover_v: tuple[float, float] = (9.0, 0.0),
 ) -> DogmFrame:
     center = (0.0, 0.0)
     st = np.zeros((4, 100, 100), np.float32)
@@ -27,7 +32,7 @@ def _frame(
     for m, dyn in ((mover, mover_dynamic), (parked, parked_dynamic), (wall, False)):
         st[:, m] = 0.0
         st[2 if dyn else 1, m] = 1.0
-    vel[:, mover] = world_vectors_to_grid_channels(np.array([9.0, 0.0]), 0.0)[:, None]
+    vel[:, mover] = world_vectors_to_grid_channels(np.array(mover_v), 0.0)[:, None]
     return DogmFrame(
         timestamp_us=t_us, sample_token=f"s{t_us}", grid=GRID, grid_pose=FlatPose(x_m=0.0, y_m=0.0, yaw_rad=0.0),
         states=st, velocity=vel, velocity_cov=np.zeros((3, 100, 100), np.float32),
@@ -62,6 +67,9 @@ def test_scores_of_a_perfect_and_a_wrong_filter(tmp_path):
     assert rep["moving_vehicle_keyframes"] == 3
     assert rep["dynamic_detection_rate"] == 1.0
     assert math.isclose(rep["velocity_error_median_mps"], 1.0, abs_tol=1e-5)
+    assert math.isclose(rep["velocity_error_along_median_mps"], -1.0, abs_tol=1e-5)  # slow
+    assert math.isclose(rep["velocity_error_cross_median_mps"], 0.0, abs_tol=1e-5)
+    assert math.isclose(rep["object_velocity_error_median_mps"], 1.0, abs_tol=1e-5)
     assert rep["parked_false_dynamic_rate"] == 0.0 and rep["static_false_dynamic_rate"] == 0.0
     assert rep["occupied_agreement"] == 1.0 and rep["free_agreement"] == 1.0
     bad = [_frame(t, (2.0 + 0.5 * i, 0.0), False, True) for i, t in enumerate(stamps)]
@@ -69,3 +77,38 @@ def test_scores_of_a_perfect_and_a_wrong_filter(tmp_path):
     score_synthetic(bad, tmp_path / "t.npz", c, margin_m=0.0)
     rep = c.report()
     assert rep["dynamic_detection_rate"] == 0.0 and rep["parked_false_dynamic_rate"] == 1.0
+
+
+def test_velocity_error_breakdown_along_across_and_per_object(tmp_path):
+    stamps = [i * 500_000 for i in range(5)]
+    _truth(tmp_path / "t.npz", stamps)
+    # the truth drives at (10, 0): cells at (11, -2) are 1 m/s fast and 2 m/s off sideways
+    frames = [
+        _frame(t, (2.0 + 0.5 * i, 0.0), True, False, mover_v=(11.0, -2.0))
+        for i, t in enumerate(stamps)
+    ]
+    c = EvalCounts()
+    score_synthetic(frames, tmp_path / "t.npz", c, margin_m=0.0)
+    rep = c.report()
+    assert math.isclose(rep["velocity_error_along_median_mps"], 1.0, abs_tol=1e-5)
+    assert math.isclose(rep["velocity_error_cross_median_mps"], 2.0, abs_tol=1e-5)
+    assert math.isclose(rep["velocity_error_median_mps"], math.sqrt(5.0), abs_tol=1e-5)
+    assert math.isclose(rep["object_velocity_error_median_mps"], math.sqrt(5.0), abs_tol=1e-5)
+    assert len(c.object_errors) == 3  # one per scored moving-vehicle keyframe
+    # a shear along the footprint (rear 8, front 12 m/s) cancels in the object error only
+    sheared = []
+    for i, t in enumerate(stamps):
+        fr = _frame(t, (2.0 + 0.5 * i, 0.0), True, False, mover_v=(10.0, 0.0))
+        m = box_mask(GRID, (0.0, 0.0), np.array([[2.0 + 0.5 * i, 0.0, 0.0, 4.0, 2.0]]))
+        rows = np.flatnonzero(m.any(axis=1))
+        front = np.zeros_like(m)
+        front[rows[: len(rows) // 2]] = True  # rows of smaller index lie at larger world x
+        vel = fr.velocity.copy()
+        for sel, vx in ((m & front, 12.0), (m & ~front, 8.0)):
+            vel[:, sel] = world_vectors_to_grid_channels(np.array([vx, 0.0]), 0.0)[:, None]
+        sheared.append(dataclasses.replace(fr, velocity=vel))
+    c = EvalCounts()
+    score_synthetic(sheared, tmp_path / "t.npz", c, margin_m=0.0)
+    rep = c.report()
+    assert math.isclose(rep["velocity_error_median_mps"], 2.0, abs_tol=1e-5)
+    assert rep["object_velocity_error_median_mps"] < 1e-5

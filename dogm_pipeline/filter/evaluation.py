@@ -21,6 +21,11 @@ since LiDAR evidence spreads past the box edge):
     object_velocity_error_median_mps: median over the moving-vehicle keyframes with such
         cells of |occupancy-weighted mean cell velocity - v_truth| (the vehicle as a whole:
         a velocity shear along the footprint cancels here, a bias does not);
+    velocity_error_median_{steady,accelerating,braking}_mps: velocity_error_median_mps over
+        the keyframes where the vehicle's speed changes by less than ACCEL_THRESHOLD_MPS2 /
+        speeds up / slows down by more (the rate of change of the truth speed, a central
+        difference over +- ACCEL_WINDOW_S; NaN where no keyframe is in that phase), over
+        velocity_cells_{steady,accelerating,braking} cells;
     parked_false_dynamic_rate: dynamic fraction of the occupied footprint cells of parked
         vehicles;
     static_false_dynamic_rate: dynamic fraction of occupied static-world cells (synthetic:
@@ -51,6 +56,11 @@ from dogm_pipeline.sensors.records import SceneRecord
 MOVING_SPEED_MPS = 0.5
 MIN_LIDAR_POINTS = 20
 FIRST_SECOND_US = 1_000_000
+#: motion phases of the velocity error: |d speed / dt| below this is steady, m/s^2
+ACCEL_THRESHOLD_MPS2 = 0.5
+#: half-width of the central difference that gives d speed / dt, seconds
+ACCEL_WINDOW_S = 0.5
+PHASES = ("steady", "accelerating", "braking")
 
 
 @dataclass
@@ -64,6 +74,9 @@ class EvalCounts:
     along_errors: list[NDArray[np.float64]] = field(default_factory=list)
     cross_errors: list[NDArray[np.float64]] = field(default_factory=list)
     object_errors: list[float] = field(default_factory=list)
+    phase_errors: dict[str, list[NDArray[np.float64]]] = field(
+        default_factory=lambda: {p: [] for p in PHASES}
+    )
     parked_cells: int = 0
     parked_dynamic: int = 0
     static_cells: int = 0
@@ -93,6 +106,11 @@ class EvalCounts:
             "object_velocity_error_median_mps": (
                 float(np.median(self.object_errors)) if self.object_errors else float("nan")
             ),
+            **{f"velocity_error_median_{p}_mps": median(self.phase_errors[p]) for p in PHASES},
+            **{
+                f"velocity_cells_{p}": int(sum(e.size for e in self.phase_errors[p]))
+                for p in PHASES
+            },
             "parked_false_dynamic_rate": rate(self.parked_dynamic, self.parked_cells),
             "static_false_dynamic_rate": rate(self.static_dynamic, self.static_cells),
             "occupied_agreement": rate(self.occupied_in_truth, self.occupied_cells),
@@ -107,6 +125,29 @@ class EvalCounts:
         }
 
 
+def _phase(accel_mps2: float) -> str | None:
+    if not math.isfinite(accel_mps2):
+        return None
+    if accel_mps2 >= ACCEL_THRESHOLD_MPS2:
+        return "accelerating"
+    if accel_mps2 <= -ACCEL_THRESHOLD_MPS2:
+        return "braking"
+    return "steady"
+
+
+def _speed_rate(times_s: NDArray[np.float64], speeds: NDArray[np.float64], t_s: float) -> float:
+    """Central difference of speed over +- ACCEL_WINDOW_S around t_s (clipped to the samples
+    present; NaN with fewer than two distinct sample times)."""
+    if times_s.size < 2:
+        return float("nan")
+    t0 = max(t_s - ACCEL_WINDOW_S, float(times_s[0]))
+    t1 = min(t_s + ACCEL_WINDOW_S, float(times_s[-1]))
+    if t1 - t0 <= 1e-6:
+        return float("nan")
+    v0, v1 = np.interp([t0, t1], times_s, speeds)
+    return float((v1 - v0) / (t1 - t0))
+
+
 def _grown(boxes: NDArray[np.float64], margin_m: float) -> NDArray[np.float64]:
     b = np.array(boxes, dtype=np.float64).reshape(-1, 5)
     b[:, 3:5] += 2 * margin_m
@@ -119,6 +160,8 @@ class _Obj:
     velocity: NDArray[np.float64]  # (2,) world m/s
     kind: str  # "moving", "parked", "other"
     key: str
+    #: d speed / dt of the truth, m/s^2 (NaN: unknown)
+    accel_mps2: float = float("nan")
 
 
 def _score_frame(
@@ -155,6 +198,9 @@ def _score_frame(
             if mv.any():
                 d = v_world[mv] - ob.velocity
                 counts.velocity_errors.append(np.linalg.norm(d, axis=1))
+                phase = _phase(ob.accel_mps2)
+                if phase is not None:
+                    counts.phase_errors[phase].append(counts.velocity_errors[-1])
                 along = ob.velocity / np.linalg.norm(ob.velocity)  # moving: >= 0.5 m/s
                 counts.along_errors.append(d @ along)
                 counts.cross_errors.append(np.abs(d @ np.array([-along[1], along[0]])))
@@ -215,6 +261,8 @@ def score_synthetic(
             box = np.array([pose[ti, j, 0], pose[ti, j, 1], pose[ti, j, 2], size[j, 1], size[j, 0]])
             if (box_mask(fr.grid, center, _grown(box, margin_m)) & occ).any():
                 first_us[j] = fr.timestamp_us
+    times_s = (stamps - stamps[0]) * 1e-6
+    speeds = np.hypot(vel[..., 0], vel[..., 1])
     for fr in frames:
         idx = np.flatnonzero(stamps == fr.timestamp_us)
         if idx.size == 0:
@@ -233,8 +281,18 @@ def score_synthetic(
                 kind = "parked"
             elif is_vehicle and old and speed >= MOVING_SPEED_MPS:
                 kind = "moving"
+            accel = float("nan")
+            if kind == "moving":
+                here = present[:, j]
+                accel = _speed_rate(times_s[here], speeds[here, j], float(times_s[ti]))
             objs.append(
-                _Obj(box=box, velocity=vel[ti, j].astype(np.float64), kind=kind, key=str(j))
+                _Obj(
+                    box=box,
+                    velocity=vel[ti, j].astype(np.float64),
+                    kind=kind,
+                    key=str(j),
+                    accel_mps2=accel,
+                )
             )
         _score_frame(fr, objs, static_boxes, counts, margin_m, truth_free=True)
 
@@ -245,10 +303,17 @@ def score_annotations(
     """Add one real scene's frames to ``counts`` (keyframe annotations)."""
     by_token = {kf.sample_token: kf for kf in scene.keyframes}
     first_us: dict[str, int] = {}
+    track: dict[str, list[tuple[float, float]]] = {}  # instance -> (t s, speed) where known
+    t_first = scene.keyframes[0].timestamp_us if scene.keyframes else 0
     for key_frame in scene.keyframes:
         for b in key_frame.boxes:
             if b.num_lidar_pts >= 1 and b.instance_token not in first_us:
                 first_us[b.instance_token] = key_frame.timestamp_us
+            v2 = np.asarray(b.velocity_world_mps, dtype=np.float64)[:2]
+            if np.isfinite(v2).all():
+                track.setdefault(b.instance_token, []).append(
+                    ((key_frame.timestamp_us - t_first) * 1e-6, math.hypot(*v2))
+                )
     for fr in frames:
         kf = by_token.get(fr.sample_token)
         if kf is None:
@@ -277,7 +342,19 @@ def score_annotations(
                     kind = "parked"
                 elif np.isfinite(v).all() and math.hypot(*v) >= MOVING_SPEED_MPS:
                     kind = "moving"
-            objs.append(_Obj(box=box, velocity=np.nan_to_num(v), kind=kind, key=b.instance_token))
+            accel = float("nan")
+            if kind == "moving" and b.instance_token in track:
+                tv = np.array(track[b.instance_token], dtype=np.float64)
+                accel = _speed_rate(tv[:, 0], tv[:, 1], (fr.timestamp_us - t_first) * 1e-6)
+            objs.append(
+                _Obj(
+                    box=box,
+                    velocity=np.nan_to_num(v),
+                    kind=kind,
+                    key=b.instance_token,
+                    accel_mps2=accel,
+                )
+            )
         _score_frame(fr, objs, None, counts, margin_m, truth_free=False)
         # static world: occupied cells outside every (grown by 1 m) annotation box
         grid = fr.grid

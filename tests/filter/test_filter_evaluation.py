@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from dogm_pipeline.filter import DogmFrame
-from dogm_pipeline.filter.evaluation import EvalCounts, score_synthetic
+from dogm_pipeline.filter.evaluation import EvalCounts, _phase, _speed_rate, score_synthetic
 from dogm_pipeline.filter.perfect_sensor import box_mask
 from dogm_pipeline.geometry import FlatPose, GridSpec, world_vectors_to_grid_channels
 
@@ -40,13 +40,15 @@ def _frame(
     )  # fmt: skip
 
 
-def _truth(path, stamps):
+def _truth(path, stamps, speeds=None):
     t = len(stamps)
     pose = np.zeros((t, 2, 3))
     pose[:, 0, :2] = [[2.0 + 0.5 * i, 0.0] for i in range(t)]
     pose[:, 1, :2] = [-5.0, 5.0]
     vel = np.zeros((t, 2, 2))
     vel[:, 0] = [10.0, 0.0]
+    if speeds is not None:
+        vel[:, 0, 0] = speeds
     np.savez(
         path, sweep_timestamps_us=np.array(stamps, np.int64), ego_pose=np.zeros((t, 3)),
         object_instance_token=np.array(["a", "b"]), object_category=np.array(["vehicle.car", "vehicle.car"]),
@@ -70,6 +72,9 @@ def test_scores_of_a_perfect_and_a_wrong_filter(tmp_path):
     assert math.isclose(rep["velocity_error_along_median_mps"], -1.0, abs_tol=1e-5)  # slow
     assert math.isclose(rep["velocity_error_cross_median_mps"], 0.0, abs_tol=1e-5)
     assert math.isclose(rep["object_velocity_error_median_mps"], 1.0, abs_tol=1e-5)
+    assert math.isclose(rep["velocity_error_median_steady_mps"], 1.0, abs_tol=1e-5)
+    assert math.isnan(rep["velocity_error_median_accelerating_mps"])
+    assert math.isnan(rep["velocity_error_median_braking_mps"])
     assert rep["parked_false_dynamic_rate"] == 0.0 and rep["static_false_dynamic_rate"] == 0.0
     assert rep["occupied_agreement"] == 1.0 and rep["free_agreement"] == 1.0
     bad = [_frame(t, (2.0 + 0.5 * i, 0.0), False, True) for i, t in enumerate(stamps)]
@@ -112,3 +117,36 @@ def test_velocity_error_breakdown_along_across_and_per_object(tmp_path):
     rep = c.report()
     assert math.isclose(rep["velocity_error_median_mps"], 2.0, abs_tol=1e-5)
     assert rep["object_velocity_error_median_mps"] < 1e-5
+
+
+def test_speed_rate_and_motion_phases():
+    t = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    v = np.array([5.0, 5.0, 6.0, 7.0, 7.0])
+    assert math.isclose(_speed_rate(t, v, 1.0), 2.0)  # (7 - 5) / 1 s
+    assert math.isclose(_speed_rate(t, v, 0.0), 0.0)  # window clipped to [0, 0.5]
+    assert math.isclose(_speed_rate(t, v, 0.25), 0.5 / 0.75)  # [0, 0.75]: 5 -> 5.5
+    assert math.isnan(_speed_rate(t[:1], v[:1], 0.0))
+    assert _phase(2.0) == "accelerating" and _phase(-0.6) == "braking"
+    assert _phase(0.3) == "steady" and _phase(float("nan")) is None
+
+
+def test_velocity_error_by_motion_phase(tmp_path):
+    # the truth speeds up at 2 m/s^2 from 2.0 s on; the cells keep 9 m/s
+    stamps = [i * 500_000 for i in range(7)]
+    speeds = np.array([10.0, 10.0, 10.0, 10.0, 10.0, 11.0, 12.0])
+    _truth(tmp_path / "t.npz", stamps, speeds)
+    frames = [_frame(t, (2.0 + 0.5 * i, 0.0), True, False) for i, t in enumerate(stamps)]
+    c = EvalCounts()
+    score_synthetic(frames, tmp_path / "t.npz", c, margin_m=0.0)
+    rep = c.report()
+    # keyframes 2..6 score: steady at 1.0 and 1.5 s (error 1); accelerating at 2.0 s
+    # (1 m/s^2, error 1), 2.5 s (2 m/s^2, error 2) and 3.0 s (window clipped to [2.5, 3]:
+    # 2 m/s^2, error 3), with about as many cells each: median 2
+    assert math.isclose(rep["velocity_error_median_steady_mps"], 1.0, abs_tol=1e-5)
+    assert math.isclose(rep["velocity_error_median_accelerating_mps"], 2.0, abs_tol=1e-5)
+    assert math.isnan(rep["velocity_error_median_braking_mps"])
+    assert rep["velocity_cells_braking"] == 0
+    assert (
+        rep["velocity_cells_steady"] + rep["velocity_cells_accelerating"] == rep["velocity_cells"]
+    )
+    assert 0.3 < rep["velocity_cells_steady"] / rep["velocity_cells"] < 0.5  # 2 of 5 keyframes

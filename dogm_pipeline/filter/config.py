@@ -18,6 +18,8 @@ from dogm_pipeline.geometry import GridSpec
 
 #: Time base of the per-step rates (survival, free discount, process noise), seconds.
 RATE_REFERENCE_S = 0.1
+#: particle motion models (FilterConfig.motion_model)
+MOTION_MODELS = ("cv", "ca")
 
 
 def _check_range(name: str, value: float, lo: float, hi: float, *, open_lo: bool = False) -> None:
@@ -125,6 +127,17 @@ class FilterConfig:
     accel_noise_mps2: float = 2.0
     #: particle speeds are clamped to this
     max_speed_mps: float = 25.0
+    #: particle motion: "cv" (constant velocity, the paper's) or "ca" (constant
+    #: acceleration: each particle also carries (ax, ay), which decays with time constant
+    #: accel_tau_s and random-walks by accel_walk_mps2 per 0.1 s, |a| <= max_accel_mps2;
+    #: new-borns start at a = 0). On 20 Hz sweeps "ca" follows speed changes better
+    #: (eval-filter, 20 s synthetic world: per-vehicle error 0.97 -> 0.67 m/s, per cell
+    #: 1.20 -> 0.98); on 2 Hz keyframes it detects fewer movers (real scene: 60 -> 44 %). It
+    #: costs two more particle arrays: bench 40 -> 49 ms a cycle at the default config
+    motion_model: str = "cv"
+    accel_tau_s: float = 2.0
+    accel_walk_mps2: float = 0.3
+    max_accel_mps2: float = 4.0
     #: particles with exactly zero velocity (the narrow birth component when
     #: birth_narrow_std_mps is 0) get no process noise: a static hypothesis stays static
     #: instead of random-walking (which leaves static cells with |v| ~ 0.3 m/s)
@@ -168,6 +181,13 @@ class FilterConfig:
         _check_range("birth_min_occ", self.birth_min_occ, 0.0, 1.0)
         _check_range("accel_noise_mps2", self.accel_noise_mps2, 0.0, 100.0)
         _check_range("max_speed_mps", self.max_speed_mps, 0.0, 200.0, open_lo=True)
+        if self.motion_model not in MOTION_MODELS:
+            raise ConfigError(
+                f"motion_model must be one of {MOTION_MODELS}, got {self.motion_model!r}"
+            )
+        _check_range("accel_tau_s", self.accel_tau_s, 0.0, 1000.0, open_lo=True)
+        _check_range("accel_walk_mps2", self.accel_walk_mps2, 0.0, 100.0)
+        _check_range("max_accel_mps2", self.max_accel_mps2, 0.0, 100.0, open_lo=True)
         _check_range("birth_narrow_weight", self.birth_narrow_weight, 0.0, 1.0)
         _check_range("birth_narrow_std_mps", self.birth_narrow_std_mps, 0.0, 100.0)
         _check_range("birth_broad_std_mps", self.birth_broad_std_mps, 0.0, 100.0)

@@ -71,8 +71,14 @@ def _cell_of(px: float, py: float, half_m: float, inv_res: float, size: int) -> 
 def predict_kernel(
     x, y, vx, vy, w, n, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
     max_speed, keep_static, normals, key, half_m, inv_res, size, cell_out, hist,
+    ax, ay, accel_decay, accel_std, max_accel,
 ):  # fmt: skip
     """Constant velocity + white-acceleration noise, in place on the first ``n`` particles.
+
+    With acceleration arrays ``ax``, ``ay`` (empty arrays: constant velocity) the motion is
+    constant acceleration: x += a dt^2 / 2 and v += a dt on top of the above; then
+    a <- a * ``accel_decay`` + ``accel_std`` * N(0, 1) per axis (a Singer-like random walk),
+    clamped to |a| <= ``max_accel``.
 
     With ``keep_static``, particles whose velocity is exactly (0, 0) get no noise: they stay
     exactly where and what they are (the static hypothesis of the birth prior).
@@ -96,6 +102,11 @@ def predict_kernel(
     vmax2 = np.float32(max_speed * max_speed)
     zero = np.float32(0.0)
     one = np.float32(1.0)
+    ca = ax.shape[0] > 0
+    hdt2 = np.float32(0.5 * dt_s * dt_s)
+    ad = np.float32(accel_decay)
+    asd = np.float32(accel_std)
+    amax2 = np.float32(max_accel * max_accel)
     for ch in prange(nchunks):
         blo, bhi = _chunk_blocks(nblocks, ch, nchunks)
         h = hist[ch]
@@ -103,6 +114,7 @@ def predict_kernel(
         for b in range(blo, bhi):
             # one hashed table offset per block of particles (L2-resident table)
             base = _hash(key, b) & _TABLE_MASK
+            base2 = _hash(key ^ _M2, b) & _TABLE_MASK  # the acceleration noise
             i0 = b * PARTICLE_BLOCK
             for k in range(min(PARTICLE_BLOCK, n - i0)):
                 i = np.uint64(i0 + k)
@@ -120,6 +132,23 @@ def predict_kernel(
                 pyf = y[i] - sy + ovy * dt + pc * n1 + pp * n3
                 nvx = ovx + vs * n0
                 nvy = ovy + vs * n1
+                if ca:
+                    oax = ax[i]
+                    oay = ay[i]
+                    pxf = pxf + hdt2 * oax
+                    pyf = pyf + hdt2 * oay
+                    nvx = nvx + dt * oax
+                    nvy = nvy + dt * oay
+                    j2 = base2 + np.uint64(2 * k)
+                    nax = oax * ad + asd * (normals[j2] * g)
+                    nay = oay * ad + asd * (normals[j2 + np.uint64(1)] * g)
+                    a2 = nax * nax + nay * nay
+                    if a2 > amax2:  # the clamp in float64, like the speed's
+                        sa = max_accel / math.sqrt(np.float64(a2))
+                        nax = np.float32(np.float64(nax) * sa)
+                        nay = np.float32(np.float64(nay) * sa)
+                    ax[i] = nax
+                    ay[i] = nay
                 sp2 = nvx * nvx + nvy * nvy
                 if sp2 > vmax2:  # rare: the clamp in float64
                     s = max_speed / math.sqrt(np.float64(sp2))
@@ -173,10 +202,12 @@ def sort_offsets_kernel(hist, cell_start, block_tot):
 
 
 @njit(parallel=True, cache=True)
-def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow):
+def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow, ax, ay, oax, oay):
     """Stable scatter of the first ``n`` particles into cell order (``offsets`` from
-    :func:`sort_offsets_kernel`, consumed). Particles with cell -1 are dropped."""
+    :func:`sort_offsets_kernel`, consumed). Particles with cell -1 are dropped. The
+    accelerations ``ax``, ``ay`` go along into ``oax``, ``oay`` unless they are empty."""
     nchunks = offsets.shape[0]
+    ca = ax.shape[0] > 0
     nblocks = (n + PARTICLE_BLOCK - 1) // PARTICLE_BLOCK
     for ch in prange(nchunks):
         blo, bhi = _chunk_blocks(nblocks, ch, nchunks)
@@ -196,6 +227,9 @@ def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow):
             ovx[k] = vx[i]
             ovy[k] = vy[i]
             ow[k] = w[i]
+            if ca:
+                oax[k] = ax[i]
+                oay[k] = ay[i]
 
 
 @njit(cache=True, inline="always")
@@ -448,17 +482,34 @@ def _put(o, px, py, pvx, pvy, wout, ox, oy, ovx, ovy, ow):  # type: ignore[no-un
 
 
 @njit(cache=True, inline="always")
+def _put_accel(o, k, sax, say, oax, oay):  # type: ignore[no-untyped-def]
+    """Acceleration of output slot ``o``: persistent candidate ``k`` (k < 0: new-born, 0)."""
+    if k >= 0:
+        oax[o] = sax[k]
+        oay[o] = say[k]
+    else:
+        oax[o] = np.float32(0.0)
+        oay[o] = np.float32(0.0)
+
+
+@njit(cache=True, inline="always")
 def _walk(  # type: ignore[no-untyped-def]
-    lo, hi, w, scale, x, y, vx, vy, j, cum, u, step, nout, olo, wout, ox, oy, ovx, ovy, ow
-):
+    lo, hi, w, scale, x, y, vx, vy, j, cum, u, step, nout, olo, wout, ox, oy, ovx, ovy, ow,
+    accel, persistent, sax, say, oax, oay,
+):  # fmt: skip
     """The systematic walk of one cell over candidates lo..hi (weights ``w * scale``),
     continuing at output ``j`` with cumulative weight ``cum``; returns the new (j, cum).
-    Target j sits at (u + j) * step; a candidate takes every target below its cum."""
+    Target j sits at (u + j) * step; a candidate takes every target below its cum. With
+    ``accel`` the outputs also get accelerations: the candidate's from ``sax``, ``say``
+    when ``persistent``, else 0 (new-born)."""
     target = (u + j) * step
     for k in range(np.uint64(lo), np.uint64(hi)):
         cum += float(w[k]) * scale
         while j < nout and target < cum:
-            _put(np.uint64(olo + j), x[k], y[k], vx[k], vy[k], wout, ox, oy, ovx, ovy, ow)
+            o = np.uint64(olo + j)
+            _put(o, x[k], y[k], vx[k], vy[k], wout, ox, oy, ovx, ovy, ow)
+            if accel:
+                _put_accel(o, np.int64(k) if persistent else np.int64(-1), sax, say, oax, oay)
             j += 1
             target = (u + j) * step
     return j, cum
@@ -467,9 +518,12 @@ def _walk(  # type: ignore[no-untyped-def]
 @njit(parallel=True, cache=True)
 def resample_kernel(
     cell_start, x, y, vx, vy, w, ratio, born_start, bx, by, bvx, bvy, bw, m_occ, out_start,
-    key, ox, oy, ovx, ovy, ow,
+    key, ox, oy, ovx, ovy, ow, sax, say, oax, oay,
 ):  # fmt: skip
     """Order-preserving systematic resampling per cell from persistent + new-born particles.
+
+    Non-empty ``sax``, ``say`` (accelerations of the persistent candidates) are carried into
+    ``oax``, ``oay``; new-born particles get acceleration 0.
 
     Cell c receives ``out_start[c+1] - out_start[c]`` particles drawn systematically (offset
     hashed from the cell) from its persistent then its new-born particles, in order, so the
@@ -477,6 +531,7 @@ def resample_kernel(
     weighs ``w[k] * ratio[c]`` (the update's factor, see :func:`update_kernel`).
     """
     ncells = m_occ.shape[0]
+    ca = sax.shape[0] > 0
     for c in prange(ncells):
         olo = out_start[c]
         ohi = out_start[c + 1]
@@ -498,17 +553,23 @@ def resample_kernel(
         u = _uniform(key, c)
         # persistent candidates, then new-born ones, in order (keeps cell order)
         j, cum = _walk(
-            plo, phi, w, rc, x, y, vx, vy, 0, 0.0, u, step, nout, olo, wout, ox, oy, ovx, ovy, ow
-        )
+            plo, phi, w, rc, x, y, vx, vy, 0, 0.0, u, step, nout, olo, wout, ox, oy, ovx, ovy, ow,
+            ca, True, sax, say, oax, oay,
+        )  # fmt: skip
         j, cum = _walk(
             blo, bhi, bw, 1.0, bx, by, bvx, bvy, j, cum, u, step, nout, olo, wout,
-            ox, oy, ovx, ovy, ow,
+            ox, oy, ovx, ovy, ow, ca, False, sax, say, oax, oay,
         )  # fmt: skip
         # targets left by rounding go to the last candidate
         if j < nout:
+            last = np.int64(-1)  # the last candidate: new-born if any, else persistent
             if bhi > blo:
                 lx, ly, lvx, lvy = bx[bhi - 1], by[bhi - 1], bvx[bhi - 1], bvy[bhi - 1]
             else:
                 lx, ly, lvx, lvy = x[phi - 1], y[phi - 1], vx[phi - 1], vy[phi - 1]
+                last = np.int64(phi - 1)
             for jj in range(j, nout):
-                _put(np.uint64(olo + jj), lx, ly, lvx, lvy, wout, ox, oy, ovx, ovy, ow)
+                o = np.uint64(olo + jj)
+                _put(o, lx, ly, lvx, lvy, wout, ox, oy, ovx, ovy, ow)
+                if ca:
+                    _put_accel(o, last, sax, say, oax, oay)

@@ -51,8 +51,10 @@ def cell_of(px: np.ndarray, py: np.ndarray, half_m: float, inv_res: float, size:
 def predict_reference(
     x, y, vx, vy, w, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
     max_speed, keep_static, normals, key, half_m, inv_res, size,
+    ax=None, ay=None, accel_decay=1.0, accel_std=0.0, max_accel=1.0,
 ):  # fmt: skip
-    """Returns (x, y, vx, vy, w, cell) after the prediction of every given particle."""
+    """Returns (x, y, vx, vy, w, cell) after the prediction of every given particle; with
+    accelerations ``ax``, ``ay`` (constant acceleration), (x, y, vx, vy, w, cell, ax, ay)."""
     i = np.arange(x.shape[0], dtype=np.int64)
     base = (counter_hash(key, i // PARTICLE_BLOCK) & np.uint64(NORMAL_TABLE_SIZE - 1)).astype(
         np.int64
@@ -70,13 +72,39 @@ def predict_reference(
     py = y.astype(f32) - f32(shift_y_m) + ovy * f32(dt_s) + f32(pos_corr) * n1 + f32(pos_std) * n3
     nvx = ovx + f32(vel_std) * n0
     nvy = ovy + f32(vel_std) * n1
+    if ax is not None:
+        oax = ax.astype(f32)
+        oay = ay.astype(f32)
+        hdt2 = f32(0.5 * dt_s * dt_s)
+        px = px + hdt2 * oax
+        py = py + hdt2 * oay
+        nvx = nvx + f32(dt_s) * oax
+        nvy = nvy + f32(dt_s) * oay
+        base2 = (
+            counter_hash(np.uint64(key) ^ _M2, i // PARTICLE_BLOCK)
+            & np.uint64(NORMAL_TABLE_SIZE - 1)
+        ).astype(np.int64)
+        j2 = base2 + 2 * (i % PARTICLE_BLOCK)
+        g2 = g if keep_static else f32(1.0)
+        m0 = normals[j2].astype(f32) * g2
+        m1 = normals[j2 + 1].astype(f32) * g2
+        nax = oax * f32(accel_decay) + f32(accel_std) * m0
+        nay = oay * f32(accel_decay) + f32(accel_std) * m1
+        a2 = nax * nax + nay * nay
+        big = a2 > f32(max_accel * max_accel)
+        sa = max_accel / np.sqrt(np.where(big, a2, f32(1.0)).astype(np.float64))
+        nax = np.where(big, (nax.astype(np.float64) * sa).astype(f32), nax)
+        nay = np.where(big, (nay.astype(np.float64) * sa).astype(f32), nay)
     sp2 = nvx * nvx + nvy * nvy
     fast = sp2 > f32(max_speed * max_speed)
     scale = max_speed / np.sqrt(np.where(fast, sp2, f32(1.0)).astype(np.float64))
     nvx = np.where(fast, (nvx.astype(np.float64) * scale).astype(f32), nvx)
     nvy = np.where(fast, (nvy.astype(np.float64) * scale).astype(f32), nvy)
     nw = w.astype(f32) * f32(survival)
-    return px, py, nvx, nvy, nw, cell_of(px, py, half_m, inv_res, size)
+    cells = cell_of(px, py, half_m, inv_res, size)
+    if ax is not None:
+        return px, py, nvx, nvy, nw, cells, nax, nay
+    return px, py, nvx, nvy, nw, cells
 
 
 def sort_reference(cell: np.ndarray, ncells: int) -> tuple[np.ndarray, np.ndarray]:
@@ -214,10 +242,12 @@ def moments_reference(cell_start, vx, vy, w, ratio, dyn_speed, maha_sq, cov_floo
 
 
 def resample_reference(
-    cell_start, x, y, vx, vy, w, ratio, born_start, bx, by, bvx, bvy, bw, m_occ, out_start, key
-):
-    """Returns (x, y, vx, vy, w) of the resampled particles, cell by cell."""
-    outs: list[list[np.ndarray]] = [[], [], [], [], []]
+    cell_start, x, y, vx, vy, w, ratio, born_start, bx, by, bvx, bvy, bw, m_occ, out_start, key,
+    sax=None, say=None,
+):  # fmt: skip
+    """Returns (x, y, vx, vy, w) of the resampled particles, cell by cell; with the persistent
+    particles' accelerations ``sax``, ``say`` also (ax, ay) (new-born: 0)."""
+    outs: list[list[np.ndarray]] = [[], [], [], [], [], [], []]
     ncells = m_occ.shape[0]
     for c in np.flatnonzero(np.diff(out_start) > 0):
         nout = int(out_start[c + 1] - out_start[c])
@@ -226,6 +256,9 @@ def resample_reference(
         cw = np.concatenate([w[p].astype(np.float64) * float(ratio[c]), bw[b].astype(np.float64)])
         cand = [np.concatenate([x[p], bx[b]]), np.concatenate([y[p], by[b]]),
                 np.concatenate([vx[p], bvx[b]]), np.concatenate([vy[p], bvy[b]])]  # fmt: skip
+        if sax is not None:
+            zb = np.zeros(b.stop - b.start, np.float32)
+            cand += [np.concatenate([sax[p], zb]), np.concatenate([say[p], zb])]
         tot = 0.0
         for v in cw:  # same summation order as the kernel
             tot += float(v)
@@ -238,7 +271,11 @@ def resample_reference(
         for k in range(4):
             outs[k].append(cand[k][idx])
         outs[4].append(np.full(nout, np.float32(float(m_occ[c]) / nout), dtype=np.float32))
+        if sax is not None:
+            outs[5].append(cand[4][idx])
+            outs[6].append(cand[5][idx])
     del ncells
+    nres = 5 if sax is None else 7
     if not outs[0]:
-        return tuple(np.zeros(0, np.float32) for _ in range(5))
-    return tuple(np.concatenate(o) for o in outs)
+        return tuple(np.zeros(0, np.float32) for _ in range(nres))
+    return tuple(np.concatenate(o) for o in outs[:nres])

@@ -90,6 +90,10 @@ class ParticleFilter:
         f32 = np.float32
         self._p = [np.zeros(cap, f32) for _ in range(5)]  # x, y, vx, vy, w (cell order)
         self._cell = np.zeros(cap, np.int32)
+        # accelerations (ax, ay) of the particles / of the sorted ones ("ca"; else empty)
+        na = cap if config.motion_model == "ca" else 0
+        self._a = [np.zeros(na, f32) for _ in range(2)]
+        self._sa = [np.zeros(na, f32) for _ in range(2)]
         self._s = [np.zeros(cap, f32) for _ in range(5)]  # sorted scratch
         self._b = [np.zeros(nb, f32) for _ in range(5)]  # new-born
         self._nchunks = max(1, numba.get_num_threads())
@@ -192,10 +196,14 @@ class ParticleFilter:
         pos_std = math.sqrt(q * dt**3 / 12.0)
         m_free_prev = shift_grid(self.m_free.reshape(size, size), dkx, dky).reshape(-1)
         x, y, vx, vy, w = self._p
+        # constant acceleration: decay exp(-dt / tau), random walk per 0.1 s
+        accel_decay = math.exp(-dt / cfg.accel_tau_s)
+        accel_std = cfg.accel_walk_mps2 * math.sqrt(scale)
         K.predict_kernel(
             x, y, vx, vy, w, self.n, dkx * res, dky * res, dt, survival, vel_std, pos_corr,
             pos_std, cfg.max_speed_mps, cfg.static_particles, self.normals,
             K.stream_key(seed, cyc, STREAM_PREDICT), half, 1.0 / res, size, self._cell, self._hist,
+            self._a[0], self._a[1], accel_decay, accel_std, cfg.max_accel_mps2,
         )  # fmt: skip
         t1 = time.perf_counter()
         t["predict"] = t1 - t0
@@ -203,7 +211,10 @@ class ParticleFilter:
         # counting sort into cell order
         K.sort_offsets_kernel(self._hist, self.cell_start, self._block_i)
         sx, sy, svx, svy, sw = self._s
-        K.scatter_kernel(x, y, vx, vy, w, self._cell, self.n, self._hist, sx, sy, svx, svy, sw)
+        K.scatter_kernel(
+            x, y, vx, vy, w, self._cell, self.n, self._hist, sx, sy, svx, svy, sw,
+            *self._a, *self._sa,
+        )  # fmt: skip
         t2 = time.perf_counter()
         t["sort"] = t2 - t1
 
@@ -250,7 +261,7 @@ class ParticleFilter:
             self.cell_start, sx, sy, svx, svy, sw, self.ratio, self.born_start,
             bx, by, bvx, bvy, bw,
             self.m_occ, self._out_start, K.stream_key(seed, cyc, STREAM_RESAMPLE),
-            x, y, vx, vy, w,
+            x, y, vx, vy, w, *self._sa, *self._a,
         )  # fmt: skip
         self.n = int(self._out_start[-1])
         t6 = time.perf_counter()
@@ -276,6 +287,12 @@ class ParticleFilter:
         """(x, y, vx, vy, w) views of the resampled particles (cell order)."""
         return tuple(a[: self.n] for a in self._p)
 
+    def accelerations(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+        """(ax, ay) views of the resampled particles' accelerations, m/s^2 (motion model
+        "ca"; empty arrays with "cv")."""
+        n = self.n if self.config.motion_model == "ca" else 0
+        return self._a[0][:n], self._a[1][:n]
+
     def persistent(self) -> tuple[NDArray[np.float32], ...]:
         """(x, y, vx, vy, w) of the sorted, updated persistent particles of the last cycle
         (w with the update's per-cell factor applied: each cell's weights sum to rho_p)."""
@@ -296,4 +313,6 @@ class ParticleFilter:
             raise FilterError(f"{n} particles exceed num_persistent={self.config.num_persistent}")
         for dst, src in zip(self._p, (x, y, vx, vy, w), strict=True):
             dst[:n] = src
+        for a in self._a:
+            a[:n] = 0.0
         self.n = n

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import sys
 
 import numba
 import numpy as np
@@ -12,8 +13,10 @@ from dogm_pipeline.filter import FilterConfig, ParticleFilter, frame_from_filter
 from dogm_pipeline.filter.perfect_sensor import perfect_measurement
 
 
-def main() -> None:
-    cfg = FilterConfig.small(size_cells=128, num_persistent=60_000, num_birth=6_000, seed=11)
+def main(motion_model: str) -> None:
+    cfg = FilterConfig.small(
+        size_cells=128, num_persistent=60_000, num_birth=6_000, seed=11, motion_model=motion_model
+    )
     pf = ParticleFilter(cfg)
     digest = hashlib.sha256()
     for k in range(12):
@@ -26,10 +29,11 @@ def main() -> None:
         z_occ, z_free = perfect_measurement(cfg.grid, (pose.x_m, pose.y_m), boxes)
         pf.step(z_occ, z_free, int(t * 1e6))
         fr = frame_from_filter(pf, int(t * 1e6), "")
-        for a in (*pf.particles(), pf.m_occ, pf.m_free, fr.states, fr.velocity, fr.velocity_cov):
+        state = (*pf.particles(), *pf.accelerations(), pf.m_occ, pf.m_free)
+        for a in (*state, fr.states, fr.velocity, fr.velocity_cov):
             digest.update(np.ascontiguousarray(a).tobytes())
     print(numba.get_num_threads(), digest.hexdigest())
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1] if len(sys.argv) > 1 else "cv")

@@ -7,14 +7,16 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 SCRIPT = Path(__file__).with_name("filter_determinism_script.py")
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def _digest(threads: int) -> str:
+def _digest(threads: int, motion_model: str) -> str:
     env = dict(os.environ, NUMBA_NUM_THREADS=str(threads), PYTHONPATH=str(ROOT))
     out = subprocess.run(
-        [sys.executable, str(SCRIPT)],
+        [sys.executable, str(SCRIPT), motion_model],
         env=env,
         capture_output=True,
         text=True,
@@ -26,5 +28,6 @@ def _digest(threads: int) -> str:
     return digest
 
 
-def test_bit_identical_across_thread_counts():
-    assert _digest(1) == _digest(2)
+@pytest.mark.parametrize("motion_model", ["cv", "ca"])
+def test_bit_identical_across_thread_counts(motion_model):
+    assert _digest(1, motion_model) == _digest(2, motion_model)

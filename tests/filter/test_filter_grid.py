@@ -92,6 +92,10 @@ def test_config_round_trip_and_validation():
         FilterConfig(size_cells=7)
     with pytest.raises(ConfigError, match="birth_prob"):
         FilterConfig(birth_prob=0.0)
+    with pytest.raises(ConfigError, match="motion_model must be one of"):
+        FilterConfig(motion_model="ctrv")
+    with pytest.raises(ConfigError, match="accel_tau_s"):
+        FilterConfig(motion_model="ca", accel_tau_s=0.0)
 
 
 def test_step_rejects_bad_input():

@@ -21,6 +21,11 @@ HALF = 0.5 * SIZE * RES
 NCELLS = SIZE * SIZE
 
 
+#: the kernels' acceleration arguments for constant velocity: empty arrays
+EMPTY4 = tuple(np.zeros(0, np.float32) for _ in range(4))
+NO_ACCEL = (*EMPTY4[:2], 1.0, 0.0, 1.0)
+
+
 def _particles(n: int, seed: int = 0) -> list[np.ndarray]:
     rng = np.random.default_rng(seed)
     x = rng.uniform(-HALF - 1, HALF + 1, n).astype(np.float32)
@@ -62,7 +67,9 @@ def test_predict_kernel_matches_twin(normals, keep_static):
     cell = np.zeros(5000, np.int32)
     hist = np.zeros((3, NCELLS), np.int32)
     work = [a.copy() for a in p]
-    K.predict_kernel(*work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist)
+    K.predict_kernel(
+        *work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist, *NO_ACCEL,
+    )  # fmt: skip
     # float32 arithmetic in the same order (the speed clamp in float64): bit-identical
     for got, want in zip(work, ref[:5], strict=True):
         np.testing.assert_array_equal(got, want)
@@ -85,13 +92,69 @@ def test_zero_noise_prediction_is_exact_constant_velocity(normals):
     cell = np.zeros(1000, np.int32)
     hist = np.zeros((1, NCELLS), np.int32)
     K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, True, normals,
-                     K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist)  # fmt: skip
+                     K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist, *NO_ACCEL)  # fmt: skip
     # float32 arithmetic, like the state
     np.testing.assert_array_equal(work[0], x + vx * np.float32(0.1))
     np.testing.assert_array_equal(work[1], y + vy * np.float32(0.1))
     np.testing.assert_array_equal(work[2], vx)
     np.testing.assert_array_equal(work[3], vy)
     np.testing.assert_array_equal(work[4], w)
+
+
+@pytest.mark.parametrize("keep_static", [False, True])
+def test_predict_kernel_constant_acceleration_matches_twin(normals, keep_static):
+    p = _particles(5000, seed=11)
+    p[2][::3] = 0.0  # every third particle exactly static, with zero acceleration
+    p[3][::3] = 0.0
+    rng = np.random.default_rng(12)
+    a = [rng.normal(0, 2, 5000).astype(np.float32) for _ in range(2)]
+    a[0][1::7] = 30.0  # beyond max_accel: clamped
+    for k in range(2):
+        a[k][::3] = 0.0
+    args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, survival=0.995, vel_std=0.3,
+                pos_corr=0.01, pos_std=0.002, max_speed=12.0, keep_static=keep_static)  # fmt: skip
+    acc = dict(accel_decay=0.97, accel_std=0.25, max_accel=4.0)
+    key = K.stream_key(5, 7, 1)
+    ref = R.predict_reference(
+        *[v.copy() for v in p], *args.values(), normals, key, HALF, 1 / RES, SIZE,
+        a[0].copy(), a[1].copy(), *acc.values(),
+    )  # fmt: skip
+    cell = np.zeros(5000, np.int32)
+    hist = np.zeros((3, NCELLS), np.int32)
+    work = [v.copy() for v in p]
+    wa = [v.copy() for v in a]
+    K.predict_kernel(
+        *work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist, *wa,
+        *acc.values(),
+    )  # fmt: skip
+    for got, want in zip([*work, cell, *wa], ref, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert np.hypot(wa[0], wa[1]).max() <= 4.0 + 1e-5
+    static = (p[2] == 0) & (p[3] == 0)
+    if keep_static:  # a static hypothesis (v = 0, a = 0) stays exactly static
+        assert not wa[0][static].any() and not work[2][static].any()
+
+
+def test_zero_noise_prediction_is_exact_constant_acceleration(normals):
+    x, y, vx, vy, w = _particles(1000)
+    rng = np.random.default_rng(2)
+    ax = rng.uniform(-2, 2, 1000).astype(np.float32)
+    ay = rng.uniform(-2, 2, 1000).astype(np.float32)
+    work = [a.copy() for a in (x, y, vx, vy, w)]
+    wa = [ax.copy(), ay.copy()]
+    cell = np.zeros(1000, np.int32)
+    hist = np.zeros((1, NCELLS), np.int32)
+    K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, False, normals,
+                     K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist, *wa, 1.0, 0.0,
+                     1e9)  # fmt: skip
+    f32 = np.float32
+    dt, h = f32(0.1), f32(0.5 * 0.1 * 0.1)
+    np.testing.assert_array_equal(work[0], x + vx * dt + h * ax)
+    np.testing.assert_array_equal(work[1], y + vy * dt + h * ay)
+    np.testing.assert_array_equal(work[2], vx + dt * ax)
+    np.testing.assert_array_equal(work[3], vy + dt * ay)
+    np.testing.assert_array_equal(wa[0], ax)  # no decay, no noise: a is kept
+    np.testing.assert_array_equal(wa[1], ay)
 
 
 @pytest.mark.parametrize("nchunks", [1, 2, 5])
@@ -110,11 +173,26 @@ def test_counting_sort_matches_stable_argsort(nchunks, normals):
     blocks = np.zeros((NCELLS + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK, np.int64)
     K.sort_offsets_kernel(hist, cell_start, blocks)
     out = [np.zeros(n, np.float32) for _ in range(5)]
-    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist, *out)
+    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist, *out, *EMPTY4)
     order, ref_start = R.sort_reference(cell.astype(np.int64), NCELLS)
     np.testing.assert_array_equal(cell_start, ref_start)
     m = order.size
     for got, src in zip(out, (x, y, vx, vy, w), strict=True):
+        np.testing.assert_array_equal(got[:m], src[order])
+    # accelerations go along when given
+    acc = [vx * np.float32(0.5), vy * np.float32(-0.25)]
+    oacc = [np.zeros(n, np.float32) for _ in range(2)]
+    hist2 = np.zeros_like(hist)
+    for ch in range(nchunks):
+        nblocks = -(-n // K.PARTICLE_BLOCK)
+        lo = nblocks * ch // nchunks * K.PARTICLE_BLOCK
+        hi = min(nblocks * (ch + 1) // nchunks * K.PARTICLE_BLOCK, n)
+        c = cell[lo:hi]
+        hist2[ch] = np.bincount(c[c >= 0], minlength=NCELLS)
+    K.sort_offsets_kernel(hist2, cell_start, blocks)
+    out2 = [np.zeros(n, np.float32) for _ in range(5)]
+    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist2, *out2, *acc, *oacc)
+    for got, src in zip(oacc, acc, strict=True):
         np.testing.assert_array_equal(got[:m], src[order])
 
 
@@ -355,10 +433,23 @@ def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
     out_start = R.allocate_reference(mass, 15000, 0.6)
     out = [np.zeros(15000, np.float32) for _ in range(5)]
     key = K.stream_key(0, 0, 5)
-    K.resample_kernel(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *out)
+    K.resample_kernel(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *out, *EMPTY4)
     ref = R.resample_reference(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key)
     for g, r in zip(out, ref, strict=True):
         np.testing.assert_array_equal(g, r)
+    # with accelerations: the same particles, persistent ones keep theirs, new-borns get 0
+    sacc = [rng.normal(0, 1, x.size).astype(np.float32) for _ in range(2)]
+    outa = [np.zeros(15000, np.float32) for _ in range(7)]
+    K.resample_kernel(
+        cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *outa[:5], *sacc, *outa[5:]
+    )
+    refa = R.resample_reference(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *sacc)
+    for g, r in zip(outa, refa, strict=True):
+        np.testing.assert_array_equal(g, r)
+    for g, r in zip(outa[:5], out, strict=True):
+        np.testing.assert_array_equal(g, r)
+    newborn = np.isin(outa[0], born[0])
+    assert newborn.any() and not outa[5][newborn].any() and outa[5][~newborn].any()
     # a cell whose persistent particles carry no weight resamples its new-born ones only
     zero = np.flatnonzero((ratio == 0) & (counts > 0) & (np.diff(bs) > 0))
     assert zero.size

@@ -203,3 +203,36 @@ def test_static_world_median_speed_below_0p2(static_world_runs):
     for seed, recs in static_world_runs.items():
         for rec in recs:
             assert rec.static_median_speed < 0.2, (seed, rec)
+
+
+def _speeding_up_box_lag(motion_model: str, seed: int) -> float:
+    """Box-mean speed minus the truth after 3 s of a box speeding up from 4 m/s at 2 m/s^2
+    (perfect sensor, ego still)."""
+    cfg = FilterConfig.small(seed=seed, motion_model=motion_model)
+    pf = ParticleFilter(cfg)
+    lag = float("nan")
+    for k in range(61):
+        t = k * DT_S
+        s = 4.0 * t + t * t
+        box = np.array(
+            [[-10 + s * math.cos(HEADING), -8 + s * math.sin(HEADING), HEADING, 4.5, 2.0]]
+        )
+        pf.place_grid(0.0, 0.0)
+        z_occ, z_free = perfect_measurement(cfg.grid, (0.0, 0.0), box)
+        pf.step(z_occ, z_free, int(round(t * 1e6)))
+        fr = frame_from_filter(pf, int(round(t * 1e6)), "")
+        v = grid_channels_to_world_vectors(np.moveaxis(fr.velocity, 0, -1), 0.0)
+        m = box_mask(cfg.grid, (0.0, 0.0), box)
+        occ = (fr.states[1] + fr.states[2])[m]
+        vm = (v[m] * occ[:, None]).sum(0) / occ.sum()
+        lag = float(np.hypot(*vm)) - (4.0 + 2.0 * t)
+    return lag
+
+
+def test_constant_acceleration_follows_a_speeding_up_box_closer():
+    # both lag (the occupancy only tells velocities apart once they drifted by about the
+    # box length: about 1.15 sqrt(a L)); today cv -2.61..-2.66, ca -2.29..-2.39 m/s at 3 s
+    for seed in SEEDS:
+        cv = _speeding_up_box_lag("cv", seed)
+        ca = _speeding_up_box_lag("ca", seed)
+        assert -3.0 < cv < -2.0 and ca > cv + 0.15, (seed, cv, ca)

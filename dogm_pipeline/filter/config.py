@@ -128,11 +128,12 @@ class FilterConfig:
     #: particle speeds are clamped to this
     max_speed_mps: float = 25.0
     #: particle motion: "cv" (constant velocity, the paper's) or "ca" (constant
-    #: acceleration: each particle also carries (ax, ay), which decays with time constant
-    #: accel_tau_s and random-walks by accel_walk_mps2 per 0.1 s, |a| <= max_accel_mps2;
+    #: acceleration: each particle also carries (ax, ay), an Ornstein-Uhlenbeck process
+    #: with time constant accel_tau_s whose step over 0.1 s has std accel_walk_mps2 (exact
+    #: discretisation: the same stationary spread at any rate), |a| <= max_accel_mps2;
     #: new-borns start at a = 0). On 20 Hz sweeps "ca" follows speed changes better
-    #: (eval-filter, 20 s synthetic world: per-vehicle error 0.97 -> 0.67 m/s, per cell
-    #: 1.20 -> 0.98); on 2 Hz keyframes it detects fewer movers (real scene: 60 -> 44 %). It
+    #: (eval-filter, 20 s synthetic world: per-vehicle error 0.97 -> 0.65 m/s, per cell
+    #: 1.20 -> 0.97); on 2 Hz keyframes it detects fewer movers (real scene: 60 -> 52 %). It
     #: costs two more particle arrays: bench 40 -> 49 ms a cycle at the default config
     motion_model: str = "cv"
     accel_tau_s: float = 2.0
@@ -150,8 +151,9 @@ class FilterConfig:
     birth_narrow_std_mps: float = 0.0
     birth_broad_std_mps: float = 20.0
     birth_broad_uniform: bool = True
-    #: the narrow component's weight in a cell is scaled by 1 - the cell's predicted free
-    #: mass: occupancy appearing where the grid believed free space was brought by motion
+    #: the narrow component's weight in a cell is scaled by 1 - the cell's discounted
+    #: previous free mass (alpha * m_free): occupancy appearing where the grid believed
+    #: free space was brought by motion
     #: (the DS conflict m_free,pred x m_occ,z), so the front of a moving object gets no
     #: static hypotheses, while cells seen for the first time (unknown) still do
     static_birth_free_gate: bool = True

@@ -114,7 +114,8 @@ def predict_kernel(
         for b in range(blo, bhi):
             # one hashed table offset per block of particles (L2-resident table)
             base = _hash(key, b) & _TABLE_MASK
-            base2 = _hash(key ^ _M2, b) & _TABLE_MASK  # the acceleration noise
+            # the acceleration noise (constant acceleration only)
+            base2 = _hash(key ^ _M2, b) & _TABLE_MASK if ca else np.uint64(0)
             i0 = b * PARTICLE_BLOCK
             for k in range(min(PARTICLE_BLOCK, n - i0)):
                 i = np.uint64(i0 + k)
@@ -330,8 +331,8 @@ def birth_kernel(
     inside the cell, velocity from the narrow/broad mixture prior, weights rho_b / count.
 
     With ``free_gate`` the narrow component's weight in cell c is scaled by
-    1 - min(alpha * m_free_prev[c], 1), the cell's predicted free mass: occupancy that
-    appears in a cell believed free was brought there by motion."""
+    1 - min(alpha * m_free_prev[c], 1), one minus the cell's discounted previous free mass:
+    occupancy that appears in a cell believed free was brought there by motion."""
     ncells = rho_b.shape[0]
     for c in prange(ncells):
         lo = born_start[c]

@@ -196,9 +196,13 @@ class ParticleFilter:
         pos_std = math.sqrt(q * dt**3 / 12.0)
         m_free_prev = shift_grid(self.m_free.reshape(size, size), dkx, dky).reshape(-1)
         x, y, vx, vy, w = self._p
-        # constant acceleration: decay exp(-dt / tau), random walk per 0.1 s
-        accel_decay = math.exp(-dt / cfg.accel_tau_s)
-        accel_std = cfg.accel_walk_mps2 * math.sqrt(scale)
+        # constant acceleration: an Ornstein-Uhlenbeck step over dt, exact, whose std over
+        # 0.1 s is accel_walk_mps2 (the same stationary spread at 20 Hz and at 2 Hz)
+        tau = cfg.accel_tau_s
+        accel_decay = math.exp(-dt / tau)
+        accel_std = cfg.accel_walk_mps2 * math.sqrt(
+            -math.expm1(-2.0 * dt / tau) / -math.expm1(-2.0 * RATE_REFERENCE_S / tau)
+        )
         K.predict_kernel(
             x, y, vx, vy, w, self.n, dkx * res, dky * res, dt, survival, vel_std, pos_corr,
             pos_std, cfg.max_speed_mps, cfg.static_particles, self.normals,

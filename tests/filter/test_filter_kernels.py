@@ -132,7 +132,10 @@ def test_predict_kernel_constant_acceleration_matches_twin(normals, keep_static)
     assert np.hypot(wa[0], wa[1]).max() <= 4.0 + 1e-5
     static = (p[2] == 0) & (p[3] == 0)
     if keep_static:  # a static hypothesis (v = 0, a = 0) stays exactly static
-        assert not wa[0][static].any() and not work[2][static].any()
+        for arr in (wa[0], wa[1], work[2], work[3]):
+            assert not arr[static].any()
+        np.testing.assert_array_equal(work[0][static], p[0][static] - np.float32(0.4))
+        np.testing.assert_array_equal(work[1][static], p[1][static] + np.float32(0.2))
 
 
 def test_zero_noise_prediction_is_exact_constant_acceleration(normals):
@@ -603,3 +606,35 @@ def test_occupancy_appearing_in_believed_free_space_gets_no_static_births():
     _, _, bvx, bvy, _ = off.born()
     static = (bvx == 0) & (bvy == 0)
     assert abs(static[off.born_start[a] : off.born_start[a + 1]].mean() - 0.5) < 0.1
+
+
+def test_resample_leftover_targets_take_the_last_candidates_acceleration():
+    # cells whose candidates carry no weight: every target is "left by rounding" and goes to
+    # the last candidate, the persistent one (its acceleration) or the new-born one (0)
+    ncells = 3
+    cs = np.array([0, 2, 4, 4], np.int64)  # cells 0, 1: two persistent particles each
+    bs = np.array([0, 0, 1, 1], np.int64)  # cell 1: one new-born
+    f32 = np.float32
+    x = np.array([0.1, 0.2, 0.3, 0.4], f32)
+    vx = np.array([1, 2, 3, 4], f32)
+    w = np.zeros(4, f32)  # no weight: nothing is taken by the walk
+    sax = np.array([10, 20, 30, 40], f32)
+    say = -sax
+    born = [np.array([0.5], f32), np.array([0.0], f32), np.array([5.0], f32),
+            np.array([0.0], f32), np.array([0.0], f32)]  # fmt: skip
+    m_occ = np.array([0.6, 0.8, 0.0], f32)
+    out_start = np.array([0, 3, 5, 5], np.int64)
+    out = [np.zeros(5, f32) for _ in range(7)]
+    key = K.stream_key(0, 0, 5)
+    ratio = np.ones(ncells)
+    K.resample_kernel(
+        cs, x, x, vx, vx, w, ratio, bs, *born, m_occ, out_start, key, *out[:5], sax, say,
+        *out[5:],
+    )  # fmt: skip
+    ref = R.resample_reference(cs, x, x, vx, vx, w, ratio, bs, *born, m_occ, out_start, key,
+                               sax, say)  # fmt: skip
+    for g, r in zip(out, ref, strict=True):
+        np.testing.assert_array_equal(g, r)
+    np.testing.assert_array_equal(out[0], np.array([0.2, 0.2, 0.2, 0.5, 0.5], f32))  # the last
+    np.testing.assert_array_equal(out[5], [20, 20, 20, 0, 0])
+    np.testing.assert_array_equal(out[6], [-20, -20, -20, 0, 0])

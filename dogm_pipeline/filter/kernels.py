@@ -67,6 +67,17 @@ def _cell_of(px: float, py: float, half_m: float, inv_res: float, size: int) -> 
     return int(r) * size + int(c)
 
 
+@njit(cache=True, inline="always")
+def _clamp_norm(a, b, limit2, limit):  # type: ignore[no-untyped-def]
+    """The float32 vector (a, b) scaled down to norm ``limit`` when its float32 squared norm
+    exceeds ``limit2`` (rare: the scale in float64)."""
+    n2 = a * a + b * b
+    if n2 > limit2:
+        s = limit / math.sqrt(np.float64(n2))
+        return np.float32(np.float64(a) * s), np.float32(np.float64(b) * s)
+    return a, b
+
+
 @njit(parallel=True, cache=True)
 def predict_kernel(
     x, y, vx, vy, w, n, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
@@ -143,18 +154,8 @@ def predict_kernel(
                     j2 = base2 + np.uint64(2 * k)
                     nax = oax * ad + asd * (normals[j2] * g)
                     nay = oay * ad + asd * (normals[j2 + np.uint64(1)] * g)
-                    a2 = nax * nax + nay * nay
-                    if a2 > amax2:  # the clamp in float64, like the speed's
-                        sa = max_accel / math.sqrt(np.float64(a2))
-                        nax = np.float32(np.float64(nax) * sa)
-                        nay = np.float32(np.float64(nay) * sa)
-                    ax[i] = nax
-                    ay[i] = nay
-                sp2 = nvx * nvx + nvy * nvy
-                if sp2 > vmax2:  # rare: the clamp in float64
-                    s = max_speed / math.sqrt(np.float64(sp2))
-                    nvx = np.float32(np.float64(nvx) * s)
-                    nvy = np.float32(np.float64(nvy) * s)
+                    ax[i], ay[i] = _clamp_norm(nax, nay, amax2, max_accel)
+                nvx, nvy = _clamp_norm(nvx, nvy, vmax2, max_speed)
                 x[i] = pxf
                 y[i] = pyf
                 vx[i] = nvx

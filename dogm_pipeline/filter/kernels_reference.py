@@ -48,6 +48,19 @@ def cell_of(px: np.ndarray, py: np.ndarray, half_m: float, inv_res: float, size:
     return np.where(ok, r * size + c, -1).astype(np.int64)
 
 
+def _clamp_norm_reference(a: np.ndarray, b: np.ndarray, limit: float) -> tuple[np.ndarray, ...]:
+    """Float32 vectors (a, b) scaled to norm ``limit`` where their float32 squared norm
+    exceeds limit^2 (the scale in float64), like the kernels' _clamp_norm."""
+    f32 = np.float32
+    n2 = a * a + b * b
+    big = n2 > f32(limit * limit)
+    s = limit / np.sqrt(np.where(big, n2, f32(1.0)).astype(np.float64))
+    return (
+        np.where(big, (a.astype(np.float64) * s).astype(f32), a),
+        np.where(big, (b.astype(np.float64) * s).astype(f32), b),
+    )
+
+
 def predict_reference(
     x, y, vx, vy, w, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
     max_speed, keep_static, normals, key, half_m, inv_res, size,
@@ -90,16 +103,8 @@ def predict_reference(
         m1 = normals[j2 + 1].astype(f32) * g2
         nax = oax * f32(accel_decay) + f32(accel_std) * m0
         nay = oay * f32(accel_decay) + f32(accel_std) * m1
-        a2 = nax * nax + nay * nay
-        big = a2 > f32(max_accel * max_accel)
-        sa = max_accel / np.sqrt(np.where(big, a2, f32(1.0)).astype(np.float64))
-        nax = np.where(big, (nax.astype(np.float64) * sa).astype(f32), nax)
-        nay = np.where(big, (nay.astype(np.float64) * sa).astype(f32), nay)
-    sp2 = nvx * nvx + nvy * nvy
-    fast = sp2 > f32(max_speed * max_speed)
-    scale = max_speed / np.sqrt(np.where(fast, sp2, f32(1.0)).astype(np.float64))
-    nvx = np.where(fast, (nvx.astype(np.float64) * scale).astype(f32), nvx)
-    nvy = np.where(fast, (nvy.astype(np.float64) * scale).astype(f32), nvy)
+        nax, nay = _clamp_norm_reference(nax, nay, max_accel)
+    nvx, nvy = _clamp_norm_reference(nvx, nvy, max_speed)
     nw = w.astype(f32) * f32(survival)
     cells = cell_of(px, py, half_m, inv_res, size)
     if ax is not None:

@@ -160,18 +160,26 @@ def test_zero_noise_prediction_is_exact_constant_acceleration(normals):
     np.testing.assert_array_equal(wa[1], ay)
 
 
+def _chunk_histograms(cell: np.ndarray, nchunks: int) -> np.ndarray:
+    """(nchunks, NCELLS) int32 cell histograms of the particle chunks, as predict_kernel
+    writes them (chunks are whole PARTICLE_BLOCKs)."""
+    n = cell.size
+    nblocks = -(-n // K.PARTICLE_BLOCK)
+    hist = np.zeros((nchunks, NCELLS), np.int32)
+    for ch in range(nchunks):
+        lo = nblocks * ch // nchunks * K.PARTICLE_BLOCK
+        hi = min(nblocks * (ch + 1) // nchunks * K.PARTICLE_BLOCK, n)
+        c = cell[lo:hi]
+        hist[ch] = np.bincount(c[c >= 0], minlength=NCELLS)
+    return hist
+
+
 @pytest.mark.parametrize("nchunks", [1, 2, 5])
 def test_counting_sort_matches_stable_argsort(nchunks, normals):
     x, y, vx, vy, w = _particles(30000, seed=4)
     cell = R.cell_of(x, y, HALF, 1 / RES, SIZE).astype(np.int32)
     n = cell.size
-    hist = np.zeros((nchunks, NCELLS), np.int32)
-    for ch in range(nchunks):
-        nblocks = -(-n // K.PARTICLE_BLOCK)
-        lo = nblocks * ch // nchunks * K.PARTICLE_BLOCK
-        hi = min(nblocks * (ch + 1) // nchunks * K.PARTICLE_BLOCK, n)
-        c = cell[lo:hi]
-        hist[ch] = np.bincount(c[c >= 0], minlength=NCELLS)
+    hist = _chunk_histograms(cell, nchunks)
     cell_start = np.zeros(NCELLS + 1, np.int64)
     blocks = np.zeros((NCELLS + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK, np.int64)
     K.sort_offsets_kernel(hist, cell_start, blocks)
@@ -185,13 +193,7 @@ def test_counting_sort_matches_stable_argsort(nchunks, normals):
     # accelerations go along when given
     acc = [vx * np.float32(0.5), vy * np.float32(-0.25)]
     oacc = [np.zeros(n, np.float32) for _ in range(2)]
-    hist2 = np.zeros_like(hist)
-    for ch in range(nchunks):
-        nblocks = -(-n // K.PARTICLE_BLOCK)
-        lo = nblocks * ch // nchunks * K.PARTICLE_BLOCK
-        hi = min(nblocks * (ch + 1) // nchunks * K.PARTICLE_BLOCK, n)
-        c = cell[lo:hi]
-        hist2[ch] = np.bincount(c[c >= 0], minlength=NCELLS)
+    hist2 = _chunk_histograms(cell, nchunks)
     K.sort_offsets_kernel(hist2, cell_start, blocks)
     out2 = [np.zeros(n, np.float32) for _ in range(5)]
     K.scatter_kernel(x, y, vx, vy, w, cell, n, hist2, *out2, *acc, *oacc)

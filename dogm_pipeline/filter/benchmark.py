@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from dogm_pipeline.filter.config import FilterConfig
+from dogm_pipeline.filter.frames import frame_from_filter
 from dogm_pipeline.filter.particle_filter import STAGES, ParticleFilter
 from dogm_pipeline.filter.sensor_model import InverseSensorModel
 
@@ -46,7 +47,11 @@ def bench_filter(
     on_cycle: Callable[[int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Run ``config`` (default: the default FilterConfig) on a synthetic scene written to a
-    temp dir; returns median / p90 cycle times (ms), per stage, and the floor."""
+    temp dir; returns median / p90 cycle times (ms), per stage, and the floor.
+
+    ``keyframe_output`` times building the output frame (states, velocity and the output
+    velocity fusion) after each cycle; the pipeline does it at keyframes only (2 Hz), so it
+    is not part of the cycle total."""
     from dogm_pipeline.sensors.nuscenes_reader import NuScenesReader
     from dogm_pipeline.sensors.points import load_lidar_points
     from dogm_pipeline.synthetic import SynthConfig, write_world
@@ -78,6 +83,8 @@ def bench_filter(
         row = dict(pf.timings_ms)
         row["sensor_model"] = (t1 - t0) * 1e3
         row["total"] = (t2 - t0) * 1e3
+        frame_from_filter(pf, sweep.timestamp_us, sweep.sample_token)
+        row["keyframe_output"] = (time.perf_counter() - t2) * 1e3
         rows.append(row)
         if on_cycle is not None:
             on_cycle(i, n)
@@ -90,6 +97,7 @@ def bench_filter(
         }
         for s in STAGES
     }
+    frames_ms = [r["keyframe_output"] for r in timed]
     bw = copy_bandwidth_gbps()
     particles = cfg.num_persistent + cfg.num_birth
     floor_ms = (BYTES_PER_PARTICLE * particles + BYTES_PER_CELL * cfg.num_cells) / (bw * 1e9) * 1e3
@@ -110,4 +118,9 @@ def bench_filter(
         "ratio_to_floor": median / floor_ms,
         "floor_model": f"{BYTES_PER_PARTICLE} B/particle + {BYTES_PER_CELL} B/cell at the copy bandwidth",
         "stages": stages,
+        "keyframe_output": {
+            "median_ms": float(np.median(frames_ms)),
+            "p90_ms": float(np.percentile(frames_ms, 90)),
+            "velocity_fusion": cfg.velocity_fusion,
+        },
     }

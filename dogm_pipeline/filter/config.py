@@ -20,6 +20,8 @@ from dogm_pipeline.geometry import GridSpec
 RATE_REFERENCE_S = 0.1
 #: particle motion models (FilterConfig.motion_model)
 MOTION_MODELS = ("cv", "ca")
+#: output velocity fusions (FilterConfig.velocity_fusion)
+VELOCITY_FUSIONS = ("none", "rigid")
 
 
 def _check_range(name: str, value: float, lo: float, hi: float, *, open_lo: bool = False) -> None:
@@ -163,6 +165,15 @@ class FilterConfig:
     dynamic_mahalanobis_sq: float = 4.0
     #: added to the velocity covariance diagonal in the Mahalanobis gate, (m/s)^2
     velocity_cov_floor_mps2: float = 0.01
+    #: output velocity: "none" (each cell its particles' mean) or "rigid" (each 8-connected
+    #: region of dynamic cells gets the information-weighted mean of its cells, the
+    #: covariances floored by fusion_cov_floor_mps2 on the diagonal; regions bridge gaps of
+    #: up to 2 * fusion_bridge_cells cells; filter/fusion.py). A face of an object only
+    #: observes the velocity across it (the aperture problem); the fusion combines the
+    #: faces. The particles are unchanged; velocity_cov stays the cells' particle spread
+    velocity_fusion: str = "rigid"
+    fusion_cov_floor_mps2: float = 0.01
+    fusion_bridge_cells: int = 1
     #: seed of the counter-based random numbers
     seed: int = 0
     sensor: SensorModelConfig = field(default_factory=SensorModelConfig)
@@ -196,6 +207,15 @@ class FilterConfig:
         _check_range("dynamic_speed_mps", self.dynamic_speed_mps, 0.0, 100.0)
         _check_range("dynamic_mahalanobis_sq", self.dynamic_mahalanobis_sq, 0.0, 1e6)
         _check_range("velocity_cov_floor_mps2", self.velocity_cov_floor_mps2, 0.0, 100.0)
+        if self.velocity_fusion not in VELOCITY_FUSIONS:
+            raise ConfigError(
+                f"velocity_fusion must be one of {VELOCITY_FUSIONS}, got {self.velocity_fusion!r}"
+            )
+        _check_range("fusion_cov_floor_mps2", self.fusion_cov_floor_mps2, 0.0, 100.0, open_lo=True)
+        if not 0 <= self.fusion_bridge_cells <= 16:
+            raise ConfigError(
+                f"fusion_bridge_cells must be in [0, 16], got {self.fusion_bridge_cells}"
+            )
         if not 0 <= self.seed < 2**63:
             raise ConfigError(f"seed must be in [0, 2**63), got {self.seed}")
         if not isinstance(self.sensor, SensorModelConfig):

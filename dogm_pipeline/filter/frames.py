@@ -1,7 +1,9 @@
 """DOGM output frames (CONVENTIONS.md §3) and the scene runner.
 
 Four states per cell (float32, sum 1): P_F = m_F, P_U = 1 - m_O - m_F,
-P_D = m_O * pi_dyn, P_S = m_O * (1 - pi_dyn).
+P_D = m_O * pi_dyn, P_S = m_O * (1 - pi_dyn). The velocity is the cells' particle mean,
+fused per rigid region of dynamic cells when FilterConfig.velocity_fusion is "rigid"
+(filter/fusion.py).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from numpy.typing import NDArray
 
 from dogm_pipeline.filter.config import FilterConfig
 from dogm_pipeline.filter.errors import FilterError
+from dogm_pipeline.filter.fusion import fuse_rigid_velocity
 from dogm_pipeline.filter.particle_filter import ParticleFilter
 from dogm_pipeline.filter.sensor_model import InverseSensorModel
 from dogm_pipeline.geometry import FlatPose, GridSpec
@@ -34,9 +37,10 @@ class DogmFrame:
     grid_pose: FlatPose
     #: (4, H, W) float32 free, static, dynamic, unknown; sums to 1
     states: NDArray[np.float32] = field(repr=False)
-    #: (2, H, W) float32 world-referenced velocity in grid channels (along col, along row), m/s
+    #: (2, H, W) float32 world-referenced velocity in grid channels (along col, along row),
+    #: m/s: the cell's particle mean, or its region's fused velocity (velocity_fusion)
     velocity: NDArray[np.float32] = field(repr=False)
-    #: (3, H, W) float32 (var along col, var along row, cov), (m/s)^2
+    #: (3, H, W) float32 (var along col, var along row, cov), (m/s)^2, of the cell's particles
     velocity_cov: NDArray[np.float32] = field(repr=False)
     #: (H, W) bool: the cell had >= 2 persistent particles (with weight)
     velocity_valid: NDArray[np.bool_] = field(repr=False)
@@ -58,17 +62,28 @@ def frame_from_filter(pf: ParticleFilter, timestamp_us: int, sample_token: str) 
     mean = mom.mean_world_mps
     cov = mom.cov_world_mps2
     # world (vx, vy) -> grid channels of a yaw-0 grid: (along col, along row) = (-vy, -vx)
-    velocity = np.stack([-mean[1], -mean[0]]).astype(np.float32)
-    velocity_cov = np.stack([cov[1], cov[0], cov[2]]).astype(np.float32)
+    velocity = np.stack([-mean[1], -mean[0]]).astype(np.float32).reshape(2, size, size)
+    velocity_cov = np.stack([cov[1], cov[0], cov[2]]).astype(np.float32).reshape(3, size, size)
+    velocity_valid = ((mom.count >= 2) & (pf.rho_p > 0)).reshape(size, size)
+    states = states.reshape(4, size, size)
+    if cfg.velocity_fusion == "rigid":
+        velocity = fuse_rigid_velocity(
+            states,
+            velocity,
+            velocity_cov,
+            velocity_valid,
+            cov_floor_mps2=cfg.fusion_cov_floor_mps2,
+            bridge_cells=cfg.fusion_bridge_cells,
+        )
     return DogmFrame(
         timestamp_us=int(timestamp_us),
         sample_token=sample_token,
         grid=cfg.grid,
         grid_pose=pf.grid_pose(),
-        states=states.reshape(4, size, size),
-        velocity=velocity.reshape(2, size, size),
-        velocity_cov=velocity_cov.reshape(3, size, size),
-        velocity_valid=((mom.count >= 2) & (pf.rho_p > 0)).reshape(size, size),
+        states=states,
+        velocity=velocity,
+        velocity_cov=velocity_cov,
+        velocity_valid=velocity_valid,
     )
 
 

@@ -188,6 +188,8 @@ def test_bench_filter_json_small():
         "resample",
     }
     assert rep["median_ms"] > 0 and rep["floor_ms"] > 0
+    out = rep["keyframe_output"]
+    assert out["velocity_fusion"] == "rigid" and 0 < out["median_ms"] <= out["p90_ms"]
 
 
 @pytest.mark.real

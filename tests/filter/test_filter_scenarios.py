@@ -166,17 +166,19 @@ def test_moving_box_heading_after_one_second(mover_runs):
 
 
 def test_moving_box_speed_converges(mover_runs):
-    # regression bar, every seed: 0.75-0.80 m/s at 1 s and 0.41-0.43 m/s at 2 s today
+    # regression bar, every seed, of the default (rigid-fused) output: 0.53-0.63 m/s at 1 s
+    # and 0.25-0.33 m/s at 2 s today (the cells' particle means: 0.75-0.80 and 0.41-0.43)
     for key, recs in mover_runs.items():
         for rec in _after_1s(recs):
-            assert rec.speed_err < 0.9, (key, rec)
-        assert recs[-1].speed_err < 0.5, (key, recs[-1])
+            assert rec.speed_err < 0.75, (key, rec)
+        assert recs[-1].speed_err < 0.4, (key, recs[-1])
 
 
 @pytest.mark.xfail(
     strict=True,
-    reason="issue bar not met: at 1 s the speed error is 0.75-0.80 m/s (seeds 0-2); it "
-    "falls below 0.5 m/s after about 1.7 s",
+    reason="issue bar not met: at 1 s the speed error is 0.53-0.63 m/s (seeds 0-2, rigid "
+    "output fusion; 0.75-0.80 without); the static hypotheses born at first sight slow the "
+    "box down (README, 'What the filter cannot do yet')",
 )
 def test_moving_box_speed_error_below_half_mps_after_one_second(mover_runs):
     for key, recs in mover_runs.items():
@@ -207,8 +209,9 @@ def test_static_world_median_speed_below_0p2(static_world_runs):
 
 def _speeding_up_box_lag(motion_model: str, seed: int) -> float:
     """Box-mean speed minus the truth after 3 s of a box speeding up from 4 m/s at 2 m/s^2
-    (perfect sensor, ego still)."""
-    cfg = FilterConfig.small(seed=seed, motion_model=motion_model)
+    (perfect sensor, ego still), of the cells' particle means (no output fusion: this
+    compares the motion models)."""
+    cfg = FilterConfig.small(seed=seed, motion_model=motion_model, velocity_fusion="none")
     pf = ParticleFilter(cfg)
     lag = float("nan")
     for k in range(61):

@@ -1,0 +1,106 @@
+"""Rigid velocity fusion of the DOGM output: one velocity per connected dynamic region.
+
+Why: with an occupancy-only likelihood each cell's particles only learn the velocity
+component across the object face they sit on. A face parallel to the motion says nothing
+about the speed along it (the aperture problem), a face across it nothing about the side
+motion; inside a footprint a wrong velocity survives until it has drifted by the object's
+extent. The cell means are therefore biased in the unobservable direction, and the bias is
+coherent along a face (averaging the cells does not remove it).
+
+What: the cells of one rigid object share its velocity. Dynamic cells (P_D > P_S, occupied,
+velocity-valid) are grouped into 8-connected regions (after bridging gaps of
+``bridge_cells``); each region's velocity is the information-weighted mean of its cells,
+
+    v = (sum_c w_c S_c^-1)^-1 sum_c w_c S_c^-1 mu_c,   S_c = Sigma_c + floor * I,
+
+with mu_c, Sigma_c the mean and covariance of the cell's particles and w_c its occupied mass.
+A face cell's covariance is long in the direction its face cannot observe, so each face
+contributes only what it measured: the product of the cells' Gaussians under a common
+translation. Static-dominated, free, unknown and velocity-invalid cells keep their own
+velocity. The particles are not changed: this is an output stage.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy import ndimage
+
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+def dynamic_regions(
+    states: NDArray[np.float32], velocity_valid: NDArray[np.bool_], bridge_cells: int
+) -> tuple[NDArray[np.int32], int]:
+    """Label the dynamic cells: (H, W) int32, 0 for cells outside every region, regions
+    1..n 8-connected after dilating by ``bridge_cells`` (the labels stay on dynamic cells).
+
+    Args:
+        states: (4, H, W) float32 free, static, dynamic, unknown.
+        velocity_valid: (H, W) bool, the cell has >= 2 persistent particles.
+        bridge_cells: dynamic cells up to 2 * bridge_cells cells apart join one region.
+    """
+    dyn = (states[2] > states[1]) & ((states[1] + states[2]) >= 0.5) & velocity_valid
+    grown = (
+        ndimage.binary_dilation(dyn, structure=_EIGHT, iterations=bridge_cells)
+        if bridge_cells
+        else dyn
+    )
+    labels, n = ndimage.label(grown, structure=_EIGHT)
+    return np.where(dyn, labels, 0).astype(np.int32), int(n)
+
+
+def fuse_rigid_velocity(
+    states: NDArray[np.float32],
+    velocity: NDArray[np.float32],
+    velocity_cov: NDArray[np.float32],
+    velocity_valid: NDArray[np.bool_],
+    *,
+    cov_floor_mps2: float,
+    bridge_cells: int,
+) -> NDArray[np.float32]:
+    """Velocity with each dynamic region's cells set to the region's fused velocity.
+
+    Args:
+        states: (4, H, W) float32 free, static, dynamic, unknown.
+        velocity: (2, H, W) float32 cell means, m/s, grid channels (along col, along row).
+        velocity_cov: (3, H, W) float32 (var_u, var_v, cov_uv) of the cells, (m/s)^2.
+        velocity_valid: (H, W) bool.
+        cov_floor_mps2: added to both variances before inverting (cells whose particles
+            collapsed to one velocity would otherwise take all the weight).
+        bridge_cells: see :func:`dynamic_regions`.
+
+    Returns:
+        (2, H, W) float32, m/s, grid channels; a new array.
+    """
+    labels, n = dynamic_regions(states, velocity_valid, bridge_cells)
+    out = np.array(velocity, dtype=np.float32, copy=True)
+    if n == 0:
+        return out
+    flat = labels.ravel()
+    sel = flat > 0
+    idx = flat[sel]
+    w = (states[1] + states[2]).astype(np.float64).ravel()[sel]
+    a = velocity_cov[0].astype(np.float64).ravel()[sel] + cov_floor_mps2
+    b = velocity_cov[1].astype(np.float64).ravel()[sel] + cov_floor_mps2
+    c = velocity_cov[2].astype(np.float64).ravel()[sel]
+    det = a * b - c * c  # > 0: a covariance plus a positive floor
+    i00, i11, i01 = w * b / det, w * a / det, -w * c / det  # w * S^-1
+    u = velocity[0].astype(np.float64).ravel()[sel]
+    v = velocity[1].astype(np.float64).ravel()[sel]
+
+    def total(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.bincount(idx, weights=x, minlength=n + 1).astype(np.float64)
+
+    s00, s11, s01 = total(i00), total(i11), total(i01)
+    r0, r1 = total(i00 * u + i01 * v), total(i01 * u + i11 * v)
+    sdet = s00 * s11 - s01 * s01
+    fu = (s11 * r0 - s01 * r1) / np.where(sdet > 0, sdet, 1.0)
+    fv = (s00 * r1 - s01 * r0) / np.where(sdet > 0, sdet, 1.0)
+    keep = sdet > 0
+    cells = np.flatnonzero(sel)[keep[idx]]
+    ids = flat[cells]
+    flat_out = out.reshape(2, -1)
+    flat_out[0, cells] = fu[ids]
+    flat_out[1, cells] = fv[ids]
+    return out

@@ -50,8 +50,8 @@ def bench_filter(
     temp dir; returns median / p90 cycle times (ms), per stage, and the floor.
 
     ``keyframe_output`` times building the output frame (states, velocity and the output
-    velocity fusion) after each cycle; the pipeline does it at keyframes only (2 Hz), so it
-    is not part of the cycle total."""
+    velocity fusion) at the keyframes (2 Hz, as the pipeline does); it is not part of the
+    cycle total."""
     from dogm_pipeline.sensors.nuscenes_reader import NuScenesReader
     from dogm_pipeline.sensors.points import load_lidar_points
     from dogm_pipeline.synthetic import SynthConfig, write_world
@@ -83,8 +83,9 @@ def bench_filter(
         row = dict(pf.timings_ms)
         row["sensor_model"] = (t1 - t0) * 1e3
         row["total"] = (t2 - t0) * 1e3
-        frame_from_filter(pf, sweep.timestamp_us, sweep.sample_token)
-        row["keyframe_output"] = (time.perf_counter() - t2) * 1e3
+        if sweep.is_key_frame:  # the output is built at keyframes, as in run_scene
+            frame_from_filter(pf, sweep.timestamp_us, sweep.sample_token)
+            row["keyframe_output"] = (time.perf_counter() - t2) * 1e3
         rows.append(row)
         if on_cycle is not None:
             on_cycle(i, n)
@@ -97,7 +98,7 @@ def bench_filter(
         }
         for s in STAGES
     }
-    frames_ms = [r["keyframe_output"] for r in timed]
+    frames_ms = [r["keyframe_output"] for r in rows if "keyframe_output" in r] or [float("nan")]
     bw = copy_bandwidth_gbps()
     particles = cfg.num_persistent + cfg.num_birth
     floor_ms = (BYTES_PER_PARTICLE * particles + BYTES_PER_CELL * cfg.num_cells) / (bw * 1e9) * 1e3

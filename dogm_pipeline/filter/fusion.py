@@ -41,13 +41,24 @@ def dynamic_regions(
         bridge_cells: dynamic cells up to 2 * bridge_cells cells apart join one region.
     """
     dyn = (states[2] > states[1]) & ((states[1] + states[2]) >= 0.5) & velocity_valid
+    labels = np.zeros(dyn.shape, np.int32)
+    rows = np.flatnonzero(dyn.any(axis=1))
+    if rows.size == 0:
+        return labels, 0
+    cols = np.flatnonzero(dyn.any(axis=0))
+    # label inside the dynamic cells' bounding box (plus the bridge): a few % of the grid
+    pad = bridge_cells + 1
+    r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, dyn.shape[0])
+    c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, dyn.shape[1])
+    box = dyn[r0:r1, c0:c1]
     grown = (
-        ndimage.binary_dilation(dyn, structure=_EIGHT, iterations=bridge_cells)
+        ndimage.binary_dilation(box, structure=_EIGHT, iterations=bridge_cells)
         if bridge_cells
-        else dyn
+        else box
     )
-    labels, n = ndimage.label(grown, structure=_EIGHT)
-    return np.where(dyn, labels, 0).astype(np.int32), int(n)
+    boxed, n = ndimage.label(grown, structure=_EIGHT)
+    labels[r0:r1, c0:c1] = np.where(box, boxed, 0)
+    return labels, int(n)
 
 
 def fuse_rigid_velocity(
@@ -78,16 +89,20 @@ def fuse_rigid_velocity(
     if n == 0:
         return out
     flat = labels.ravel()
-    sel = flat > 0
-    idx = flat[sel]
-    w = (states[1] + states[2]).astype(np.float64).ravel()[sel]
-    a = velocity_cov[0].astype(np.float64).ravel()[sel] + cov_floor_mps2
-    b = velocity_cov[1].astype(np.float64).ravel()[sel] + cov_floor_mps2
-    c = velocity_cov[2].astype(np.float64).ravel()[sel]
+    cells_in = np.flatnonzero(flat)
+    idx = flat[cells_in]
+
+    def at(grid: NDArray[np.float32]) -> NDArray[np.float64]:
+        return grid.ravel()[cells_in].astype(np.float64)
+
+    w = at(states[1]) + at(states[2])
+    a = at(velocity_cov[0]) + cov_floor_mps2
+    b = at(velocity_cov[1]) + cov_floor_mps2
+    c = at(velocity_cov[2])
     det = a * b - c * c  # > 0: a covariance plus a positive floor
     i00, i11, i01 = w * b / det, w * a / det, -w * c / det  # w * S^-1
-    u = velocity[0].astype(np.float64).ravel()[sel]
-    v = velocity[1].astype(np.float64).ravel()[sel]
+    u = at(velocity[0])
+    v = at(velocity[1])
 
     def total(x: NDArray[np.float64]) -> NDArray[np.float64]:
         return np.bincount(idx, weights=x, minlength=n + 1).astype(np.float64)
@@ -98,7 +113,7 @@ def fuse_rigid_velocity(
     fu = (s11 * r0 - s01 * r1) / np.where(sdet > 0, sdet, 1.0)
     fv = (s00 * r1 - s01 * r0) / np.where(sdet > 0, sdet, 1.0)
     keep = sdet > 0
-    cells = np.flatnonzero(sel)[keep[idx]]
+    cells = cells_in[keep[idx]]
     ids = flat[cells]
     flat_out = out.reshape(2, -1)
     flat_out[0, cells] = fu[ids]

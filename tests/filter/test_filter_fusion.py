@@ -177,3 +177,27 @@ def test_frame_from_filter_fuses_only_when_configured():
 def test_fusion_config_is_validated(field, value, match):
     with pytest.raises(ConfigError, match=match):
         FilterConfig(**{field: value})
+
+
+@pytest.mark.parametrize("bridge", [0, 1, 2])
+def test_regions_match_labelling_the_whole_grid(bridge):
+    # the labelling runs in the dynamic cells' bounding box: the same partition as on the
+    # whole grid, also for cells on the grid's border
+    from scipy import ndimage
+
+    rng = np.random.default_rng(bridge)
+    st, _, _, valid = _grids()
+    dyn = rng.random((SIZE, SIZE)) < 0.08
+    dyn[5:9, 0] = True
+    dyn[-1, 10:14] = True
+    st[:, dyn] = 0.0
+    st[2, dyn] = 1.0
+    labels, n = dynamic_regions(st, valid, bridge)
+    grown = (
+        ndimage.binary_dilation(dyn, np.ones((3, 3), bool), iterations=bridge) if bridge else dyn
+    )
+    ref, n_ref = ndimage.label(grown, np.ones((3, 3), bool))
+    ref = np.where(dyn, ref, 0)
+    assert n == n_ref
+    pairs = set(zip(labels[dyn].tolist(), ref[dyn].tolist(), strict=True))
+    assert len(pairs) == len({a for a, _ in pairs}) == len({b for _, b in pairs})

@@ -79,26 +79,9 @@ def test_correlated_covariances_use_the_full_inverse():
 
 def test_separate_regions_keep_their_own_velocity_and_static_cells_are_untouched():
     st, vel, cov, valid = _grids()
-    _put(
-        st,
-        vel,
-        cov,
-        [(2, c) for c in range(2, 6)],
-        dynamic=True,
-        occ=0.9,
-        v=(4.0, 0.0),
-        c=(1, 1, 0),
-    )
-    _put(
-        st,
-        vel,
-        cov,
-        [(20, c) for c in range(2, 6)],
-        dynamic=True,
-        occ=0.9,
-        v=(0.0, -3.0),
-        c=(1, 1, 0),
-    )
+    for row, v in ((2, (4.0, 0.0)), (20, (0.0, -3.0))):
+        cells = [(row, c) for c in range(2, 6)]
+        _put(st, vel, cov, cells, dynamic=True, occ=0.9, v=v, c=(1, 1, 0))
     # a static cell touching the first region, a dynamic cell without valid velocity, and a
     # dynamic cell whose occupied mass is below 0.5
     _put(st, vel, cov, [(3, 2)], dynamic=False, occ=0.9, v=(0.1, 0.1), c=(1, 1, 0))

@@ -78,18 +78,44 @@ def _clamp_norm(a, b, limit2, limit):  # type: ignore[no-untyped-def]
     return a, b
 
 
+#: accelerations are stored as two int16 fixed-point values in one uint32 per particle
+#: (ax in element 2i, ay in 2i + 1 of its int16 view): a = q * max_accel / ACCEL_QUANTA. One
+#: 4-byte array instead of two float32 ones halves what the acceleration adds to the sort
+#: and the resampling traffic; the step, 1.2e-4 m/s^2 at 4 m/s^2, is far below the random
+#: walk of any cycle
+ACCEL_QUANTA = 32767
+
+
+def pack_accel(ax: np.ndarray, ay: np.ndarray, max_accel: float) -> np.ndarray:
+    """(N,) float32 ax, ay, m/s^2, |a| <= max_accel -> (N,) uint32 packed (rounded half to
+    even, as the predict kernel stores them)."""
+    inv = np.float32(ACCEL_QUANTA / max_accel)
+    q = np.empty((len(ax), 2), np.int16)
+    for k, a in enumerate((ax, ay)):
+        r = np.rint(np.asarray(a, np.float32) * inv)
+        q[:, k] = np.clip(r, -ACCEL_QUANTA, ACCEL_QUANTA).astype(np.int16)
+    return q.reshape(-1).view(np.uint32)
+
+
+def unpack_accel(packed: np.ndarray, max_accel: float) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) uint32 packed accelerations -> (ax, ay) (N,) float32, m/s^2."""
+    q = np.ascontiguousarray(packed, dtype=np.uint32).view(np.int16).reshape(-1, 2)
+    step = np.float32(max_accel / ACCEL_QUANTA)
+    return q[:, 0].astype(np.float32) * step, q[:, 1].astype(np.float32) * step
+
+
 @njit(parallel=True, cache=True)
 def predict_kernel(
     x, y, vx, vy, w, n, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
     max_speed, keep_static, normals, key, half_m, inv_res, size, cell_out, hist,
-    ax, ay, accel_decay, accel_std, max_accel,
+    acc, accel_decay, accel_std, max_accel,
 ):  # fmt: skip
     """Constant velocity + white-acceleration noise, in place on the first ``n`` particles.
 
-    With acceleration arrays ``ax``, ``ay`` (empty arrays: constant velocity) the motion is
-    constant acceleration: x += a dt^2 / 2 and v += a dt on top of the above; then
-    a <- a * ``accel_decay`` + ``accel_std`` * N(0, 1) per axis (a Singer-like random walk),
-    clamped to |a| <= ``max_accel``.
+    With packed accelerations ``acc`` ((N,) uint32, see ``ACCEL_QUANTA``; empty: constant
+    velocity) the motion is constant acceleration: x += a dt^2 / 2 and v += a dt on top of
+    the above; then a <- a * ``accel_decay`` + ``accel_std`` * N(0, 1) per axis (a
+    Singer-like random walk), clamped to |a| <= ``max_accel`` and stored rounded.
 
     With ``keep_static``, particles whose velocity is exactly (0, 0) get no noise: they stay
     exactly where and what they are (the static hypothesis of the birth prior).
@@ -113,11 +139,14 @@ def predict_kernel(
     vmax2 = np.float32(max_speed * max_speed)
     zero = np.float32(0.0)
     one = np.float32(1.0)
-    ca = ax.shape[0] > 0
+    ca = acc.shape[0] > 0
+    a16 = acc.view(np.int16)
     hdt2 = np.float32(0.5 * dt_s * dt_s)
     ad = np.float32(accel_decay)
     asd = np.float32(accel_std)
     amax2 = np.float32(max_accel * max_accel)
+    astep = np.float32(max_accel / ACCEL_QUANTA)
+    ainv = np.float32(ACCEL_QUANTA / max_accel)
     for ch in prange(nchunks):
         blo, bhi = _chunk_blocks(nblocks, ch, nchunks)
         h = hist[ch]
@@ -145,8 +174,9 @@ def predict_kernel(
                 nvx = ovx + vs * n0
                 nvy = ovy + vs * n1
                 if ca:
-                    oax = ax[i]
-                    oay = ay[i]
+                    i2 = np.uint64(2) * i
+                    oax = np.float32(a16[i2]) * astep
+                    oay = np.float32(a16[i2 + np.uint64(1)]) * astep
                     pxf = pxf + hdt2 * oax
                     pyf = pyf + hdt2 * oay
                     nvx = nvx + dt * oax
@@ -154,7 +184,9 @@ def predict_kernel(
                     j2 = base2 + np.uint64(2 * k)
                     nax = oax * ad + asd * (normals[j2] * g)
                     nay = oay * ad + asd * (normals[j2 + np.uint64(1)] * g)
-                    ax[i], ay[i] = _clamp_norm(nax, nay, amax2, max_accel)
+                    nax, nay = _clamp_norm(nax, nay, amax2, max_accel)
+                    a16[i2] = np.int16(np.rint(nax * ainv))
+                    a16[i2 + np.uint64(1)] = np.int16(np.rint(nay * ainv))
                 nvx, nvy = _clamp_norm(nvx, nvy, vmax2, max_speed)
                 x[i] = pxf
                 y[i] = pyf
@@ -204,12 +236,12 @@ def sort_offsets_kernel(hist, cell_start, block_tot):
 
 
 @njit(parallel=True, cache=True)
-def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow, ax, ay, oax, oay):
+def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow, acc, oacc):
     """Stable scatter of the first ``n`` particles into cell order (``offsets`` from
-    :func:`sort_offsets_kernel`, consumed). Particles with cell -1 are dropped. The
-    accelerations ``ax``, ``ay`` go along into ``oax``, ``oay`` unless they are empty."""
+    :func:`sort_offsets_kernel`, consumed). Particles with cell -1 are dropped. The packed
+    accelerations ``acc`` go along into ``oacc`` unless they are empty."""
     nchunks = offsets.shape[0]
-    ca = ax.shape[0] > 0
+    ca = acc.shape[0] > 0
     nblocks = (n + PARTICLE_BLOCK - 1) // PARTICLE_BLOCK
     for ch in prange(nchunks):
         blo, bhi = _chunk_blocks(nblocks, ch, nchunks)
@@ -230,8 +262,7 @@ def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow, ax, 
             ovy[k] = vy[i]
             ow[k] = w[i]
             if ca:
-                oax[k] = ax[i]
-                oay[k] = ay[i]
+                oacc[k] = acc[i]
 
 
 @njit(cache=True, inline="always")
@@ -484,26 +515,22 @@ def _put(o, px, py, pvx, pvy, wout, ox, oy, ovx, ovy, ow):  # type: ignore[no-un
 
 
 @njit(cache=True, inline="always")
-def _put_accel(o, k, sax, say, oax, oay):  # type: ignore[no-untyped-def]
-    """Acceleration of output slot ``o``: persistent candidate ``k`` (k < 0: new-born, 0)."""
-    if k >= 0:
-        oax[o] = sax[k]
-        oay[o] = say[k]
-    else:
-        oax[o] = np.float32(0.0)
-        oay[o] = np.float32(0.0)
+def _put_accel(o, k, sacc, oacc):  # type: ignore[no-untyped-def]
+    """Packed acceleration of output slot ``o``: persistent candidate ``k``'s (k < 0: a
+    new-born, 0)."""
+    oacc[o] = sacc[k] if k >= 0 else np.uint32(0)
 
 
 @njit(cache=True, inline="always")
 def _walk(  # type: ignore[no-untyped-def]
     lo, hi, w, scale, x, y, vx, vy, j, cum, u, step, nout, olo, wout, ox, oy, ovx, ovy, ow,
-    accel, persistent, sax, say, oax, oay,
+    accel, persistent, sacc, oacc,
 ):  # fmt: skip
     """The systematic walk of one cell over candidates lo..hi (weights ``w * scale``),
     continuing at output ``j`` with cumulative weight ``cum``; returns the new (j, cum).
     Target j sits at (u + j) * step; a candidate takes every target below its cum. With
-    ``accel`` the outputs also get accelerations: the candidate's from ``sax``, ``say``
-    when ``persistent``, else 0 (new-born)."""
+    ``accel`` the outputs also get accelerations: the candidate's from ``sacc`` when
+    ``persistent``, else 0 (new-born)."""
     target = (u + j) * step
     for k in range(np.uint64(lo), np.uint64(hi)):
         cum += float(w[k]) * scale
@@ -511,7 +538,7 @@ def _walk(  # type: ignore[no-untyped-def]
             o = np.uint64(olo + j)
             _put(o, x[k], y[k], vx[k], vy[k], wout, ox, oy, ovx, ovy, ow)
             if accel:
-                _put_accel(o, np.int64(k) if persistent else np.int64(-1), sax, say, oax, oay)
+                _put_accel(o, np.int64(k) if persistent else np.int64(-1), sacc, oacc)
             j += 1
             target = (u + j) * step
     return j, cum
@@ -520,12 +547,12 @@ def _walk(  # type: ignore[no-untyped-def]
 @njit(parallel=True, cache=True)
 def resample_kernel(
     cell_start, x, y, vx, vy, w, ratio, born_start, bx, by, bvx, bvy, bw, m_occ, out_start,
-    key, ox, oy, ovx, ovy, ow, sax, say, oax, oay,
+    key, ox, oy, ovx, ovy, ow, sacc, oacc,
 ):  # fmt: skip
     """Order-preserving systematic resampling per cell from persistent + new-born particles.
 
-    Non-empty ``sax``, ``say`` (accelerations of the persistent candidates) are carried into
-    ``oax``, ``oay``; new-born particles get acceleration 0.
+    A non-empty ``sacc`` (packed accelerations of the persistent candidates) is carried
+    into ``oacc``; new-born particles get acceleration 0.
 
     Cell c receives ``out_start[c+1] - out_start[c]`` particles drawn systematically (offset
     hashed from the cell) from its persistent then its new-born particles, in order, so the
@@ -533,7 +560,7 @@ def resample_kernel(
     weighs ``w[k] * ratio[c]`` (the update's factor, see :func:`update_kernel`).
     """
     ncells = m_occ.shape[0]
-    ca = sax.shape[0] > 0
+    ca = sacc.shape[0] > 0
     for c in prange(ncells):
         olo = out_start[c]
         ohi = out_start[c + 1]
@@ -556,11 +583,11 @@ def resample_kernel(
         # persistent candidates, then new-born ones, in order (keeps cell order)
         j, cum = _walk(
             plo, phi, w, rc, x, y, vx, vy, 0, 0.0, u, step, nout, olo, wout, ox, oy, ovx, ovy, ow,
-            ca, True, sax, say, oax, oay,
+            ca, True, sacc, oacc,
         )  # fmt: skip
         j, cum = _walk(
             blo, bhi, bw, 1.0, bx, by, bvx, bvy, j, cum, u, step, nout, olo, wout,
-            ox, oy, ovx, ovy, ow, ca, False, sax, say, oax, oay,
+            ox, oy, ovx, ovy, ow, ca, False, sacc, oacc,
         )  # fmt: skip
         # targets left by rounding go to the last candidate
         if j < nout:
@@ -574,4 +601,4 @@ def resample_kernel(
                 o = np.uint64(olo + jj)
                 _put(o, lx, ly, lvx, lvy, wout, ox, oy, ovx, ovy, ow)
                 if ca:
-                    _put_accel(o, last, sax, say, oax, oay)
+                    _put_accel(o, last, sacc, oacc)

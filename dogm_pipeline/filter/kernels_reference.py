@@ -14,6 +14,8 @@ from dogm_pipeline.filter.kernels import (
     JITTER_SPAN,
     NORMAL_TABLE_SIZE,
     PARTICLE_BLOCK,
+    pack_accel,
+    unpack_accel,
 )
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
@@ -64,10 +66,11 @@ def _clamp_norm_reference(a: np.ndarray, b: np.ndarray, limit: float) -> tuple[n
 def predict_reference(
     x, y, vx, vy, w, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
     max_speed, keep_static, normals, key, half_m, inv_res, size,
-    ax=None, ay=None, accel_decay=1.0, accel_std=0.0, max_accel=1.0,
+    acc=None, accel_decay=1.0, accel_std=0.0, max_accel=1.0,
 ):  # fmt: skip
     """Returns (x, y, vx, vy, w, cell) after the prediction of every given particle; with
-    accelerations ``ax``, ``ay`` (constant acceleration), (x, y, vx, vy, w, cell, ax, ay)."""
+    packed accelerations ``acc`` (constant acceleration; kernels.pack_accel),
+    (x, y, vx, vy, w, cell, acc)."""
     i = np.arange(x.shape[0], dtype=np.int64)
     base = (counter_hash(key, i // PARTICLE_BLOCK) & np.uint64(NORMAL_TABLE_SIZE - 1)).astype(
         np.int64
@@ -85,9 +88,8 @@ def predict_reference(
     py = y.astype(f32) - f32(shift_y_m) + ovy * f32(dt_s) + f32(pos_corr) * n1 + f32(pos_std) * n3
     nvx = ovx + f32(vel_std) * n0
     nvy = ovy + f32(vel_std) * n1
-    if ax is not None:
-        oax = ax.astype(f32)
-        oay = ay.astype(f32)
+    if acc is not None:
+        oax, oay = unpack_accel(acc, max_accel)
         hdt2 = f32(0.5 * dt_s * dt_s)
         px = px + hdt2 * oax
         py = py + hdt2 * oay
@@ -107,8 +109,8 @@ def predict_reference(
     nvx, nvy = _clamp_norm_reference(nvx, nvy, max_speed)
     nw = w.astype(f32) * f32(survival)
     cells = cell_of(px, py, half_m, inv_res, size)
-    if ax is not None:
-        return px, py, nvx, nvy, nw, cells, nax, nay
+    if acc is not None:
+        return px, py, nvx, nvy, nw, cells, pack_accel(nax, nay, max_accel)
     return px, py, nvx, nvy, nw, cells
 
 
@@ -248,11 +250,11 @@ def moments_reference(cell_start, vx, vy, w, ratio, dyn_speed, maha_sq, cov_floo
 
 def resample_reference(
     cell_start, x, y, vx, vy, w, ratio, born_start, bx, by, bvx, bvy, bw, m_occ, out_start, key,
-    sax=None, say=None,
+    sacc=None,
 ):  # fmt: skip
     """Returns (x, y, vx, vy, w) of the resampled particles, cell by cell; with the persistent
-    particles' accelerations ``sax``, ``say`` also (ax, ay) (new-born: 0)."""
-    outs: list[list[np.ndarray]] = [[], [], [], [], [], [], []]
+    particles' packed accelerations ``sacc`` also acc (new-born: 0)."""
+    outs: list[list[np.ndarray]] = [[], [], [], [], [], []]
     ncells = m_occ.shape[0]
     for c in np.flatnonzero(np.diff(out_start) > 0):
         nout = int(out_start[c + 1] - out_start[c])
@@ -261,9 +263,8 @@ def resample_reference(
         cw = np.concatenate([w[p].astype(np.float64) * float(ratio[c]), bw[b].astype(np.float64)])
         cand = [np.concatenate([x[p], bx[b]]), np.concatenate([y[p], by[b]]),
                 np.concatenate([vx[p], bvx[b]]), np.concatenate([vy[p], bvy[b]])]  # fmt: skip
-        if sax is not None:
-            zb = np.zeros(b.stop - b.start, np.float32)
-            cand += [np.concatenate([sax[p], zb]), np.concatenate([say[p], zb])]
+        if sacc is not None:
+            cand.append(np.concatenate([sacc[p], np.zeros(b.stop - b.start, np.uint32)]))
         tot = 0.0
         for v in cw:  # same summation order as the kernel
             tot += float(v)
@@ -276,11 +277,11 @@ def resample_reference(
         for k in range(4):
             outs[k].append(cand[k][idx])
         outs[4].append(np.full(nout, np.float32(float(m_occ[c]) / nout), dtype=np.float32))
-        if sax is not None:
+        if sacc is not None:
             outs[5].append(cand[4][idx])
-            outs[6].append(cand[5][idx])
     del ncells
-    nres = 5 if sax is None else 7
+    nres = 5 if sacc is None else 6
     if not outs[0]:
-        return tuple(np.zeros(0, np.float32) for _ in range(nres))
+        empty = [np.zeros(0, np.float32) for _ in range(5)] + [np.zeros(0, np.uint32)]
+        return tuple(empty[:nres])
     return tuple(np.concatenate(o) for o in outs[:nres])

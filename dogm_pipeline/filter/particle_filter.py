@@ -90,10 +90,11 @@ class ParticleFilter:
         f32 = np.float32
         self._p = [np.zeros(cap, f32) for _ in range(5)]  # x, y, vx, vy, w (cell order)
         self._cell = np.zeros(cap, np.int32)
-        # accelerations (ax, ay) of the particles / of the sorted ones ("ca"; else empty)
+        # packed accelerations (ax, ay) of the particles / of the sorted ones ("ca"; else
+        # empty): two int16 fixed-point halves per uint32 (kernels.ACCEL_QUANTA)
         na = cap if config.motion_model == "ca" else 0
-        self._a = [np.zeros(na, f32) for _ in range(2)]
-        self._sa = [np.zeros(na, f32) for _ in range(2)]
+        self._a = np.zeros(na, np.uint32)
+        self._sa = np.zeros(na, np.uint32)
         self._s = [np.zeros(cap, f32) for _ in range(5)]  # sorted scratch
         self._b = [np.zeros(nb, f32) for _ in range(5)]  # new-born
         self._nchunks = max(1, numba.get_num_threads())
@@ -207,7 +208,7 @@ class ParticleFilter:
             x, y, vx, vy, w, self.n, dkx * res, dky * res, dt, survival, vel_std, pos_corr,
             pos_std, cfg.max_speed_mps, cfg.static_particles, self.normals,
             K.stream_key(seed, cyc, STREAM_PREDICT), half, 1.0 / res, size, self._cell, self._hist,
-            self._a[0], self._a[1], accel_decay, accel_std, cfg.max_accel_mps2,
+            self._a, accel_decay, accel_std, cfg.max_accel_mps2,
         )  # fmt: skip
         t1 = time.perf_counter()
         t["predict"] = t1 - t0
@@ -217,7 +218,7 @@ class ParticleFilter:
         sx, sy, svx, svy, sw = self._s
         K.scatter_kernel(
             x, y, vx, vy, w, self._cell, self.n, self._hist, sx, sy, svx, svy, sw,
-            *self._a, *self._sa,
+            self._a, self._sa,
         )  # fmt: skip
         t2 = time.perf_counter()
         t["sort"] = t2 - t1
@@ -265,7 +266,7 @@ class ParticleFilter:
             self.cell_start, sx, sy, svx, svy, sw, self.ratio, self.born_start,
             bx, by, bvx, bvy, bw,
             self.m_occ, self._out_start, K.stream_key(seed, cyc, STREAM_RESAMPLE),
-            x, y, vx, vy, w, *self._sa, *self._a,
+            x, y, vx, vy, w, self._sa, self._a,
         )  # fmt: skip
         self.n = int(self._out_start[-1])
         t6 = time.perf_counter()
@@ -292,10 +293,10 @@ class ParticleFilter:
         return tuple(a[: self.n] for a in self._p)
 
     def accelerations(self) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-        """(ax, ay) views of the resampled particles' accelerations, m/s^2 (motion model
-        "ca"; empty arrays with "cv")."""
+        """(ax, ay) (n,) float32 copies of the resampled particles' accelerations, m/s^2
+        (motion model "ca"; empty arrays with "cv"), unpacked from their uint32 storage."""
         n = self.n if self.config.motion_model == "ca" else 0
-        return self._a[0][:n], self._a[1][:n]
+        return K.unpack_accel(self._a[:n], self.config.max_accel_mps2)
 
     def persistent(self) -> tuple[NDArray[np.float32], ...]:
         """(x, y, vx, vy, w) of the sorted, updated persistent particles of the last cycle
@@ -317,6 +318,6 @@ class ParticleFilter:
             raise FilterError(f"{n} particles exceed num_persistent={self.config.num_persistent}")
         for dst, src in zip(self._p, (x, y, vx, vy, w), strict=True):
             dst[:n] = src
-        for a in self._a:
-            a[:n] = 0.0
+        if self._a.shape[0]:
+            self._a[:n] = 0
         self.n = n

@@ -21,9 +21,9 @@ HALF = 0.5 * SIZE * RES
 NCELLS = SIZE * SIZE
 
 
-#: the kernels' acceleration arguments for constant velocity: empty arrays
-EMPTY4 = tuple(np.zeros(0, np.float32) for _ in range(4))
-NO_ACCEL = (*EMPTY4[:2], 1.0, 0.0, 1.0)
+#: the kernels' acceleration arguments for constant velocity: empty packed arrays
+EMPTY2 = tuple(np.zeros(0, np.uint32) for _ in range(2))
+NO_ACCEL = (EMPTY2[0], 1.0, 0.0, 1.0)
 
 
 def _particles(n: int, seed: int = 0) -> list[np.ndarray]:
@@ -114,22 +114,24 @@ def test_predict_kernel_constant_acceleration_matches_twin(normals, keep_static)
     args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, survival=0.995, vel_std=0.3,
                 pos_corr=0.01, pos_std=0.002, max_speed=12.0, keep_static=keep_static)  # fmt: skip
     acc = dict(accel_decay=0.97, accel_std=0.25, max_accel=4.0)
+    packed = K.pack_accel(*a, 4.0)  # the component beyond 4 is stored as 4
     key = K.stream_key(5, 7, 1)
     ref = R.predict_reference(
         *[v.copy() for v in p], *args.values(), normals, key, HALF, 1 / RES, SIZE,
-        a[0].copy(), a[1].copy(), *acc.values(),
+        packed.copy(), *acc.values(),
     )  # fmt: skip
     cell = np.zeros(5000, np.int32)
     hist = np.zeros((3, NCELLS), np.int32)
     work = [v.copy() for v in p]
-    wa = [v.copy() for v in a]
+    wacc = packed.copy()
     K.predict_kernel(
-        *work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist, *wa,
+        *work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist, wacc,
         *acc.values(),
     )  # fmt: skip
-    for got, want in zip([*work, cell, *wa], ref, strict=True):
+    for got, want in zip([*work, cell, wacc], ref, strict=True):
         np.testing.assert_array_equal(got, want)
-    assert np.hypot(wa[0], wa[1]).max() <= 4.0 + 1e-5
+    wa = K.unpack_accel(wacc, 4.0)
+    assert np.hypot(wa[0], wa[1]).max() <= 4.0 + 1e-3  # clamped (plus half a quantum)
     static = (p[2] == 0) & (p[3] == 0)
     if keep_static:  # a static hypothesis (v = 0, a = 0) stays exactly static
         for arr in (wa[0], wa[1], work[2], work[3]):
@@ -141,23 +143,22 @@ def test_predict_kernel_constant_acceleration_matches_twin(normals, keep_static)
 def test_zero_noise_prediction_is_exact_constant_acceleration(normals):
     x, y, vx, vy, w = _particles(1000)
     rng = np.random.default_rng(2)
-    ax = rng.uniform(-2, 2, 1000).astype(np.float32)
-    ay = rng.uniform(-2, 2, 1000).astype(np.float32)
+    packed = K.pack_accel(rng.uniform(-2, 2, 1000), rng.uniform(-2, 2, 1000), 4.0)
+    ax, ay = K.unpack_accel(packed, 4.0)  # the stored (quantized) accelerations
     work = [a.copy() for a in (x, y, vx, vy, w)]
-    wa = [ax.copy(), ay.copy()]
+    wacc = packed.copy()
     cell = np.zeros(1000, np.int32)
     hist = np.zeros((1, NCELLS), np.int32)
     K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, False, normals,
-                     K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist, *wa, 1.0, 0.0,
-                     1e9)  # fmt: skip
+                     K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist, wacc, 1.0, 0.0,
+                     4.0)  # fmt: skip
     f32 = np.float32
     dt, h = f32(0.1), f32(0.5 * 0.1 * 0.1)
     np.testing.assert_array_equal(work[0], x + vx * dt + h * ax)
     np.testing.assert_array_equal(work[1], y + vy * dt + h * ay)
     np.testing.assert_array_equal(work[2], vx + dt * ax)
     np.testing.assert_array_equal(work[3], vy + dt * ay)
-    np.testing.assert_array_equal(wa[0], ax)  # no decay, no noise: a is kept
-    np.testing.assert_array_equal(wa[1], ay)
+    np.testing.assert_array_equal(wacc, packed)  # no decay, no noise: a is kept exactly
 
 
 def _chunk_histograms(cell: np.ndarray, nchunks: int) -> np.ndarray:
@@ -184,21 +185,20 @@ def test_counting_sort_matches_stable_argsort(nchunks, normals):
     blocks = np.zeros((NCELLS + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK, np.int64)
     K.sort_offsets_kernel(hist, cell_start, blocks)
     out = [np.zeros(n, np.float32) for _ in range(5)]
-    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist, *out, *EMPTY4)
+    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist, *out, *EMPTY2)
     order, ref_start = R.sort_reference(cell.astype(np.int64), NCELLS)
     np.testing.assert_array_equal(cell_start, ref_start)
     m = order.size
     for got, src in zip(out, (x, y, vx, vy, w), strict=True):
         np.testing.assert_array_equal(got[:m], src[order])
     # accelerations go along when given
-    acc = [vx * np.float32(0.5), vy * np.float32(-0.25)]
-    oacc = [np.zeros(n, np.float32) for _ in range(2)]
+    acc = K.pack_accel(vx * np.float32(0.1), vy * np.float32(-0.05), 4.0)
+    oacc = np.zeros(n, np.uint32)
     hist2 = _chunk_histograms(cell, nchunks)
     K.sort_offsets_kernel(hist2, cell_start, blocks)
     out2 = [np.zeros(n, np.float32) for _ in range(5)]
-    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist2, *out2, *acc, *oacc)
-    for got, src in zip(oacc, acc, strict=True):
-        np.testing.assert_array_equal(got[:m], src[order])
+    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist2, *out2, acc, oacc)
+    np.testing.assert_array_equal(oacc[:m], acc[order])
 
 
 def _update_inputs(seed: int = 2):
@@ -438,17 +438,17 @@ def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
     out_start = R.allocate_reference(mass, 15000, 0.6)
     out = [np.zeros(15000, np.float32) for _ in range(5)]
     key = K.stream_key(0, 0, 5)
-    K.resample_kernel(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *out, *EMPTY4)
+    K.resample_kernel(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *out, *EMPTY2)
     ref = R.resample_reference(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key)
     for g, r in zip(out, ref, strict=True):
         np.testing.assert_array_equal(g, r)
     # with accelerations: the same particles, persistent ones keep theirs, new-borns get 0
-    sacc = [rng.normal(0, 1, x.size).astype(np.float32) for _ in range(2)]
-    outa = [np.zeros(15000, np.float32) for _ in range(7)]
+    sacc = K.pack_accel(rng.normal(0, 1, x.size), rng.normal(0, 1, x.size), 4.0)
+    outa = [np.zeros(15000, np.float32) for _ in range(5)] + [np.zeros(15000, np.uint32)]
     K.resample_kernel(
-        cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *outa[:5], *sacc, *outa[5:]
+        cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *outa[:5], sacc, outa[5]
     )
-    refa = R.resample_reference(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *sacc)
+    refa = R.resample_reference(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, sacc)
     for g, r in zip(outa, refa, strict=True):
         np.testing.assert_array_equal(g, r)
     for g, r in zip(outa[:5], out, strict=True):
@@ -620,23 +620,41 @@ def test_resample_leftover_targets_take_the_last_candidates_acceleration():
     x = np.array([0.1, 0.2, 0.3, 0.4], f32)
     vx = np.array([1, 2, 3, 4], f32)
     w = np.zeros(4, f32)  # no weight: nothing is taken by the walk
-    sax = np.array([10, 20, 30, 40], f32)
-    say = -sax
+    sax = np.array([1, 2, 3, 3.5], f32)
+    sacc = K.pack_accel(sax, -sax, 4.0)
     born = [np.array([0.5], f32), np.array([0.0], f32), np.array([5.0], f32),
             np.array([0.0], f32), np.array([0.0], f32)]  # fmt: skip
     m_occ = np.array([0.6, 0.8, 0.0], f32)
     out_start = np.array([0, 3, 5, 5], np.int64)
-    out = [np.zeros(5, f32) for _ in range(7)]
+    out = [np.zeros(5, f32) for _ in range(5)] + [np.zeros(5, np.uint32)]
     key = K.stream_key(0, 0, 5)
     ratio = np.ones(ncells)
     K.resample_kernel(
-        cs, x, x, vx, vx, w, ratio, bs, *born, m_occ, out_start, key, *out[:5], sax, say,
-        *out[5:],
+        cs, x, x, vx, vx, w, ratio, bs, *born, m_occ, out_start, key, *out[:5], sacc, out[5],
     )  # fmt: skip
     ref = R.resample_reference(cs, x, x, vx, vx, w, ratio, bs, *born, m_occ, out_start, key,
-                               sax, say)  # fmt: skip
+                               sacc)  # fmt: skip
     for g, r in zip(out, ref, strict=True):
         np.testing.assert_array_equal(g, r)
     np.testing.assert_array_equal(out[0], np.array([0.2, 0.2, 0.2, 0.5, 0.5], f32))  # the last
-    np.testing.assert_array_equal(out[5], [20, 20, 20, 0, 0])
-    np.testing.assert_array_equal(out[6], [-20, -20, -20, 0, 0])
+    np.testing.assert_array_equal(out[5], [sacc[1]] * 3 + [0, 0])
+    ax, ay = K.unpack_accel(out[5], 4.0)
+    np.testing.assert_allclose(ax, [2, 2, 2, 0, 0], atol=2e-4)
+    np.testing.assert_allclose(ay, [-2, -2, -2, 0, 0], atol=2e-4)
+
+
+def test_packed_accelerations_round_trip_within_half_a_quantum():
+    rng = np.random.default_rng(21)
+    ax = rng.uniform(-4.0, 4.0, 20000).astype(np.float32)
+    ay = rng.uniform(-4.0, 4.0, 20000).astype(np.float32)
+    ax[:4] = [0.0, 4.0, -4.0, 1e-9]
+    ay[:4] = [0.0, -4.0, 4.0, -1e-9]
+    packed = K.pack_accel(ax, ay, 4.0)
+    assert packed.dtype == np.uint32 and packed.shape == (20000,)
+    got = K.unpack_accel(packed, 4.0)
+    for g, a in zip(got, (ax, ay), strict=True):
+        assert np.abs(g - a).max() <= 0.5 * 4.0 / K.ACCEL_QUANTA + 1e-6
+    assert packed[0] == 0 and got[0][0] == 0 and got[1][0] == 0  # zero stays exactly zero
+    assert got[0][1] == np.float32(4.0) and got[1][1] == np.float32(-4.0)
+    # packing what was unpacked gives the same words (an undisturbed a is kept exactly)
+    np.testing.assert_array_equal(K.pack_accel(*got, 4.0), packed)

@@ -116,11 +116,12 @@ def bench_filter(
         table.add_row(name, f"{st['median_ms']:.2f}", f"{st['p90_ms']:.2f}")
     table.add_row("[bold]total[/]", f"[bold]{res['median_ms']:.2f}[/]", f"{res['p90_ms']:.2f}")
     out = res["keyframe_output"]
-    table.add_row(
-        f"keyframe output ({out['velocity_fusion']} fusion; per keyframe, not in the total)",
-        f"{out['median_ms']:.2f}",
-        f"{out['p90_ms']:.2f}",
-    )
+    if out["keyframes"]:
+        table.add_row(
+            f"keyframe output ({out['velocity_fusion']} fusion; per keyframe, not in the total)",
+            f"{out['median_ms']:.2f}",
+            f"{out['p90_ms']:.2f}",
+        )
     console.print(table)
     console.print(
         f"real time ({res['realtime_ms']:.0f} ms): x{res['ratio_to_realtime']:.2f}; memory-traffic floor "

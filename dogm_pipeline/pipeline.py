@@ -661,14 +661,12 @@ def regen_flow(
             if on_window:
                 on_window(done, total)
     commit_staging(store)
-    new_config = PreprocessConfig(
-        filter=config.filter,
-        ground_truth=gt_cfg,
-        allocentric=config.allocentric,
-        semantics=config.semantics,
-        lidar_rate=config.lidar_rate,
-    )
-    update_root_attributes(store, {"config": new_config.to_dict()})
+    # only the ground-truth section changes; the other sections stay as the store recorded
+    # them (a round trip through the config classes would fill in the defaults of fields
+    # added since, e.g. a filter setting the stored DOGMs were not made with)
+    stored = dict(attrs.get("config") or {})
+    stored["ground_truth"] = gt_cfg.to_dict()
+    update_root_attributes(store, {"config": stored})
     return RegenSummary(
         store=str(store),
         windows=done,

@@ -98,7 +98,7 @@ def bench_filter(
         }
         for s in STAGES
     }
-    frames_ms = [r["keyframe_output"] for r in rows if "keyframe_output" in r] or [float("nan")]
+    frames_ms = [r["keyframe_output"] for r in timed if "keyframe_output" in r]
     bw = copy_bandwidth_gbps()
     particles = cfg.num_persistent + cfg.num_birth
     floor_ms = (BYTES_PER_PARTICLE * particles + BYTES_PER_CELL * cfg.num_cells) / (bw * 1e9) * 1e3
@@ -120,8 +120,9 @@ def bench_filter(
         "floor_model": f"{BYTES_PER_PARTICLE} B/particle + {BYTES_PER_CELL} B/cell at the copy bandwidth",
         "stages": stages,
         "keyframe_output": {
-            "median_ms": float(np.median(frames_ms)),
-            "p90_ms": float(np.percentile(frames_ms, 90)),
+            "median_ms": float(np.median(frames_ms)) if frames_ms else None,
+            "p90_ms": float(np.percentile(frames_ms, 90)) if frames_ms else None,
+            "keyframes": len(frames_ms),
             "velocity_fusion": cfg.velocity_fusion,
         },
     }

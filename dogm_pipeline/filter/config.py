@@ -167,8 +167,9 @@ class FilterConfig:
     velocity_cov_floor_mps2: float = 0.01
     #: output velocity: "none" (each cell its particles' mean) or "rigid" (each 8-connected
     #: region of dynamic cells gets the information-weighted mean of its cells, the
-    #: covariances floored by fusion_cov_floor_mps2 on the diagonal; regions bridge gaps of
-    #: up to 2 * fusion_bridge_cells cells; filter/fusion.py). A face of an object only
+    #: covariances floored by fusion_cov_floor_mps2 (>= 1e-4) on the diagonal; regions
+    #: bridge gaps of up to 2 * fusion_bridge_cells cells, 0.2 m at the default 0.1 m cells;
+    #: filter/fusion.py). A face of an object only
     #: observes the velocity across it (the aperture problem); the fusion combines the
     #: faces. The particles are unchanged; velocity_cov stays the cells' particle spread
     velocity_fusion: str = "rigid"
@@ -211,8 +212,12 @@ class FilterConfig:
             raise ConfigError(
                 f"velocity_fusion must be one of {VELOCITY_FUSIONS}, got {self.velocity_fusion!r}"
             )
-        _check_range("fusion_cov_floor_mps2", self.fusion_cov_floor_mps2, 0.0, 100.0, open_lo=True)
-        if not 0 <= self.fusion_bridge_cells <= 16:
+        _check_range("fusion_cov_floor_mps2", self.fusion_cov_floor_mps2, 1e-4, 100.0)
+        if (
+            not isinstance(self.fusion_bridge_cells, int)
+            or isinstance(self.fusion_bridge_cells, bool)
+            or not 0 <= self.fusion_bridge_cells <= 16
+        ):
             raise ConfigError(
                 f"fusion_bridge_cells must be in [0, 16], got {self.fusion_bridge_cells}"
             )

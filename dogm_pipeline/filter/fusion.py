@@ -15,8 +15,8 @@ velocity-valid) are grouped into 8-connected regions (after bridging gaps of
 
 with mu_c, Sigma_c the mean and covariance of the cell's particles and w_c its occupied mass.
 A face cell's covariance is long in the direction its face cannot observe, so each face
-contributes only what it measured: the product of the cells' Gaussians under a common
-translation. Static-dominated, free, unknown and velocity-invalid cells keep their own
+contributes only what it measured: the weighted product of the cells' Gaussians under a
+common translation. Static-dominated, free, unknown and velocity-invalid cells keep their own
 velocity. The particles are not changed: this is an output stage.
 """
 
@@ -30,7 +30,11 @@ _EIGHT = np.ones((3, 3), dtype=bool)
 
 
 def dynamic_regions(
-    states: NDArray[np.float32], velocity_valid: NDArray[np.bool_], bridge_cells: int
+    states: NDArray[np.float32],
+    velocity_valid: NDArray[np.bool_],
+    bridge_cells: int,
+    velocity: NDArray[np.float32] | None = None,
+    velocity_cov: NDArray[np.float32] | None = None,
 ) -> tuple[NDArray[np.int32], int]:
     """Label the dynamic cells: (H, W) int32, 0 for cells outside every region, regions
     1..n 8-connected after dilating by ``bridge_cells`` (the labels stay on dynamic cells).
@@ -39,8 +43,13 @@ def dynamic_regions(
         states: (4, H, W) float32 free, static, dynamic, unknown.
         velocity_valid: (H, W) bool, the cell has >= 2 persistent particles.
         bridge_cells: dynamic cells up to 2 * bridge_cells cells apart join one region.
+        velocity, velocity_cov: when given, cells where either is not finite are left out.
     """
     dyn = (states[2] > states[1]) & ((states[1] + states[2]) >= 0.5) & velocity_valid
+    if velocity is not None:  # a non-finite cell would spoil its whole region
+        dyn &= np.isfinite(velocity).all(axis=0)
+    if velocity_cov is not None:
+        dyn &= np.isfinite(velocity_cov).all(axis=0)
     labels = np.zeros(dyn.shape, np.int32)
     rows = np.flatnonzero(dyn.any(axis=1))
     if rows.size == 0:
@@ -84,8 +93,8 @@ def fuse_rigid_velocity(
     Returns:
         (2, H, W) float32, m/s, grid channels; a new array.
     """
-    labels, n = dynamic_regions(states, velocity_valid, bridge_cells)
-    out = np.array(velocity, dtype=np.float32, copy=True)
+    labels, n = dynamic_regions(states, velocity_valid, bridge_cells, velocity, velocity_cov)
+    out = np.array(velocity, dtype=np.float32, order="C", copy=True)  # writes go via reshape
     if n == 0:
         return out
     flat = labels.ravel()
@@ -99,8 +108,12 @@ def fuse_rigid_velocity(
     a = at(velocity_cov[0]) + cov_floor_mps2
     b = at(velocity_cov[1]) + cov_floor_mps2
     c = at(velocity_cov[2])
-    det = a * b - c * c  # > 0: a covariance plus a positive floor
-    i00, i11, i01 = w * b / det, w * a / det, -w * c / det  # w * S^-1
+    # > 0 for a covariance plus the floor; float32 rounding of a rank-1 covariance can
+    # still leave a cell with det <= 0, which then contributes nothing
+    det = a * b - c * c
+    good = det > 0
+    wd = np.where(good, w, 0.0) / np.where(good, det, 1.0)
+    i00, i11, i01 = wd * b, wd * a, -wd * c  # w * S^-1
     u = at(velocity[0])
     v = at(velocity[1])
 

@@ -60,8 +60,16 @@ def test_two_faces_of_an_l_shape_combine_what_each_observes():
     for r, c in face_a + face_b:
         np.testing.assert_allclose(out[:, r, c], want, rtol=1e-5)
     # cells outside the region are untouched, and the input is not modified
-    np.testing.assert_array_equal(out[:, 30, 30], vel[:, 30, 30])
+    vel[:, 30:33, 30] = 7.0
+    out = fuse_rigid_velocity(st, vel, cov, valid, cov_floor_mps2=FLOOR, bridge_cells=0)
+    labels, _ = dynamic_regions(st, valid, 0)
+    np.testing.assert_array_equal(out[:, labels == 0], vel[:, labels == 0])
     assert vel[0, 10, 12] == np.float32(1.0)
+    # the same for a velocity grid that is not C-ordered
+    fortran = fuse_rigid_velocity(
+        st, np.asfortranarray(vel), cov, valid, cov_floor_mps2=FLOOR, bridge_cells=0
+    )
+    np.testing.assert_array_equal(fortran, out)
 
 
 def test_correlated_covariances_use_the_full_inverse():
@@ -105,10 +113,47 @@ def test_bridging_joins_regions_across_small_gaps_only():
     labels1, n1 = dynamic_regions(st, valid, 1)
     assert n0 == 2 and labels0[8, 2] != labels0[8, 8]
     assert n1 == 1 and labels1[8, 2] == labels1[8, 8] and labels1[8, 7] == 0  # gap unlabelled
+    far = [(8, c) for c in range(15, 19)]  # three empty cells after `right`
+    _put(st, vel, cov, far, dynamic=True, occ=0.9, v=(9.0, 0.0), c=(1, 1, 0))
+    assert dynamic_regions(st, valid, 1)[1] == 2
+    st[:, 8, 15:19] = 0.0  # free again for the rest of the test
+    st[0, 8, 15:19] = 1.0
     apart = fuse_rigid_velocity(st, vel, cov, valid, cov_floor_mps2=FLOOR, bridge_cells=0)
     joined = fuse_rigid_velocity(st, vel, cov, valid, cov_floor_mps2=FLOOR, bridge_cells=1)
     assert apart[0, 8, 2] == pytest.approx(2.0) and apart[0, 8, 8] == pytest.approx(4.0)
     assert joined[0, 8, 2] == pytest.approx(3.0) and joined[0, 8, 8] == pytest.approx(3.0)
+
+
+def test_degenerate_and_non_finite_cells_are_left_out():
+    st, vel, cov, valid = _grids()
+    good = [(4, c) for c in range(4, 8)]
+    _put(st, vel, cov, good, dynamic=True, occ=0.9, v=(2.0, 1.0), c=(0.5, 0.5, 0.0))
+    # not a covariance (|cov| > sqrt(var_u var_v)): det <= 0 even with the floor
+    _put(st, vel, cov, [(4, 8)], dynamic=True, occ=0.9, v=(-9.0, 9.0), c=(1.0, 1.0, 5.0))
+    _put(st, vel, cov, [(4, 9)], dynamic=True, occ=0.9, v=(np.nan, 0.0), c=(0.5, 0.5, 0.0))
+    _put(st, vel, cov, [(4, 10)], dynamic=True, occ=0.9, v=(3.0, 3.0), c=(np.inf, 0.5, 0.0))
+    out = fuse_rigid_velocity(st, vel, cov, valid, cov_floor_mps2=FLOOR, bridge_cells=0)
+    for r, c in good:
+        np.testing.assert_allclose(out[:, r, c], [2.0, 1.0], rtol=1e-6)
+    assert np.isnan(out[0, 4, 9]) and out[1, 4, 9] == 0.0  # left as it was
+    np.testing.assert_array_equal(out[:, 4, 10], [3.0, 3.0])
+    # a region of degenerate cells only keeps its cells' own velocities
+    st2, vel2, cov2, valid2 = _grids()
+    _put(st2, vel2, cov2, [(9, 9), (9, 10)], dynamic=True, occ=0.9, v=(1.0, 2.0),
+         c=(1.0, 1.0, 5.0))  # fmt: skip
+    out2 = fuse_rigid_velocity(st2, vel2, cov2, valid2, cov_floor_mps2=FLOOR, bridge_cells=0)
+    np.testing.assert_array_equal(out2, vel2)
+
+
+def test_zero_covariances_give_the_mass_weighted_mean():
+    # every cell's S is the floor alone: the fusion is sum(w mu) / sum(w)
+    st, vel, cov, valid = _grids()
+    _put(st, vel, cov, [(3, 3)], dynamic=True, occ=0.9, v=(1.0, 0.0), c=(0, 0, 0))
+    _put(st, vel, cov, [(3, 4)], dynamic=True, occ=0.6, v=(4.0, -2.0), c=(0, 0, 0))
+    out = fuse_rigid_velocity(st, vel, cov, valid, cov_floor_mps2=FLOOR, bridge_cells=0)
+    want = (0.9 * np.array([1.0, 0.0]) + 0.6 * np.array([4.0, -2.0])) / 1.5
+    np.testing.assert_allclose(out[:, 3, 3], want, rtol=1e-6)
+    np.testing.assert_allclose(out[:, 3, 4], want, rtol=1e-6)
 
 
 def test_no_dynamic_cell_returns_a_copy():
@@ -153,6 +198,9 @@ def test_frame_from_filter_fuses_only_when_configured():
     [
         ("velocity_fusion", "object", "velocity_fusion must be one of"),
         ("fusion_cov_floor_mps2", 0.0, "fusion_cov_floor_mps2"),
+        ("fusion_cov_floor_mps2", 1e-5, "fusion_cov_floor_mps2"),
+        ("fusion_bridge_cells", 1.5, "fusion_bridge_cells"),
+        ("fusion_bridge_cells", True, "fusion_bridge_cells"),
         ("fusion_bridge_cells", -1, "fusion_bridge_cells"),
         ("fusion_bridge_cells", 17, "fusion_bridge_cells"),
     ],
@@ -170,9 +218,11 @@ def test_regions_match_labelling_the_whole_grid(bridge):
 
     rng = np.random.default_rng(bridge)
     st, _, _, valid = _grids()
-    dyn = rng.random((SIZE, SIZE)) < 0.08
-    dyn[5:9, 0] = True
-    dyn[-1, 10:14] = True
+    dyn = np.zeros((SIZE, SIZE), bool)
+    dyn[12:26, 9:30] = rng.random((14, 21)) < 0.15  # sparse objects well inside
+    dyn[15:18, 0] = True  # one touching the left border
+    labels_box, _ = dynamic_regions(st, valid, bridge)  # nothing dynamic yet
+    assert not labels_box.any()
     st[:, dyn] = 0.0
     st[2, dyn] = 1.0
     labels, n = dynamic_regions(st, valid, bridge)
@@ -182,5 +232,7 @@ def test_regions_match_labelling_the_whole_grid(bridge):
     ref, n_ref = ndimage.label(grown, np.ones((3, 3), bool))
     ref = np.where(dyn, ref, 0)
     assert n == n_ref
+    rows = np.flatnonzero(dyn.any(axis=1))
+    assert rows[-1] - rows[0] + 1 < SIZE  # the labelling box is smaller than the grid
     pairs = set(zip(labels[dyn].tolist(), ref[dyn].tolist(), strict=True))
     assert len(pairs) == len({a for a, _ in pairs}) == len({b for _, b in pairs})

@@ -202,3 +202,33 @@ def test_bench_loader_and_store_summary(reference: Path) -> None:
     summary = print_store_summary(reference)
     assert summary["windows_complete"] == 6 and summary["bytes_per_window"] > 0
     assert summary["semantics"] == "gt" and summary["flow_mode"] == "centroid"
+
+
+def test_regen_flow_keeps_the_stored_filter_config(
+    reference: Path, world: Path, tmp_path: Path
+) -> None:
+    # a store whose filter section predates a setting (here: the output velocity fusion)
+    # must keep saying so after regen-flow, or a resume would pass the config check and
+    # append scenes made another way
+    import zarr as zarr_mod
+
+    copy = tmp_path / "old_filter.zarr"
+    shutil.copytree(reference, copy)
+    root = zarr_mod.open_group(str(copy), mode="r+")
+    config = dict(root.attrs["config"])
+    old_filter = {
+        k: v
+        for k, v in config["filter"].items()
+        if not k.startswith(("velocity_fusion", "fusion_"))
+    }
+    root.attrs["config"] = {**config, "filter": old_filter}
+    result = run_cli(
+        "regen-flow", copy, "--dataroot", world, "--version", SYNTH_VERSION, "--flow", "rigid"
+    )
+    assert result.exit_code == 0, result.output
+    after = json.loads((copy / "zarr.json").read_text())["attributes"]["config"]
+    assert after["filter"] == old_filter
+    assert after["ground_truth"]["flow_mode"] == "rigid"
+    assert {k: v for k, v in after.items() if k not in ("filter", "ground_truth")} == {
+        k: v for k, v in config.items() if k not in ("filter", "ground_truth")
+    }

@@ -133,10 +133,11 @@ class FilterConfig:
     #: acceleration: each particle also carries (ax, ay), an Ornstein-Uhlenbeck process
     #: with time constant accel_tau_s whose step over 0.1 s has std accel_walk_mps2 (exact
     #: discretisation: the same stationary spread at any rate), |a| <= max_accel_mps2;
-    #: new-borns start at a = 0). On 20 Hz sweeps "ca" follows speed changes better
-    #: (eval-filter, 20 s synthetic world: per-vehicle error 0.97 -> 0.65 m/s, per cell
-    #: 1.20 -> 0.97); on 2 Hz keyframes it detects fewer movers (real scene: 60 -> 52 %). It
-    #: costs two more particle arrays: bench 40 -> 49 ms a cycle at the default config
+    #: new-borns start at a = 0; stored as int16 fixed point, two per uint32). On 20 Hz
+    #: sweeps "ca" follows speed changes better (eval-filter, 20 s synthetic world, with the
+    #: rigid fusion: per cell 0.95 -> 0.68-0.72 m/s); on 2 Hz keyframes it detects fewer
+    #: movers (real scene: 60 -> 52 %). It costs one more 4-byte particle array: bench about
+    #: 42 -> 48 ms a cycle at the default config
     motion_model: str = "cv"
     accel_tau_s: float = 2.0
     accel_walk_mps2: float = 0.3

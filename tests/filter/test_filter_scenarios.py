@@ -234,7 +234,7 @@ def _speeding_up_box_lag(motion_model: str, seed: int) -> float:
 
 def test_constant_acceleration_follows_a_speeding_up_box_closer():
     # both lag (the occupancy only tells velocities apart once they drifted by about the
-    # box length: about 1.15 sqrt(a L)); today cv -2.61..-2.66, ca -2.29..-2.36 m/s at 3 s
+    # box length: about 1.15 sqrt(a L)); today cv -2.61..-2.66, ca -2.30..-2.37 m/s at 3 s
     for seed in SEEDS:
         cv = _speeding_up_box_lag("cv", seed)
         ca = _speeding_up_box_lag("ca", seed)

@@ -202,7 +202,9 @@ class FilterConfig:
             )
         _check_range("accel_tau_s", self.accel_tau_s, 0.0, 1000.0, open_lo=True)
         _check_range("accel_walk_mps2", self.accel_walk_mps2, 0.0, 100.0)
-        _check_range("max_accel_mps2", self.max_accel_mps2, 0.0, 100.0, open_lo=True)
+        # >= 1e-3: the stored int16 steps are max_accel / 32767, and a tinier limit would
+        # underflow the float32 norm clamp before the packing
+        _check_range("max_accel_mps2", self.max_accel_mps2, 1e-3, 100.0)
         _check_range("birth_narrow_weight", self.birth_narrow_weight, 0.0, 1.0)
         _check_range("birth_narrow_std_mps", self.birth_narrow_std_mps, 0.0, 100.0)
         _check_range("birth_broad_std_mps", self.birth_broad_std_mps, 0.0, 100.0)

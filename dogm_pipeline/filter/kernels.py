@@ -99,7 +99,9 @@ def pack_accel(ax: np.ndarray, ay: np.ndarray, max_accel: float) -> np.ndarray:
 
 def unpack_accel(packed: np.ndarray, max_accel: float) -> tuple[np.ndarray, np.ndarray]:
     """(N,) uint32 packed accelerations -> (ax, ay) (N,) float32, m/s^2."""
-    q = np.ascontiguousarray(packed, dtype=np.uint32).view(np.int16).reshape(-1, 2)
+    if packed.dtype != np.uint32:
+        raise TypeError(f"packed accelerations must be uint32, got {packed.dtype}")
+    q = np.ascontiguousarray(packed).view(np.int16).reshape(-1, 2)
     step = np.float32(max_accel / ACCEL_QUANTA)
     return q[:, 0].astype(np.float32) * step, q[:, 1].astype(np.float32) * step
 
@@ -115,7 +117,9 @@ def predict_kernel(
     With packed accelerations ``acc`` ((N,) uint32, see ``ACCEL_QUANTA``; empty: constant
     velocity) the motion is constant acceleration: x += a dt^2 / 2 and v += a dt on top of
     the above; then a <- a * ``accel_decay`` + ``accel_std`` * N(0, 1) per axis (a
-    Singer-like random walk), clamped to |a| <= ``max_accel`` and stored rounded.
+    Singer-like random walk), clamped to |a| <= ``max_accel`` and stored rounded (without
+    noise, rounding stops the decay within about 0.5 / (1 - decay) steps of 0, i.e.
+    2.4e-3 m/s^2 at 20 Hz and the default limit: far below the noise of any cycle).
 
     With ``keep_static``, particles whose velocity is exactly (0, 0) get no noise: they stay
     exactly where and what they are (the static hypothesis of the birth prior).

@@ -94,6 +94,8 @@ def test_config_round_trip_and_validation():
         FilterConfig(birth_prob=0.0)
     with pytest.raises(ConfigError, match="motion_model must be one of"):
         FilterConfig(motion_model="ctrv")
+    with pytest.raises(ConfigError, match="max_accel_mps2"):
+        FilterConfig(max_accel_mps2=1e-4)
     with pytest.raises(ConfigError, match="accel_tau_s"):
         FilterConfig(motion_model="ca", accel_tau_s=0.0)
 

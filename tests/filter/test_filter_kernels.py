@@ -658,3 +658,17 @@ def test_packed_accelerations_round_trip_within_half_a_quantum():
     assert got[0][1] == np.float32(4.0) and got[1][1] == np.float32(-4.0)
     # packing what was unpacked gives the same words (an undisturbed a is kept exactly)
     np.testing.assert_array_equal(K.pack_accel(*got, 4.0), packed)
+
+
+def test_set_particles_zeroes_the_packed_accelerations():
+    for model in ("cv", "ca"):
+        pf = ParticleFilter(FilterConfig.small(motion_model=model))
+        if model == "ca":
+            pf._a[:] = K.pack_accel(np.full(pf._a.size, 1.5), np.full(pf._a.size, -1.0), 4.0)
+        x = np.linspace(-5, 5, 100).astype(np.float32)
+        pf.set_particles(x, x, x, x, np.full(100, 0.01, np.float32))
+        ax, ay = pf.accelerations()
+        assert ax.shape == ay.shape == ((100,) if model == "ca" else (0,))
+        assert not ax.any() and not ay.any()
+    with pytest.raises(TypeError, match="uint32"):
+        K.unpack_accel(np.zeros(3, np.int32), 4.0)

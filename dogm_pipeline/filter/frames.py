@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from dogm_pipeline.filter import kernels as K
 from dogm_pipeline.filter.config import FilterConfig
 from dogm_pipeline.filter.errors import FilterError
 from dogm_pipeline.filter.fusion import fuse_rigid_velocity
@@ -51,21 +52,15 @@ def frame_from_filter(pf: ParticleFilter, timestamp_us: int, sample_token: str) 
     cfg = pf.config
     size = cfg.size_cells
     mom = pf.moments if pf.moments is not None else pf.compute_moments()
-    mo = pf.m_occ.astype(np.float64)
-    mf = pf.m_free.astype(np.float64)
-    pi = mom.pi_dyn.astype(np.float64)
-    states = np.empty((4, pf.ncells), np.float32)
-    states[0] = mf
-    states[1] = mo * (1.0 - pi)
-    states[2] = mo * pi
-    states[3] = np.clip(1.0 - mo - mf, 0.0, 1.0)
-    mean = mom.mean_world_mps
-    cov = mom.cov_world_mps2
-    # world (vx, vy) -> grid channels of a yaw-0 grid: (along col, along row) = (-vy, -vx)
-    velocity = np.stack([-mean[1], -mean[0]]).astype(np.float32).reshape(2, size, size)
-    velocity_cov = np.stack([cov[1], cov[0], cov[2]]).astype(np.float32).reshape(3, size, size)
-    velocity_valid = ((mom.count >= 2) & (pf.rho_p > 0)).reshape(size, size)
-    states = states.reshape(4, size, size)
+    states = np.empty((4, size, size), np.float32)
+    velocity = np.empty((2, size, size), np.float32)
+    velocity_cov = np.empty((3, size, size), np.float32)
+    velocity_valid = np.empty((size, size), np.bool_)
+    K.output_kernel(
+        pf.m_occ, pf.m_free, mom.pi_dyn, mom.mean_world_mps, mom.cov_world_mps2, mom.count,
+        pf.rho_p, states.reshape(4, -1), velocity.reshape(2, -1), velocity_cov.reshape(3, -1),
+        velocity_valid.reshape(-1),
+    )  # fmt: skip
     if cfg.velocity_fusion == "rigid":
         velocity = fuse_rigid_velocity(
             states,

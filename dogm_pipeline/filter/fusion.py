@@ -46,10 +46,12 @@ def dynamic_regions(
         velocity, velocity_cov: when given, cells where either is not finite are left out.
     """
     dyn = (states[2] > states[1]) & ((states[1] + states[2]) >= 0.5) & velocity_valid
-    if velocity is not None:  # a non-finite cell would spoil its whole region
-        dyn &= np.isfinite(velocity).all(axis=0)
-    if velocity_cov is not None:
-        dyn &= np.isfinite(velocity_cov).all(axis=0)
+    # a non-finite cell would spoil its whole region (checked on the dynamic cells only)
+    for grid in (velocity, velocity_cov):
+        if grid is not None:
+            cells = np.flatnonzero(dyn)
+            finite = np.isfinite(grid.reshape(grid.shape[0], -1)[:, cells]).all(axis=0)
+            dyn.reshape(-1)[cells[~finite]] = False
     labels = np.zeros(dyn.shape, np.int32)
     rows = np.flatnonzero(dyn.any(axis=1))
     if rows.size == 0:
@@ -60,11 +62,16 @@ def dynamic_regions(
     r0, r1 = max(rows[0] - pad, 0), min(rows[-1] + pad + 1, dyn.shape[0])
     c0, c1 = max(cols[0] - pad, 0), min(cols[-1] + pad + 1, dyn.shape[1])
     box = dyn[r0:r1, c0:c1]
-    grown = (
-        ndimage.binary_dilation(box, structure=_EIGHT, iterations=bridge_cells)
-        if bridge_cells
-        else box
-    )
+    grown = box
+    if bridge_cells:
+        # the dilation by bridge_cells 8-steps (a (2b+1)^2 square around each dynamic cell),
+        # written at the dynamic cells only: they are few, the box is most of the grid
+        grown = box.copy()
+        rr, cc = np.nonzero(box)
+        h, w = box.shape
+        for dr in range(-bridge_cells, bridge_cells + 1):
+            for dc in range(-bridge_cells, bridge_cells + 1):
+                grown[np.clip(rr + dr, 0, h - 1), np.clip(cc + dc, 0, w - 1)] = True
     boxed, n = ndimage.label(grown, structure=_EIGHT)
     labels[r0:r1, c0:c1] = np.where(box, boxed, 0)
     return labels, int(n)

@@ -498,6 +498,35 @@ def moments_kernel(
 
 
 @njit(parallel=True, cache=True)
+def output_kernel(
+    m_occ, m_free, pi_dyn, mean, cov, count, rho_p, states_out, vel_out, cov_out, valid_out,
+):  # fmt: skip
+    """The output grids of a cycle, per cell (CONVENTIONS.md §3), in float64 arithmetic.
+
+    states_out (4, ncells) float32 free, static, dynamic, unknown: m_F, m_O (1 - pi_dyn),
+    m_O pi_dyn, clip(1 - m_O - m_F, 0, 1); vel_out (2, ncells) float32 grid channels of a
+    yaw-0 grid, (along col, along row) = (-vy, -vx) of ``mean`` (2, ncells) world m/s;
+    cov_out (3, ncells) (var_u, var_v, cov_uv) = (var_y, var_x, cov_xy) of ``cov``;
+    valid_out (ncells,) bool: >= 2 persistent particles with weight (``rho_p`` > 0).
+    """
+    for c in prange(m_occ.shape[0]):
+        mo = np.float64(m_occ[c])
+        mf = np.float64(m_free[c])
+        pi = np.float64(pi_dyn[c])
+        states_out[0, c] = np.float32(mf)
+        states_out[1, c] = np.float32(mo * (1.0 - pi))
+        states_out[2, c] = np.float32(mo * pi)
+        unknown = 1.0 - mo - mf
+        states_out[3, c] = np.float32(0.0 if unknown < 0.0 else (1.0 if unknown > 1.0 else unknown))
+        vel_out[0, c] = -mean[1, c]
+        vel_out[1, c] = -mean[0, c]
+        cov_out[0, c] = cov[1, c]
+        cov_out[1, c] = cov[0, c]
+        cov_out[2, c] = cov[2, c]
+        valid_out[c] = count[c] >= 2 and rho_p[c] > 0.0
+
+
+@njit(parallel=True, cache=True)
 def resample_mass_kernel(cell_start, born_start, m_occ, rho_p, mass_out):
     """Mass that drives the allocation of resampled particles: m_occ where the cell has a
     persistent particle with weight (rho_p > 0) or a new-born particle, else 0."""

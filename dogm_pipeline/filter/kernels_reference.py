@@ -285,3 +285,18 @@ def resample_reference(
         empty = [np.zeros(0, np.float32) for _ in range(5)] + [np.zeros(0, np.uint32)]
         return tuple(empty[:nres])
     return tuple(np.concatenate(o) for o in outs[:nres])
+
+
+def output_reference(m_occ, m_free, pi_dyn, mean, cov, count, rho_p):  # type: ignore[no-untyped-def]
+    """(states (4, n), velocity (2, n), velocity_cov (3, n), valid (n,)) of output_kernel."""
+    mo = m_occ.astype(np.float64)
+    mf = m_free.astype(np.float64)
+    pi = pi_dyn.astype(np.float64)
+    states = np.empty((4, mo.shape[0]), np.float32)
+    states[0] = mf
+    states[1] = mo * (1.0 - pi)
+    states[2] = mo * pi
+    states[3] = np.clip(1.0 - mo - mf, 0.0, 1.0)
+    velocity = np.stack([-mean[1], -mean[0]]).astype(np.float32)
+    velocity_cov = np.stack([cov[1], cov[0], cov[2]]).astype(np.float32)
+    return states, velocity, velocity_cov, (count >= 2) & (rho_p > 0)

@@ -672,3 +672,24 @@ def test_set_particles_zeroes_the_packed_accelerations():
         assert not ax.any() and not ay.any()
     with pytest.raises(TypeError, match="uint32"):
         K.unpack_accel(np.zeros(3, np.int32), 4.0)
+
+
+def test_output_kernel_matches_twin():
+    rng = np.random.default_rng(31)
+    n = 5000
+    f32 = np.float32
+    m_occ = rng.uniform(0, 1, n).astype(f32)
+    m_free = (rng.uniform(0, 1, n) * (1 - m_occ)).astype(f32)
+    m_free[:50] = 1 - m_occ[:50] + f32(1e-7)  # rounding past 1: unknown clips at 0
+    pi = rng.uniform(0, 1, n).astype(f32)
+    mean = rng.normal(0, 5, (2, n)).astype(f32)
+    cov = rng.uniform(0, 3, (3, n)).astype(f32)
+    count = rng.integers(0, 4, n).astype(np.int32)
+    rho_p = np.where(rng.random(n) < 0.2, 0.0, rng.uniform(0, 1, n)).astype(f32)
+    outs = (np.empty((4, n), f32), np.empty((2, n), f32), np.empty((3, n), f32),
+            np.empty(n, np.bool_))  # fmt: skip
+    K.output_kernel(m_occ, m_free, pi, mean, cov, count, rho_p, *outs)
+    ref = R.output_reference(m_occ, m_free, pi, mean, cov, count, rho_p)
+    for got, want in zip(outs, ref, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert (outs[0][3] >= 0).all() and outs[3].any() and not outs[3].all()

@@ -47,11 +47,12 @@ def dynamic_regions(
     """
     dyn = (states[2] > states[1]) & ((states[1] + states[2]) >= 0.5) & velocity_valid
     # a non-finite cell would spoil its whole region (checked on the dynamic cells only)
+    cells = np.flatnonzero(dyn)
+    finite = np.ones(cells.size, dtype=bool)
     for grid in (velocity, velocity_cov):
         if grid is not None:
-            cells = np.flatnonzero(dyn)
-            finite = np.isfinite(grid.reshape(grid.shape[0], -1)[:, cells]).all(axis=0)
-            dyn.reshape(-1)[cells[~finite]] = False
+            finite &= np.isfinite(grid.reshape(grid.shape[0], -1)[:, cells]).all(axis=0)
+    dyn.reshape(-1)[cells[~finite]] = False
     labels = np.zeros(dyn.shape, np.int32)
     rows = np.flatnonzero(dyn.any(axis=1))
     if rows.size == 0:
@@ -130,9 +131,10 @@ def fuse_rigid_velocity(
     s00, s11, s01 = total(i00), total(i11), total(i01)
     r0, r1 = total(i00 * u + i01 * v), total(i01 * u + i11 * v)
     sdet = s00 * s11 - s01 * s01
-    fu = (s11 * r0 - s01 * r1) / np.where(sdet > 0, sdet, 1.0)
-    fv = (s00 * r1 - s01 * r0) / np.where(sdet > 0, sdet, 1.0)
-    keep = sdet > 0
+    keep = sdet > 0  # a region of degenerate cells only keeps its cells' own velocities
+    safe = np.where(keep, sdet, 1.0)
+    fu = (s11 * r0 - s01 * r1) / safe
+    fv = (s00 * r1 - s01 * r0) / safe
     cells = cells_in[keep[idx]]
     ids = flat[cells]
     flat_out = out.reshape(2, -1)

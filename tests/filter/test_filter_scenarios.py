@@ -51,6 +51,13 @@ def _static_world(seed: int = 0) -> np.ndarray:
     return world[~near_path]
 
 
+def _box_mean_velocity(v, occ, grid, center, box) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """Occupancy-weighted mean world velocity (2,) of the cells inside ``box`` (1, 5)."""
+    m = box_mask(grid, center, box)
+    wts = occ[m]
+    return (v[m] * wts[:, None]).sum(0) / wts.sum()
+
+
 def _run(
     ego_speed: float, *, turn: bool, with_mover: bool, steps: int = 41, seed: int = 0
 ) -> tuple[list[Record], ParticleFilter]:
@@ -100,9 +107,7 @@ def _run(
         occ = fr.states[1] + fr.states[2]
         speed_err = heading_err = float("nan")
         if with_mover:
-            m = box_mask(cfg.grid, center, mover)
-            wts = occ[m]
-            vm = (v[m] * wts[:, None]).sum(0) / wts.sum()
+            vm = _box_mean_velocity(v, occ, cfg.grid, center, mover)
             speed_err = abs(float(np.hypot(*vm)) - SPEED)
             heading_err = math.degrees(abs(math.atan2(vm[1], vm[0]) - HEADING))
         # static cells count after their first second: the box has been in view for 1 s
@@ -213,7 +218,6 @@ def _speeding_up_box_lag(motion_model: str, seed: int) -> float:
     compares the motion models)."""
     cfg = FilterConfig.small(seed=seed, motion_model=motion_model, velocity_fusion="none")
     pf = ParticleFilter(cfg)
-    lag = float("nan")
     for k in range(61):
         t = k * DT_S
         s = 4.0 * t + t * t
@@ -223,13 +227,11 @@ def _speeding_up_box_lag(motion_model: str, seed: int) -> float:
         pf.place_grid(0.0, 0.0)
         z_occ, z_free = perfect_measurement(cfg.grid, (0.0, 0.0), box)
         pf.step(z_occ, z_free, int(round(t * 1e6)))
-        fr = frame_from_filter(pf, int(round(t * 1e6)), "")
-        v = grid_channels_to_world_vectors(np.moveaxis(fr.velocity, 0, -1), 0.0)
-        m = box_mask(cfg.grid, (0.0, 0.0), box)
-        occ = (fr.states[1] + fr.states[2])[m]
-        vm = (v[m] * occ[:, None]).sum(0) / occ.sum()
-        lag = float(np.hypot(*vm)) - (4.0 + 2.0 * t)
-    return lag
+    # the output of the last cycle only (t = 3 s)
+    fr = frame_from_filter(pf, int(round(t * 1e6)), "")
+    v = grid_channels_to_world_vectors(np.moveaxis(fr.velocity, 0, -1), 0.0)
+    vm = _box_mean_velocity(v, fr.states[1] + fr.states[2], cfg.grid, (0.0, 0.0), box)
+    return float(np.hypot(*vm)) - (4.0 + 2.0 * t)
 
 
 def test_constant_acceleration_follows_a_speeding_up_box_closer():

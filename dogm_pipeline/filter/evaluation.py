@@ -95,29 +95,28 @@ class EvalCounts:
         def median(parts: list[NDArray[np.float64]]) -> float:
             return float(np.median(np.concatenate(parts))) if parts else float("nan")
 
-        errs = np.concatenate(self.velocity_errors) if self.velocity_errors else np.zeros(0)
+        def cells(parts: list[NDArray[np.float64]]) -> int:
+            return int(sum(e.size for e in parts))
+
         return {
             "dynamic_detection_rate": rate(
                 self.moving_detected, self.moving_seen - self.moving_unobserved
             ),
-            "velocity_error_median_mps": float(np.median(errs)) if errs.size else float("nan"),
+            "velocity_error_median_mps": median(self.velocity_errors),
             "velocity_error_along_median_mps": median(self.along_errors),
             "velocity_error_cross_median_mps": median(self.cross_errors),
             "object_velocity_error_median_mps": (
                 float(np.median(self.object_errors)) if self.object_errors else float("nan")
             ),
             **{f"velocity_error_median_{p}_mps": median(self.phase_errors[p]) for p in PHASES},
-            **{
-                f"velocity_cells_{p}": int(sum(e.size for e in self.phase_errors[p]))
-                for p in PHASES
-            },
+            **{f"velocity_cells_{p}": cells(self.phase_errors[p]) for p in PHASES},
             "parked_false_dynamic_rate": rate(self.parked_dynamic, self.parked_cells),
             "static_false_dynamic_rate": rate(self.static_dynamic, self.static_cells),
             "occupied_agreement": rate(self.occupied_in_truth, self.occupied_cells),
             "free_agreement": rate(self.free_outside_truth, self.free_cells),
             "moving_vehicle_keyframes": self.moving_seen,
             "moving_vehicle_keyframes_unobserved": self.moving_unobserved,
-            "velocity_cells": int(errs.size),
+            "velocity_cells": cells(self.velocity_errors),
             "parked_cells": self.parked_cells,
             "static_cells": self.static_cells,
             "keyframes": self.keyframes,

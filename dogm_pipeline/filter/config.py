@@ -176,6 +176,27 @@ class FilterConfig:
     velocity_fusion: str = "rigid"
     fusion_cov_floor_mps2: float = 0.01
     fusion_bridge_cells: int = 1
+    #: object-level refutation of static hypotheses (filter/refutation.py): regions of the
+    #: occupied measurement (cells >= refutation_occupied_mass, OR-pooled onto
+    #: refutation_cell_m cells) that match a translated copy of the newest measurement at
+    #: least refutation_baseline_s old better than an unmoved one (the best shift lowers
+    #: the mismatch by >= refutation_min_gain_cells coarse cells and to <=
+    #: refutation_max_ratio of the zero shift's; shifts up to refutation_max_speed_mps x
+    #: age, at most refutation_max_shift_cells; regions of refutation_min_cells to
+    #: refutation_max_cells coarse cells) moved, and their cells' particles slower than
+    #: dynamic_speed_mps give their weight to the faster ones of the same cell
+    static_refutation: bool = True
+    refutation_cell_m: float = 0.2
+    refutation_occupied_mass: float = 0.5
+    refutation_baseline_s: float = 0.05
+    refutation_max_speed_mps: float = 20.0
+    refutation_max_shift_cells: int = 16
+    refutation_min_cells: int = 6
+    refutation_max_cells: int = 4000
+    refutation_min_gain_cells: int = 6
+    refutation_max_ratio: float = 0.4
+    refutation_free_mass: float = 0.5
+    refutation_min_entered_cells: int = 16
     #: seed of the counter-based random numbers
     seed: int = 0
     sensor: SensorModelConfig = field(default_factory=SensorModelConfig)
@@ -223,6 +244,31 @@ class FilterConfig:
         ):
             raise ConfigError(
                 f"fusion_bridge_cells must be in [0, 16], got {self.fusion_bridge_cells}"
+            )
+        _check_range("refutation_cell_m", self.refutation_cell_m, 0.0, 10.0, open_lo=True)
+        _check_range(
+            "refutation_occupied_mass", self.refutation_occupied_mass, 0.0, 1.0, open_lo=True
+        )
+        _check_range("refutation_baseline_s", self.refutation_baseline_s, 0.0, 10.0)
+        _check_range(
+            "refutation_max_speed_mps", self.refutation_max_speed_mps, 0.0, 200.0, open_lo=True
+        )
+        _check_range("refutation_max_ratio", self.refutation_max_ratio, 0.0, 1.0)
+        _check_range("refutation_free_mass", self.refutation_free_mass, 0.0, 1.0)
+        for name, lo, hi in (
+            ("refutation_max_shift_cells", 1, 256),
+            ("refutation_min_cells", 1, 2**30),
+            ("refutation_max_cells", 1, 2**30),
+            ("refutation_min_gain_cells", 1, 2**30),
+            ("refutation_min_entered_cells", 0, 2**30),
+        ):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
+                raise ConfigError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+        if self.refutation_min_cells > self.refutation_max_cells:
+            raise ConfigError(
+                "need refutation_min_cells <= refutation_max_cells, got "
+                f"{self.refutation_min_cells} and {self.refutation_max_cells}"
             )
         if not 0 <= self.seed < 2**63:
             raise ConfigError(f"seed must be in [0, 2**63), got {self.seed}")

@@ -17,8 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from dogm_pipeline.filter import kernels as K
+from dogm_pipeline.filter import refutation as R
 from dogm_pipeline.filter.config import RATE_REFERENCE_S, FilterConfig
 from dogm_pipeline.filter.errors import FilterError
+from dogm_pipeline.filter.refutation import StaticRefuter
 from dogm_pipeline.geometry import FlatPose
 
 #: random streams (one key per stream and cycle)
@@ -28,7 +30,9 @@ STREAM_BIRTH = 3
 STREAM_RESAMPLE_ALLOC = 4
 STREAM_RESAMPLE = 5
 
-STAGES = ("sensor_model", "predict", "sort", "update", "birth", "moments", "resample")
+STAGES = (
+    "sensor_model", "predict", "sort", "update", "birth", "refute", "moments", "resample",
+)  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -127,6 +131,7 @@ class ParticleFilter:
         self.timings_ms: dict[str, float] = {}
         self.moments: CellMoments | None = None
         self._pending_shift = (0, 0)
+        self.refuter = StaticRefuter(config) if config.static_refutation else None
 
     # -- grid placement -------------------------------------------------------------------
     def grid_pose(self) -> FlatPose:
@@ -247,6 +252,19 @@ class ParticleFilter:
         )  # fmt: skip
         t4 = time.perf_counter()
         t["birth"] = t4 - t3
+
+        # object-level refutation of the static hypotheses of regions that moved
+        if self.refuter is not None and self.refuter.find(
+            zo, m_free_prev, timestamp_us, self.kx, self.ky
+        ):
+            R.refute_static_kernel(
+                self.refuter.labels, self.refuter.moved_regions, size, self.refuter.factor,
+                self.cell_start, svx, svy, sw, self.rho_p, self.born_start, bvx, bvy, bw,
+                self.rho_b, cfg.dynamic_speed_mps,
+            )  # fmt: skip
+        t4r = time.perf_counter()
+        t["refute"] = t4r - t4
+        t4 = t4r
 
         # velocity moments of the persistent particles
         if compute_moments:

@@ -184,6 +184,7 @@ def test_bench_filter_json_small():
         "sort",
         "update",
         "birth",
+        "refute",
         "moments",
         "resample",
     }

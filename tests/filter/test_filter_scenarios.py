@@ -171,21 +171,18 @@ def test_moving_box_heading_after_one_second(mover_runs):
 
 
 def test_moving_box_speed_converges(mover_runs):
-    # regression bar, every seed, of the default (rigid-fused) output: 0.53-0.63 m/s at 1 s
-    # and 0.25-0.33 m/s at 2 s today (the cells' particle means: 0.75-0.80 and 0.41-0.43)
+    # regression bar, every seed, of the default output (rigid fusion, static refutation):
+    # 0.18-0.32 m/s at 1 s and 0.04-0.17 m/s at 2 s today (the cells' particle means:
+    # 0.34-0.43 and 0.18-0.26)
     for key, recs in mover_runs.items():
         for rec in _after_1s(recs):
-            assert rec.speed_err < 0.75, (key, rec)
-        assert recs[-1].speed_err < 0.4, (key, recs[-1])
+            assert rec.speed_err < 0.45, (key, rec)
+        assert recs[-1].speed_err < 0.25, (key, recs[-1])
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="issue bar not met: at 1 s the speed error is 0.53-0.63 m/s (seeds 0-2, rigid "
-    "output fusion; 0.75-0.80 without); the static hypotheses born at first sight slow the "
-    "box down (README, 'What the filter cannot do yet')",
-)
 def test_moving_box_speed_error_below_half_mps_after_one_second(mover_runs):
+    # 0.18-0.32 m/s with the static refutation (filter/refutation.py); 0.53-0.63 without:
+    # the static hypotheses born at first sight then hold the box's rear cells
     for key, recs in mover_runs.items():
         for rec in _after_1s(recs):
             assert rec.speed_err < 0.5, (key, rec)

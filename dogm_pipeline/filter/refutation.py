@@ -1,0 +1,378 @@
+"""Object-level refutation of static hypotheses (FilterConfig.static_refutation).
+
+A cell-level filter cannot tell a moving object seen for the first time from a parked one:
+the static hypotheses born at first sight hold the cells the object still covers for as
+long as it takes to pass them, and the moving hypotheses there carry less mass (README,
+"What the filter cannot do yet"). The measurements can tell: a moving object's occupied
+cells are a translated copy of an earlier measurement's, a parked car's are not.
+
+Each cycle, on a coarse grid (``refutation_cell_m``, OR-pooled occupied measurement cells):
+
+1. the connected regions (8-connected) of the current measurement are labelled;
+2. each region is matched against a reference measurement (the newest one at least
+   ``refutation_baseline_s`` old, moved into the current grid) over integer shifts up to
+   ``refutation_max_speed_mps`` x age; the mismatch of shift s counts the region's cells
+   without a reference cell at (cell - s) plus the reference cells in the region's
+   bounding box (grown by one cell, shifted by s) that no region cell matched;
+3. a region is tested when it has ``refutation_min_cells`` to ``refutation_max_cells``
+   coarse cells and at least ``refutation_min_entered_cells`` fine cells *entered*:
+   measured occupied where the grid believed free space before this update (free mass
+   >= ``refutation_free_mass``). A moving object enters free space at its front; the
+   flicker of a LiDAR face, the ego-fixed sampling pattern along a wall and the windows
+   of parallax between near and far objects move through occupied or unseen cells;
+4. a tested region *moved* when its best shift is not zero, lowers the zero shift's
+   mismatch by at least ``refutation_min_gain_cells`` and to at most
+   ``refutation_max_ratio`` of it;
+5. in the fine cells of moved regions, the persistent and the new-born particles slower
+   than ``dynamic_speed_mps`` lose their weight to the faster ones of the same cell (each
+   cell keeps its persistent mass rho_p and its new-born mass rho_b); a cell without faster
+   particles keeps its static ones.
+
+A region whose extent stays put (a parked car, a wall) keeps zero as its best shift however
+its cells flicker: shifting it uncovers its ends. A region touching the grid's border band
+(where the reference has no cells) is not tested.
+With 2 Hz keyframes the reference is the previous keyframe and the search radius of
+``refutation_max_shift_cells`` (16 x 0.2 m in 0.5 s) reaches 6.4 m/s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+from scipy import ndimage
+
+from dogm_pipeline.filter.config import FilterConfig
+
+#: 8-connectivity of the region labelling
+_EIGHT = np.ones((3, 3), dtype=bool)
+
+
+@njit(parallel=True, cache=True)
+def measure_kernel(  # type: ignore[no-untyped-def]
+    z_occ, m_free_prev, size, factor, occ_threshold, free_threshold, cur, entered, mask,
+):  # fmt: skip
+    """One pass over the fine measurement (flat (size * size,) float32 grids): ``mask``
+    (size * size,) uint8 1 where z_occ >= occ_threshold; on the coarse grid (fine cell
+    (r, c) in coarse cell (r // factor, c // factor)) ``cur`` (cs, cs) uint8 1 where a
+    fine cell is occupied and ``entered`` (cs, cs) int32 the occupied fine cells where
+    the grid believed free space before this update (m_free_prev >= free_threshold):
+    occupancy that came into free space."""
+    cs = cur.shape[0]
+    for rc in prange(cs):
+        for cc in range(cs):
+            cur[rc, cc] = 0
+            entered[rc, cc] = 0
+        for r in range(rc * factor, min((rc + 1) * factor, size)):
+            base = r * size
+            for c in range(size):
+                k = base + c
+                if z_occ[k] >= occ_threshold:
+                    mask[k] = 1
+                    cur[rc, c // factor] = 1
+                    if m_free_prev[k] >= free_threshold:
+                        entered[rc, c // factor] += 1
+                else:
+                    mask[k] = 0
+
+
+@njit(parallel=True, cache=True)
+def pool_reference_kernel(mask, dkx, dky, size, factor, out):  # type: ignore[no-untyped-def]
+    """(cs, cs) uint8 ``out``: 1 where the reference ``mask`` (size, size) uint8, taken on
+    a grid whose centre has since moved by (dkx, dky) cells, has an occupied fine cell in
+    the coarse cell of the current grid (current fine (r, c) = reference (r - dkx,
+    c - dky); cells that entered the grid since are empty)."""
+    cs = out.shape[0]
+    for rc in prange(cs):
+        for cc in range(cs):
+            out[rc, cc] = 0
+        for r in range(rc * factor, min((rc + 1) * factor, size)):
+            ro = r - dkx
+            if ro < 0 or ro >= size:
+                continue
+            for c in range(max(0, dky), min(size, size + dky)):
+                if mask[ro, c - dky]:
+                    out[rc, c // factor] = 1
+
+
+@njit(cache=True)
+def _region_cells(labels, nlab):  # type: ignore[no-untyped-def]
+    """Counting sort of the labelled cells: (start (nlab + 2,), cells (n,) flat indices in
+    row-major order per label, bbox (nlab + 1, 4) r0, r1, c0, c1 inclusive)."""
+    h, w = labels.shape
+    count = np.zeros(nlab + 2, np.int64)
+    bbox = np.empty((nlab + 1, 4), np.int64)
+    for i in range(nlab + 1):
+        bbox[i, 0] = h
+        bbox[i, 1] = -1
+        bbox[i, 2] = w
+        bbox[i, 3] = -1
+    for r in range(h):
+        for c in range(w):
+            lab = labels[r, c]
+            if lab > 0:
+                count[lab + 1] += 1
+                bbox[lab, 0] = min(bbox[lab, 0], r)
+                bbox[lab, 1] = max(bbox[lab, 1], r)
+                bbox[lab, 2] = min(bbox[lab, 2], c)
+                bbox[lab, 3] = max(bbox[lab, 3], c)
+    start = np.cumsum(count)
+    fill = start.copy()
+    cells = np.empty(start[-1], np.int64)
+    for r in range(h):
+        for c in range(w):
+            lab = labels[r, c]
+            if lab > 0:
+                cells[fill[lab]] = r * w + c
+                fill[lab] += 1
+    return start, cells, bbox
+
+
+@njit(cache=True, inline="always")
+def _box_sum(sat, r0, r1, c0, c1):  # type: ignore[no-untyped-def]
+    """Sum of the grid over rows r0..r1, cols c0..c1 (inclusive, clipped) from its
+    summed-area table ``sat`` (h + 1, w + 1)."""
+    h = sat.shape[0] - 1
+    w = sat.shape[1] - 1
+    r0 = max(r0, 0)
+    c0 = max(c0, 0)
+    r1 = min(r1, h - 1)
+    c1 = min(c1, w - 1)
+    if r0 > r1 or c0 > c1:
+        return 0
+    return sat[r1 + 1, c1 + 1] - sat[r0, c1 + 1] - sat[r1 + 1, c0] + sat[r0, c0]
+
+
+@njit(parallel=True, cache=True)
+def region_motion_kernel(  # type: ignore[no-untyped-def]
+    labels, nlab, ref, entered, max_shift, border, min_cells, max_cells, min_gain, max_ratio,
+    min_entered,
+):  # fmt: skip
+    """Which labelled regions of the current coarse measurement moved since ``ref``.
+
+    ``labels`` (h, w) int32 (0: background), ``ref`` (h, w) uint8 reference occupancy in
+    the current grid. Returns (moved (nlab + 1,) bool, shift (nlab + 1, 2) int64 best
+    (drow, dcol), mismatch (nlab + 1, 2) int64 at zero / at the best shift). Ties keep the
+    first shift in row-major order of (drow, dcol) after zero; zero wins any tie with it.
+    """
+    h, w = labels.shape
+    start, cells, bbox = _region_cells(labels, nlab)
+    sat = np.zeros((h + 1, w + 1), np.int64)
+    for r in range(h):
+        acc = 0
+        for c in range(w):
+            acc += ref[r, c]
+            sat[r + 1, c + 1] = sat[r, c + 1] + acc
+    moved = np.zeros(nlab + 1, np.bool_)
+    best_shift = np.zeros((nlab + 1, 2), np.int64)
+    mism = np.zeros((nlab + 1, 2), np.int64)
+    for lab in prange(1, nlab + 1):
+        lo = start[lab]
+        hi = start[lab + 1]
+        n = hi - lo
+        if n < min_cells or n > max_cells:
+            continue
+        ent = 0
+        for k in range(lo, hi):
+            ent += entered[cells[k] // w, cells[k] % w]
+        if ent < min_entered:
+            continue
+        r0 = bbox[lab, 0] - 1
+        r1 = bbox[lab, 1] + 1
+        c0 = bbox[lab, 2] - 1
+        c1 = bbox[lab, 3] + 1
+        if r0 < border or c0 < border or r1 >= h - border or c1 >= w - border:
+            continue
+        m0 = 0
+        mb = 0
+        bdr = 0
+        bdc = 0
+        first = True
+        for dr in range(-max_shift, max_shift + 1):
+            for dc in range(-max_shift, max_shift + 1):
+                hits = 0
+                for k in range(lo, hi):
+                    cell = cells[k]
+                    rr = cell // w - dr
+                    cc = cell % w - dc
+                    if 0 <= rr < h and 0 <= cc < w:
+                        hits += ref[rr, cc]
+                pc = _box_sum(sat, r0 - dr, r1 - dr, c0 - dc, c1 - dc)
+                m = (n - hits) + (pc - hits)
+                if dr == 0 and dc == 0:
+                    m0 = m
+                if first or m < mb:
+                    mb = m
+                    bdr = dr
+                    bdc = dc
+                    first = False
+        # zero wins a tie with the best shift
+        if m0 <= mb:
+            mb = m0
+            bdr = 0
+            bdc = 0
+        best_shift[lab, 0] = bdr
+        best_shift[lab, 1] = bdc
+        mism[lab, 0] = m0
+        mism[lab, 1] = mb
+        if (bdr != 0 or bdc != 0) and m0 - mb >= min_gain and mb <= max_ratio * m0:
+            moved[lab] = True
+    return moved, best_shift, mism
+
+
+@njit(cache=True, inline="always")
+def _drop_slow(lo, hi, vx, vy, w, v2, total):  # type: ignore[no-untyped-def]
+    """Zero the weights of particles lo..hi slower than sqrt(v2) and scale the others so
+    the weights sum to ``total``; returns the faster particles' weight before scaling
+    (nothing changes when it is 0 or when no particle is slower)."""
+    fast = 0.0
+    slow = 0.0
+    for k in range(lo, hi):
+        if float(vx[k]) ** 2 + float(vy[k]) ** 2 >= v2:
+            fast += float(w[k])
+        else:
+            slow += float(w[k])
+    if fast <= 0.0 or slow <= 0.0:
+        return fast
+    s = total / fast
+    for k in range(lo, hi):
+        if float(vx[k]) ** 2 + float(vy[k]) ** 2 >= v2:
+            w[k] = np.float32(float(w[k]) * s)
+        else:
+            w[k] = np.float32(0.0)
+    return fast
+
+
+@njit(parallel=True, cache=True)
+def refute_static_kernel(  # type: ignore[no-untyped-def]
+    labels, moved, size, factor, cell_start, svx, svy, sw, rho_p, born_start, bvx, bvy, bw,
+    rho_b, v_static,
+):  # fmt: skip
+    """In the fine cells of moved regions (``labels`` (cs, cs) int32 of the coarse grid,
+    ``moved`` (nlab + 1,) bool), move the weight of the particles slower than ``v_static``
+    to the faster ones of the same cell, for the persistent particles (their weights keep
+    their sum, which the update's ratio scales to rho_p) and the new-born ones (scaled to
+    sum to rho_b). Slow particles get weight 0. A cell without a faster particle is left
+    as is. Returns nothing; the weights change in place."""
+    cs = labels.shape[0]
+    v2 = v_static * v_static
+    for rc in prange(cs):
+        for cc in range(cs):
+            lab = labels[rc, cc]
+            if lab == 0 or not moved[lab]:
+                continue
+            for r in range(rc * factor, min((rc + 1) * factor, size)):
+                for col in range(cc * factor, min((cc + 1) * factor, size)):
+                    c = r * size + col
+                    lo = cell_start[c]
+                    hi = cell_start[c + 1]
+                    if hi > lo and rho_p[c] > 0.0:
+                        s = 0.0
+                        for k in range(lo, hi):
+                            s += float(sw[k])
+                        _drop_slow(lo, hi, svx, svy, sw, v2, s)
+                    blo = born_start[c]
+                    bhi = born_start[c + 1]
+                    if bhi > blo:
+                        _drop_slow(blo, bhi, bvx, bvy, bw, v2, float(rho_b[c]))
+
+
+def coarse_factor(resolution_m: float, cell_m: float) -> int:
+    """Fine cells per coarse cell side: round(cell_m / resolution_m), at least 1."""
+    return max(1, int(round(cell_m / resolution_m)))
+
+
+def label_regions(coarse: NDArray[np.uint8]) -> tuple[NDArray[np.int32], int]:
+    """8-connected labels (int32, 0: background) of a coarse occupancy grid."""
+    labels, n = ndimage.label(coarse, structure=_EIGHT)
+    return labels.astype(np.int32, copy=False), int(n)
+
+
+def max_shift_cells(age_s: float, max_speed_mps: float, cell_m: float, cap: int) -> int:
+    """Search radius in coarse cells for a reference ``age_s`` old."""
+    return int(min(cap, max(1, math.ceil(max_speed_mps * age_s / cell_m))))
+
+
+class StaticRefuter:
+    """The refutation's state (FilterConfig.static_refutation): a short history of
+    occupied measurement masks, each with the lattice offset (kx, ky) of the grid it was
+    taken on, and the last cycle's result and diagnostics."""
+
+    def __init__(self, config: FilterConfig) -> None:
+        self.config = config
+        self.size = config.size_cells
+        self.factor = coarse_factor(config.resolution_m, config.refutation_cell_m)
+        self.coarse_m = self.factor * config.resolution_m
+        self.coarse_size = -(-self.size // self.factor)
+        self.baseline_us = int(round(config.refutation_baseline_s * 1e6))
+        #: (timestamp_us, kx, ky, (H, W) uint8 occupied mask), oldest first
+        self.history: list[tuple[int, int, int, NDArray[np.uint8]]] = []
+        cs = self.coarse_size
+        #: last cycle: coarse labels (cs, cs) int32, moved (nlab + 1,) bool, best shifts
+        #: (nlab + 1, 2), mismatches at zero / best (nlab + 1, 2), entered cells (cs, cs)
+        self.labels = np.zeros((cs, cs), np.int32)
+        self.moved_regions = np.zeros(1, np.bool_)
+        self.best_shift = np.zeros((1, 2), np.int64)
+        self.mismatch = np.zeros((1, 2), np.int64)
+        self.entered = np.zeros((cs, cs), np.int32)
+        #: regions labelled / found moved in the last cycle
+        self.regions = 0
+        self.moved = 0
+
+    def reference(self, timestamp_us: int) -> int | None:
+        """Index of the reference mask: the newest at least the baseline old, else the
+        oldest (None without history)."""
+        best = None
+        for i, (t, _, _, _) in enumerate(self.history):
+            if timestamp_us - t >= self.baseline_us:
+                best = i
+        if best is None and self.history:
+            best = 0
+        return best
+
+    def find(
+        self,
+        z_occ: NDArray[np.float32],
+        m_free_prev: NDArray[np.float32],
+        timestamp_us: int,
+        kx: int,
+        ky: int,
+    ) -> bool:
+        """Find the regions of the measurement ``z_occ`` (flat, current grid) that moved
+        since the reference (True when any did; :attr:`labels`, :attr:`moved_regions`)
+        and add it to the history (entries older than the reference are dropped).
+        ``m_free_prev``: the grid's free mass before this update, on the current grid;
+        (kx, ky): the current grid's lattice offset."""
+        cfg = self.config
+        size, f, cs = self.size, self.factor, self.coarse_size
+        self.regions = self.moved = 0
+        cur = np.empty((cs, cs), np.uint8)
+        mask = np.empty((size, size), np.uint8)
+        measure_kernel(
+            z_occ, m_free_prev, size, f, cfg.refutation_occupied_mass, cfg.refutation_free_mass,
+            cur, self.entered, mask.reshape(-1),
+        )  # fmt: skip
+        i = self.reference(timestamp_us)
+        if i is not None:
+            t_ref, kx_ref, ky_ref, mask_ref = self.history[i]
+            del self.history[:i]
+            dkx, dky = kx - kx_ref, ky - ky_ref
+            age_s = (timestamp_us - t_ref) * 1e-6
+            ref = np.empty((cs, cs), np.uint8)
+            pool_reference_kernel(mask_ref, dkx, dky, size, f, ref)
+            self.labels, self.regions = label_regions(cur)
+            shift = max_shift_cells(
+                age_s, cfg.refutation_max_speed_mps, self.coarse_m, cfg.refutation_max_shift_cells
+            )
+            # the reference has no cells in the band that entered the grid since
+            border = shift + 1 + -(-max(abs(dkx), abs(dky)) // f)
+            self.moved_regions, self.best_shift, self.mismatch = region_motion_kernel(
+                self.labels, self.regions, ref, self.entered, shift, border,
+                cfg.refutation_min_cells, cfg.refutation_max_cells, cfg.refutation_min_gain_cells,
+                cfg.refutation_max_ratio, cfg.refutation_min_entered_cells,
+            )  # fmt: skip
+            self.moved = int(self.moved_regions.sum())
+        self.history.append((int(timestamp_us), int(kx), int(ky), mask))
+        return self.moved > 0

@@ -1,0 +1,262 @@
+"""Object-level refutation of static hypotheses (filter/refutation.py): kernel twins and
+parity, the motion test's behaviour, weight bookkeeping, and its place in the cycle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dogm_pipeline.errors import ConfigError
+from dogm_pipeline.filter import FilterConfig, ParticleFilter
+from dogm_pipeline.filter import refutation as R
+from dogm_pipeline.filter import refutation_reference as RR
+from dogm_pipeline.filter.perfect_sensor import perfect_measurement
+
+#: region_motion_kernel arguments after (labels, n, ref, entered): max_shift, border,
+#: min_cells, max_cells, min_gain, max_ratio, min_entered
+MOTION_ARGS = (4, 1, 6, 4000, 6, 0.4, 4)
+
+
+def _motion(cur: np.ndarray, ref: np.ndarray, entered: np.ndarray | None = None, args=MOTION_ARGS):  # type: ignore[no-untyped-def]
+    labels, n = R.label_regions(cur.astype(np.uint8))
+    ent = np.full(cur.shape, 4, np.int32) if entered is None else entered
+    out = R.region_motion_kernel(labels, n, ref.astype(np.uint8), ent, *args)
+    ref_out = RR.region_motion_reference(labels, n, ref.astype(np.uint8), ent, *args)
+    for a, b in zip(out, ref_out, strict=True):
+        np.testing.assert_array_equal(a, b)
+    return labels, n, out
+
+
+def _rect(shape, r0, r1, c0, c1):  # type: ignore[no-untyped-def]
+    g = np.zeros(shape, np.uint8)
+    g[r0:r1, c0:c1] = 1
+    return g
+
+
+def test_translated_box_moved_with_its_shift():
+    ref = _rect((60, 60), 20, 30, 20, 25)
+    cur = _rect((60, 60), 22, 32, 23, 28)  # moved by (+2, +3)
+    _, n, (moved, best, mism) = _motion(cur, ref)
+    assert n == 1 and moved[1]
+    assert tuple(best[1]) == (2, 3) and mism[1, 1] == 0 and mism[1, 0] > 0
+
+
+def test_unmoved_box_and_flicker_do_not_move():
+    rng = np.random.default_rng(0)
+    ref = _rect((60, 60), 20, 30, 20, 25)
+    _, _, (moved, best, _) = _motion(ref.copy(), ref)
+    assert not moved[1] and tuple(best[1]) == (0, 0)
+    # edge flicker: cells of the outline toggled at random
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        cur = ref.copy()
+        edge = np.argwhere(ref.astype(bool) & ~np.pad(ref[1:-1, 1:-1].astype(bool), 1))
+        drop = edge[rng.random(len(edge)) < 0.3]
+        cur[drop[:, 0], drop[:, 1]] = 0
+        _, _, (moved, _, _) = _motion(cur, ref)
+        assert not moved[1:].any(), seed
+
+
+def test_flickering_wall_with_fixed_ends_does_not_move():
+    # a wall whose visible extent stays put while its cells flicker (sampling): shifts
+    # along it uncover its ends, so zero stays the best shift
+    for seed in range(5):
+        rng = np.random.default_rng(seed)
+        ref = _rect((80, 80), 10, 12, 5, 75) & (rng.random((80, 80)) < 0.8)
+        cur = _rect((80, 80), 10, 12, 5, 75) & (rng.random((80, 80)) < 0.8)
+        _, n, (moved, _, _) = _motion(cur, ref, args=(4, 0, 6, 4000, 6, 0.4, 4))
+        assert not moved[1:].any(), seed
+
+
+def test_regions_need_entered_cells_size_and_room_from_the_border():
+    ref = _rect((60, 60), 20, 30, 20, 25)
+    cur = _rect((60, 60), 22, 32, 23, 28)
+    no_entry = np.zeros((60, 60), np.int32)
+    _, _, (moved, _, _) = _motion(cur, ref, entered=no_entry)
+    assert not moved[1]
+    small = (4, 1, 60, 4000, 6, 0.4, 4)  # needs 60 cells, the box has 50
+    _, _, (moved, _, _) = _motion(cur, ref, args=small)
+    assert not moved[1]
+    wide_border = (4, 30, 6, 4000, 6, 0.4, 4)
+    _, _, (moved, _, _) = _motion(cur, ref, args=wide_border)
+    assert not moved[1]
+
+
+def test_separate_regions_are_judged_apart():
+    ref = _rect((80, 80), 10, 20, 10, 15) | _rect((80, 80), 50, 60, 50, 55)
+    cur = _rect((80, 80), 13, 23, 10, 15) | _rect((80, 80), 50, 60, 50, 55)
+    labels, n, (moved, _, _) = _motion(cur, ref)
+    assert n == 2
+    assert moved[labels[15, 12]] and not moved[labels[55, 52]]
+
+
+def test_measure_and_pool_reference_kernels_match_twins():
+    rng = np.random.default_rng(3)
+    for size, factor in ((40, 2), (41, 2), (30, 3), (20, 1)):
+        z = (rng.random(size * size) * (rng.random(size * size) < 0.2)).astype(np.float32)
+        mf = rng.random(size * size).astype(np.float32)
+        cs = -(-size // factor)
+        cur = np.empty((cs, cs), np.uint8)
+        ent = np.empty((cs, cs), np.int32)
+        mask = np.empty(size * size, np.uint8)
+        R.measure_kernel(z, mf, size, factor, 0.5, 0.6, cur, ent, mask)
+        c2, e2, m2 = RR.measure_reference(z, mf, size, factor, 0.5, 0.6)
+        np.testing.assert_array_equal(cur, c2)
+        np.testing.assert_array_equal(ent, e2)
+        np.testing.assert_array_equal(mask, m2)
+        m2d = mask.reshape(size, size)
+        for dkx, dky in ((0, 0), (3, -2), (-5, 7), (size, 0), (-1, -size - 1)):
+            out = np.empty((cs, cs), np.uint8)
+            R.pool_reference_kernel(m2d, dkx, dky, size, factor, out)
+            np.testing.assert_array_equal(
+                out, RR.pool_reference_reference(m2d, dkx, dky, size, factor)
+            )
+
+
+def test_region_motion_kernel_matches_twin_on_random_scenes():
+    rng = np.random.default_rng(7)
+    for _ in range(4):
+        ref = (rng.random((50, 50)) < 0.08).astype(np.uint8)
+        for _ in range(6):
+            r, c = rng.integers(5, 40, 2)
+            ref[r : r + rng.integers(2, 8), c : c + rng.integers(2, 8)] = 1
+        cur = np.roll(ref, (1, 2), axis=(0, 1)) | (rng.random((50, 50)) < 0.03)
+        ent = rng.integers(0, 3, (50, 50)).astype(np.int32)
+        _motion(cur, ref, entered=ent, args=(3, 2, 3, 200, 3, 0.6, 2))  # asserts parity
+
+
+def _cells_with_particles(rng, ncells, per_cell):  # type: ignore[no-untyped-def]
+    counts = rng.integers(0, per_cell, ncells)
+    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+    n = int(start[-1])
+    slow = rng.random(n) < 0.4
+    speed = np.where(slow, rng.random(n) * 0.4, 0.6 + rng.random(n) * 10)
+    ang = rng.random(n) * 2 * np.pi
+    vx = (speed * np.cos(ang)).astype(np.float32)
+    vy = (speed * np.sin(ang)).astype(np.float32)
+    w = rng.random(n).astype(np.float32)
+    return start, vx, vy, w
+
+
+def test_refute_static_kernel_matches_twin_and_keeps_cell_masses():
+    rng = np.random.default_rng(11)
+    size, factor = 12, 2
+    ncells = size * size
+    labels = rng.integers(0, 4, (6, 6)).astype(np.int32)
+    moved = np.array([False, True, False, True])
+    cs, svx, svy, sw = _cells_with_particles(rng, ncells, 6)
+    bs, bvx, bvy, bw = _cells_with_particles(rng, ncells, 4)
+    rho_p = rng.random(ncells).astype(np.float32)
+    rho_p[::5] = 0.0
+    rho_b = np.array([bw[bs[c] : bs[c + 1]].sum() for c in range(ncells)], np.float32)
+    want_sw, want_bw = RR.refute_static_reference(
+        labels, moved, size, factor, cs, svx, svy, sw, rho_p, bs, bvx, bvy, bw, rho_b, 0.5
+    )
+    got_sw, got_bw = sw.copy(), bw.copy()
+    R.refute_static_kernel(
+        labels, moved, size, factor, cs, svx, svy, got_sw, rho_p, bs, bvx, bvy, got_bw, rho_b,
+        0.5,
+    )  # fmt: skip
+    np.testing.assert_array_equal(got_sw, want_sw)
+    np.testing.assert_array_equal(got_bw, want_bw)
+    fine_lab = labels[np.arange(size)[:, None] // factor, np.arange(size)[None, :] // factor]
+    refuted = moved[fine_lab].reshape(-1)
+    changed = 0
+    for c in range(ncells):
+        p, b = slice(cs[c], cs[c + 1]), slice(bs[c], bs[c + 1])
+        fast_p = np.hypot(svx[p], svy[p]) >= 0.5
+        fast_b = np.hypot(bvx[b], bvy[b]) >= 0.5
+        # every cell keeps its persistent weight sum and its new-born mass
+        assert got_sw[p].sum() == pytest.approx(sw[p].sum(), rel=1e-5, abs=1e-7)
+        assert got_bw[b].sum() == pytest.approx(bw[b].sum(), rel=1e-5, abs=1e-7)
+        if not refuted[c]:
+            np.testing.assert_array_equal(got_sw[p], sw[p])
+            np.testing.assert_array_equal(got_bw[b], bw[b])
+            continue
+        if rho_p[c] > 0 and fast_p.any() and (~fast_p).any():
+            assert (got_sw[p][~fast_p] == 0).all() and (got_sw[p][fast_p] > 0).all()
+            changed += 1
+        elif not fast_p.any():  # only slow particles: kept
+            np.testing.assert_array_equal(got_sw[p], sw[p])
+        if fast_b.any() and (~fast_b).any():
+            assert (got_bw[b][~fast_b] == 0).all()
+    assert changed > 5
+
+
+def test_reference_is_newest_old_enough_else_oldest():
+    ref = R.StaticRefuter(FilterConfig.small(refutation_baseline_s=0.1))
+    assert ref.reference(0) is None
+    mask = np.zeros((400, 400), np.uint8)
+    ref.history = [(t, 0, 0, mask) for t in (0, 50_000, 100_000, 150_000)]
+    assert ref.reference(160_000) == 1  # the newest >= 0.1 s old: t = 0.05 s
+    assert ref.reference(200_000) == 2
+    assert ref.reference(250_000) == 3
+    assert ref.reference(90_000) == 0  # none old enough: the oldest
+
+
+def test_history_drops_entries_older_than_the_reference():
+    cfg = FilterConfig.small(refutation_baseline_s=0.1)
+    ref = R.StaticRefuter(cfg)
+    z = np.zeros(cfg.num_cells, np.float32)
+    for k in range(8):
+        ref.find(z, z, k * 50_000, 0, 0)
+    assert [t for t, *_ in ref.history] == [250_000, 300_000, 350_000]
+
+
+def _box_filter(refute: bool) -> tuple[ParticleFilter, float]:
+    """A 10 m/s box seen by the perfect sensor for 0.25 s (it still covers the rear of
+    where it appeared); returns the filter and the static (slower than 0.5 m/s) share of
+    the persistent weight inside the box (0.24 without the refutation, 0 with it)."""
+    cfg = FilterConfig.small(static_refutation=refute, seed=0)
+    pf = ParticleFilter(cfg)
+    for k in range(6):
+        t = 0.05 * k
+        pf.place_grid(0.0, 0.0)
+        box = np.array([[5 + 10 * t, -8.0, 0.0, 4.5, 2.0]])
+        zo, zf = perfect_measurement(cfg.grid, (0.0, 0.0), box)
+        pf.step(zo, zf, int(round(t * 1e6)))
+    x, y, vx, vy, w = pf.persistent()
+    inside = (np.abs(x - (5 + 10 * 0.25)) < 2.0) & (np.abs(y + 8.0) < 0.8)
+    slow = np.hypot(vx, vy) < 0.5
+    return pf, float(w[inside & slow].sum() / w[inside].sum())
+
+
+def test_refutation_removes_static_weight_from_a_moving_box_and_keeps_cell_masses():
+    pf_on, slow_on = _box_filter(True)
+    pf_off, slow_off = _box_filter(False)
+    assert pf_on.refuter is not None and pf_on.refuter.moved >= 1
+    assert pf_off.refuter is None
+    assert slow_off > 0.15 and slow_on < 0.1 * slow_off
+    # within the cycle the refutation only moves weight inside cells: each cell's
+    # persistent weights still sum to its rho_p
+    x, y, _, _, w = pf_on.persistent()
+    cells = np.repeat(np.arange(pf_on.ncells), np.diff(pf_on.cell_start))
+    sums = np.bincount(cells, weights=w.astype(np.float64), minlength=pf_on.ncells)
+    has = np.diff(pf_on.cell_start) > 0
+    np.testing.assert_allclose(sums[has], pf_on.rho_p[has], atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("refutation_cell_m", 0.0),
+        ("refutation_occupied_mass", 0.0),
+        ("refutation_baseline_s", -1.0),
+        ("refutation_max_speed_mps", 0.0),
+        ("refutation_max_ratio", 1.5),
+        ("refutation_free_mass", 2.0),
+        ("refutation_max_shift_cells", 0),
+        ("refutation_min_cells", 0),
+        ("refutation_min_gain_cells", 1.5),
+        ("refutation_min_entered_cells", -1),
+        ("refutation_max_cells", True),
+    ],
+)
+def test_config_rejects_bad_refutation_parameters(field, value):
+    with pytest.raises(ConfigError, match=field):
+        FilterConfig(**{field: value})
+
+
+def test_config_rejects_min_cells_above_max_cells():
+    with pytest.raises(ConfigError, match="refutation_min_cells <= refutation_max_cells"):
+        FilterConfig(refutation_min_cells=10, refutation_max_cells=5)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numba
 import numpy as np
@@ -22,6 +23,9 @@ from dogm_pipeline.filter.config import RATE_REFERENCE_S, FilterConfig
 from dogm_pipeline.filter.errors import FilterError
 from dogm_pipeline.filter.refutation import StaticRefuter
 from dogm_pipeline.geometry import FlatPose
+
+#: element type of a grid moved by shift_grid
+_G = TypeVar("_G", bound=np.generic)
 
 #: random streams (one key per stream and cycle)
 STREAM_PREDICT = 1
@@ -53,7 +57,7 @@ class GridAnchor:
         return (self.origin_x_m + kx * self.resolution_m, self.origin_y_m + ky * self.resolution_m)
 
 
-def shift_grid(grid: NDArray[np.float32], dkx: int, dky: int) -> NDArray[np.float32]:
+def shift_grid(grid: NDArray[_G], dkx: int, dky: int) -> NDArray[_G]:
     """Move an (H, W) grid into a grid whose centre moved by (dkx, dky) cells along world
     (+x, +y): new[r, c] = old[r - dkx, c - dky]; cells entering the grid are 0. Exact."""
     h, w = grid.shape

@@ -197,6 +197,14 @@ class FilterConfig:
     refutation_max_ratio: float = 0.4
     refutation_free_mass: float = 0.5
     refutation_min_entered_cells: int = 16
+    #: white-acceleration process noise of the particles in regions the refutation found
+    #: moving (accel_noise_mps2 elsewhere): after resampling, their non-static particles
+    #: get the extra velocity noise of the difference of the spectral densities. Objects
+    #: that move are the ones that speed up, brake and turn; a high noise everywhere would
+    #: also shake static cells (static world: 1.2 % dynamic at 4 m/s^2). 20 s synthetic
+    #: world, per cell: 0.95 -> 0.65-0.69 m/s (three filter seeds). No effect when it is
+    #: <= accel_noise_mps2 or without static_refutation
+    manoeuvre_accel_noise_mps2: float = 10.0
     #: seed of the counter-based random numbers
     seed: int = 0
     sensor: SensorModelConfig = field(default_factory=SensorModelConfig)
@@ -255,6 +263,7 @@ class FilterConfig:
         )
         _check_range("refutation_max_ratio", self.refutation_max_ratio, 0.0, 1.0)
         _check_range("refutation_free_mass", self.refutation_free_mass, 0.0, 1.0)
+        _check_range("manoeuvre_accel_noise_mps2", self.manoeuvre_accel_noise_mps2, 0.0, 100.0)
         for name, lo, hi in (
             ("refutation_max_shift_cells", 1, 256),
             ("refutation_min_cells", 1, 2**30),

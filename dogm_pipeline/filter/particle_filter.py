@@ -33,6 +33,7 @@ STREAM_BIRTH_ALLOC = 2
 STREAM_BIRTH = 3
 STREAM_RESAMPLE_ALLOC = 4
 STREAM_RESAMPLE = 5
+STREAM_MANOEUVRE = 6
 
 STAGES = (
     "sensor_model", "predict", "sort", "update", "birth", "refute", "moments", "resample",
@@ -293,6 +294,16 @@ class ParticleFilter:
         self.n = int(self._out_start[-1])
         t6 = time.perf_counter()
         t["resample"] = t6 - t5
+
+        # the manoeuvre noise of the particles of moved regions (timed with the refutation)
+        extra = cfg.manoeuvre_accel_noise_mps2**2 - cfg.accel_noise_mps2**2
+        if self.refuter is not None and self.refuter.moved and extra > 0.0:
+            R.manoeuvre_noise_kernel(
+                self.refuter.labels, self.refuter.moved_regions, size, self.refuter.factor,
+                self._out_start, vx, vy, self.normals, K.stream_key(seed, cyc, STREAM_MANOEUVRE),
+                math.sqrt(extra * RATE_REFERENCE_S * dt), cfg.max_speed_mps,
+            )  # fmt: skip
+        t["refute"] += time.perf_counter() - t6
         self.timings_ms = {k: v * 1e3 for k, v in t.items()}
         self.cycle += 1
 

@@ -45,6 +45,7 @@ from numpy.typing import NDArray
 from scipy import ndimage
 
 from dogm_pipeline.filter.config import FilterConfig
+from dogm_pipeline.filter.rng import _TABLE_MASK, _hash
 
 #: 8-connectivity of the region labelling
 _EIGHT = np.ones((3, 3), dtype=bool)
@@ -277,6 +278,41 @@ def refute_static_kernel(  # type: ignore[no-untyped-def]
                     bhi = born_start[c + 1]
                     if bhi > blo:
                         _drop_slow(blo, bhi, bvx, bvy, bw, v2, float(rho_b[c]))
+
+
+@njit(parallel=True, cache=True)
+def manoeuvre_noise_kernel(  # type: ignore[no-untyped-def]
+    labels, moved, size, factor, out_start, vx, vy, normals, key, vel_std, max_speed,
+):  # fmt: skip
+    """Extra velocity noise ``vel_std`` * N(0, 1) per axis on the resampled particles
+    (cell order, ``out_start``) of the fine cells of moved regions; particles with exactly
+    zero velocity (static hypotheses) are left alone, speeds clamped to ``max_speed``.
+    The normals are read from the table at an offset hashed from (key, particle)."""
+    cs = labels.shape[0]
+    vmax2 = max_speed * max_speed
+    for rc in prange(cs):
+        for cc in range(cs):
+            lab = labels[rc, cc]
+            if lab == 0 or not moved[lab]:
+                continue
+            for r in range(rc * factor, min((rc + 1) * factor, size)):
+                for col in range(cc * factor, min((cc + 1) * factor, size)):
+                    c = r * size + col
+                    for k in range(out_start[c], out_start[c + 1]):
+                        ovx = vx[k]
+                        ovy = vy[k]
+                        if ovx == 0.0 and ovy == 0.0:
+                            continue
+                        j = _hash(key, k) & _TABLE_MASK
+                        nvx = float(ovx) + vel_std * float(normals[j])
+                        nvy = float(ovy) + vel_std * float(normals[j + np.uint64(1)])
+                        sp2 = nvx * nvx + nvy * nvy
+                        if sp2 > vmax2:
+                            sc = max_speed / math.sqrt(sp2)
+                            nvx *= sc
+                            nvy *= sc
+                        vx[k] = np.float32(nvx)
+                        vy[k] = np.float32(nvy)
 
 
 def coarse_factor(resolution_m: float, cell_m: float) -> int:

@@ -6,7 +6,9 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from dogm_pipeline.filter.kernels_reference import counter_hash
 from dogm_pipeline.filter.particle_filter import shift_grid
+from dogm_pipeline.filter.rng import NORMAL_TABLE_SIZE
 
 
 def _pool(fine: NDArray[np.int64], factor: int, how: str) -> NDArray[np.int64]:
@@ -139,3 +141,33 @@ def refute_static_reference(
                 bvx[blo:bhi], bvy[blo:bhi], bw[blo:bhi], v_static, float(rho_b[c])
             )
     return sw, bw
+
+
+def manoeuvre_noise_reference(
+    labels: NDArray[np.int32],
+    moved: NDArray[np.bool_],
+    size: int,
+    factor: int,
+    out_start: NDArray[np.int32],
+    vx: NDArray[np.float32],
+    vy: NDArray[np.float32],
+    normals: NDArray[np.float32],
+    key: np.uint64,
+    vel_std: float,
+    max_speed: float,
+) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+    """(vx, vy) after the extra velocity noise of the particles of moved regions."""
+    vx, vy = vx.copy(), vy.copy()
+    rows = np.arange(size) // factor
+    fine_labels = labels[rows[:, None], rows[None, :]].reshape(-1)
+    cells = np.repeat(np.arange(size * size), np.diff(out_start))
+    k = np.flatnonzero((fine_labels[cells] > 0) & moved[fine_labels[cells]])
+    k = k[(vx[k] != 0) | (vy[k] != 0)]
+    j = (counter_hash(key, k) & np.uint64(NORMAL_TABLE_SIZE - 1)).astype(np.int64)
+    nvx = vx[k].astype(np.float64) + vel_std * normals[j].astype(np.float64)
+    nvy = vy[k].astype(np.float64) + vel_std * normals[j + 1].astype(np.float64)
+    sp2 = nvx * nvx + nvy * nvy
+    s = np.where(sp2 > max_speed * max_speed, max_speed / np.sqrt(np.maximum(sp2, 1e-300)), 1.0)
+    vx[k] = (nvx * s).astype(np.float32)
+    vy[k] = (nvy * s).astype(np.float32)
+    return vx, vy

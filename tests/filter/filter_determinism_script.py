@@ -19,6 +19,7 @@ def main(motion_model: str) -> None:
     )
     pf = ParticleFilter(cfg)
     digest = hashlib.sha256()
+    moved = 0
     for k in range(12):
         t = 0.05 * k
         ego = (8.0 * t, 0.5 * t)
@@ -28,11 +29,13 @@ def main(motion_model: str) -> None:
         pose = pf.grid_pose()
         z_occ, z_free = perfect_measurement(cfg.grid, (pose.x_m, pose.y_m), boxes)
         pf.step(z_occ, z_free, int(t * 1e6))
+        moved += pf.refuter.moved if pf.refuter is not None else 0
         fr = frame_from_filter(pf, int(t * 1e6), "")
         state = (*pf.particles(), *pf.accelerations(), pf.m_occ, pf.m_free)
         for a in (*state, fr.states, fr.velocity, fr.velocity_cov):
             digest.update(np.ascontiguousarray(a).tobytes())
-    print(numba.get_num_threads(), digest.hexdigest())
+    # the refutation and the manoeuvre noise must be part of what is compared
+    print(numba.get_num_threads(), digest.hexdigest(), moved)
 
 
 if __name__ == "__main__":

@@ -23,8 +23,9 @@ def _digest(threads: int, motion_model: str) -> str:
         check=True,
         timeout=600,
     )
-    n, digest = out.stdout.split()
+    n, digest, moved = out.stdout.split()
     assert int(n) == threads
+    assert int(moved) > 0  # the refutation fired (and the manoeuvre noise with it)
     return digest
 
 

@@ -183,6 +183,44 @@ def test_refute_static_kernel_matches_twin_and_keeps_cell_masses():
     assert changed > 5
 
 
+def test_manoeuvre_noise_kernel_matches_twin_and_spares_static_and_unmoved_cells():
+    from dogm_pipeline.filter.kernels import make_normal_table, stream_key
+
+    rng = np.random.default_rng(5)
+    size, factor = 12, 2
+    labels = rng.integers(0, 4, (6, 6)).astype(np.int32)
+    moved = np.array([False, True, False, True])
+    start, vx, vy, _ = _cells_with_particles(rng, size * size, 6)
+    vx[::7] = 0.0
+    vy[::7] = 0.0  # static hypotheses
+    vx[3] = 24.9  # clamped at 25 m/s once the noise pushes it over
+    normals = make_normal_table(0)
+    key = stream_key(0, 3, 6)
+    want = RR.manoeuvre_noise_reference(
+        labels, moved, size, factor, start, vx, vy, normals, key, 0.7, 25.0
+    )
+    gx, gy = vx.copy(), vy.copy()
+    R.manoeuvre_noise_kernel(labels, moved, size, factor, start, gx, gy, normals, key, 0.7, 25.0)
+    np.testing.assert_array_equal(gx, want[0])
+    np.testing.assert_array_equal(gy, want[1])
+    fine_lab = labels[np.arange(size)[:, None] // factor, np.arange(size)[None, :] // factor]
+    cells = np.repeat(np.arange(size * size), np.diff(start))
+    in_moved = moved[fine_lab.reshape(-1)[cells]]
+    static = (vx == 0) & (vy == 0)
+    changed = (gx != vx) | (gy != vy)
+    assert not changed[~in_moved].any() and not changed[static].any()
+    assert changed[in_moved & ~static].mean() > 0.99
+    assert np.hypot(gx, gy).max() <= 25.0 + 1e-4
+
+
+def test_manoeuvre_noise_only_above_the_process_noise():
+    base, _ = _box_filter(True, manoeuvre_accel_noise_mps2=0.0)
+    same, _ = _box_filter(True, manoeuvre_accel_noise_mps2=2.0)  # = accel_noise_mps2
+    noisy, _ = _box_filter(True)
+    np.testing.assert_array_equal(base.particles()[2], same.particles()[2])
+    assert not np.array_equal(base.particles()[2], noisy.particles()[2])
+
+
 def test_reference_is_newest_old_enough_else_oldest():
     ref = R.StaticRefuter(FilterConfig.small(refutation_baseline_s=0.1))
     assert ref.reference(0) is None
@@ -203,11 +241,11 @@ def test_history_drops_entries_older_than_the_reference():
     assert [t for t, *_ in ref.history] == [250_000, 300_000, 350_000]
 
 
-def _box_filter(refute: bool) -> tuple[ParticleFilter, float]:
+def _box_filter(refute: bool, **overrides: float) -> tuple[ParticleFilter, float]:
     """A 10 m/s box seen by the perfect sensor for 0.25 s (it still covers the rear of
     where it appeared); returns the filter and the static (slower than 0.5 m/s) share of
     the persistent weight inside the box (0.24 without the refutation, 0 with it)."""
-    cfg = FilterConfig.small(static_refutation=refute, seed=0)
+    cfg = FilterConfig.small(static_refutation=refute, seed=0, **overrides)
     pf = ParticleFilter(cfg)
     for k in range(6):
         t = 0.05 * k
@@ -250,6 +288,7 @@ def test_refutation_removes_static_weight_from_a_moving_box_and_keeps_cell_masse
         ("refutation_min_gain_cells", 1.5),
         ("refutation_min_entered_cells", -1),
         ("refutation_max_cells", True),
+        ("manoeuvre_accel_noise_mps2", -1.0),
     ],
 )
 def test_config_rejects_bad_refutation_parameters(field, value):

@@ -171,9 +171,9 @@ def test_moving_box_heading_after_one_second(mover_runs):
 
 
 def test_moving_box_speed_converges(mover_runs):
-    # regression bar, every seed, of the default output (rigid fusion, static refutation):
-    # 0.18-0.32 m/s at 1 s and 0.04-0.17 m/s at 2 s today (the cells' particle means:
-    # 0.34-0.43 and 0.18-0.26)
+    # regression bar, every seed, of the default output (rigid fusion, static refutation,
+    # manoeuvre noise): 0.19-0.34 m/s at 1 s and 0.03-0.14 m/s at 2 s today (the cells'
+    # particle means: 0.37-0.51 and 0.14-0.34)
     for key, recs in mover_runs.items():
         for rec in _after_1s(recs):
             assert rec.speed_err < 0.45, (key, rec)
@@ -181,7 +181,7 @@ def test_moving_box_speed_converges(mover_runs):
 
 
 def test_moving_box_speed_error_below_half_mps_after_one_second(mover_runs):
-    # 0.18-0.32 m/s with the static refutation (filter/refutation.py); 0.53-0.63 without:
+    # 0.19-0.34 m/s with the static refutation (filter/refutation.py); 0.53-0.63 without:
     # the static hypotheses born at first sight then hold the box's rear cells
     for key, recs in mover_runs.items():
         for rec in _after_1s(recs):
@@ -209,11 +209,16 @@ def test_static_world_median_speed_below_0p2(static_world_runs):
             assert rec.static_median_speed < 0.2, (seed, rec)
 
 
-def _speeding_up_box_lag(motion_model: str, seed: int) -> float:
+def _speeding_up_box_lag(motion_model: str, seed: int, manoeuvre_mps2: float = 0.0) -> float:
     """Box-mean speed minus the truth after 3 s of a box speeding up from 4 m/s at 2 m/s^2
     (perfect sensor, ego still), of the cells' particle means (no output fusion: this
-    compares the motion models)."""
-    cfg = FilterConfig.small(seed=seed, motion_model=motion_model, velocity_fusion="none")
+    compares the motion models; without the manoeuvre noise unless given)."""
+    cfg = FilterConfig.small(
+        seed=seed,
+        motion_model=motion_model,
+        velocity_fusion="none",
+        manoeuvre_accel_noise_mps2=manoeuvre_mps2,
+    )
     pf = ParticleFilter(cfg)
     for k in range(61):
         t = k * DT_S
@@ -238,3 +243,13 @@ def test_constant_acceleration_follows_a_speeding_up_box_closer():
         cv = _speeding_up_box_lag("cv", seed)
         ca = _speeding_up_box_lag("ca", seed)
         assert -3.0 < cv < -2.0 and ca > cv + 0.15, (seed, cv, ca)
+
+
+def test_manoeuvre_noise_shortens_the_lag_of_a_speeding_up_box():
+    # the default manoeuvre noise (10 m/s^2 in regions found moving): cv -2.61..-2.65 ->
+    # -1.84..-1.98 m/s at 3 s
+    default = FilterConfig().manoeuvre_accel_noise_mps2
+    for seed in SEEDS:
+        plain = _speeding_up_box_lag("cv", seed)
+        noisy = _speeding_up_box_lag("cv", seed, default)
+        assert noisy > plain + 0.4 and noisy < 0.0, (seed, plain, noisy)

@@ -179,7 +179,8 @@ class FilterConfig:
     #: object-level refutation of static hypotheses (filter/refutation.py): regions of the
     #: occupied measurement (cells >= refutation_occupied_mass, OR-pooled onto
     #: refutation_cell_m cells) that match a translated copy of the newest measurement at
-    #: least refutation_baseline_s old better than an unmoved one (the best shift lowers
+    #: least refutation_baseline_s old (at most refutation_max_age_s) better than an unmoved
+    #: one (the best shift implies >= refutation_min_speed_mps, lowers
     #: the mismatch by >= refutation_min_gain_cells coarse cells and to <=
     #: refutation_max_ratio of the zero shift's; shifts up to refutation_max_speed_mps x
     #: age, at most refutation_max_shift_cells; regions of refutation_min_cells to
@@ -189,6 +190,8 @@ class FilterConfig:
     refutation_cell_m: float = 0.2
     refutation_occupied_mass: float = 0.5
     refutation_baseline_s: float = 0.05
+    refutation_max_age_s: float = 1.0
+    refutation_min_speed_mps: float = 1.0
     refutation_max_speed_mps: float = 20.0
     refutation_max_shift_cells: int = 16
     refutation_min_cells: int = 6
@@ -258,6 +261,8 @@ class FilterConfig:
             "refutation_occupied_mass", self.refutation_occupied_mass, 0.0, 1.0, open_lo=True
         )
         _check_range("refutation_baseline_s", self.refutation_baseline_s, 0.0, 10.0)
+        _check_range("refutation_max_age_s", self.refutation_max_age_s, 0.0, 60.0, open_lo=True)
+        _check_range("refutation_min_speed_mps", self.refutation_min_speed_mps, 0.0, 100.0)
         _check_range(
             "refutation_max_speed_mps", self.refutation_max_speed_mps, 0.0, 200.0, open_lo=True
         )

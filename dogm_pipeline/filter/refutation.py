@@ -10,7 +10,8 @@ Each cycle, on a coarse grid (``refutation_cell_m``, OR-pooled occupied measurem
 
 1. the connected regions (8-connected) of the current measurement are labelled;
 2. each region is matched against a reference measurement (the newest one at least
-   ``refutation_baseline_s`` old, moved into the current grid) over integer shifts up to
+   ``refutation_baseline_s`` old and at most ``refutation_max_age_s``, moved into the
+   current grid) over integer shifts up to
    ``refutation_max_speed_mps`` x age; the mismatch of shift s counts the region's cells
    without a reference cell at (cell - s) plus the reference cells in the region's
    bounding box (grown by one cell, shifted by s) that no region cell matched;
@@ -20,9 +21,10 @@ Each cycle, on a coarse grid (``refutation_cell_m``, OR-pooled occupied measurem
    >= ``refutation_free_mass``). A moving object enters free space at its front; the
    flicker of a LiDAR face, the ego-fixed sampling pattern along a wall and the windows
    of parallax between near and far objects move through occupied or unseen cells;
-4. a tested region *moved* when its best shift is not zero, lowers the zero shift's
-   mismatch by at least ``refutation_min_gain_cells`` and to at most
-   ``refutation_max_ratio`` of it;
+4. a tested region *moved* when its best shift is not zero, implies a speed of at least
+   ``refutation_min_speed_mps`` (shift x cell / age: at 2 Hz one 0.2 m cell is 0.4 m/s, too
+   slow to refute a 0.5 m/s threshold), lowers the zero shift's mismatch by at least
+   ``refutation_min_gain_cells`` and to at most ``refutation_max_ratio`` of it;
 5. in the fine cells of moved regions, the persistent and the new-born particles slower
    than ``dynamic_speed_mps`` lose their weight to the faster ones of the same cell (each
    cell keeps its persistent mass rho_p and its new-born mass rho_b); a cell without faster
@@ -149,12 +151,13 @@ def _box_sum(sat, r0, r1, c0, c1):  # type: ignore[no-untyped-def]
 @njit(parallel=True, cache=True)
 def region_motion_kernel(  # type: ignore[no-untyped-def]
     labels, nlab, ref, entered, max_shift, border, min_cells, max_cells, min_gain, max_ratio,
-    min_entered,
+    min_entered, min_shift2,
 ):  # fmt: skip
     """Which labelled regions of the current coarse measurement moved since ``ref``.
 
     ``labels`` (h, w) int32 (0: background), ``ref`` (h, w) uint8 reference occupancy in
-    the current grid. Returns (moved (nlab + 1,) bool, shift (nlab + 1, 2) int64 best
+    the current grid; ``min_shift2``: the smallest squared length of a moved shift, in
+    coarse cells. Returns (moved (nlab + 1,) bool, shift (nlab + 1, 2) int64 best
     (drow, dcol), mismatch (nlab + 1, 2) int64 at zero / at the best shift). Ties keep the
     first shift in row-major order of (drow, dcol) after zero; zero wins any tie with it.
     """
@@ -218,7 +221,13 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
         best_shift[lab, 1] = bdc
         mism[lab, 0] = m0
         mism[lab, 1] = mb
-        if (bdr != 0 or bdc != 0) and m0 - mb >= min_gain and mb <= max_ratio * m0:
+        # a moved region's shift must also imply a speed that refutes the slow particles
+        if (
+            (bdr != 0 or bdc != 0)
+            and bdr * bdr + bdc * bdc >= min_shift2
+            and m0 - mb >= min_gain
+            and mb <= max_ratio * m0
+        ):
             moved[lab] = True
     return moved, best_shift, mism
 
@@ -343,6 +352,7 @@ class StaticRefuter:
         self.coarse_m = self.factor * config.resolution_m
         self.coarse_size = -(-self.size // self.factor)
         self.baseline_us = int(round(config.refutation_baseline_s * 1e6))
+        self.max_age_us = int(round(config.refutation_max_age_s * 1e6))
         #: (timestamp_us, kx, ky, (H, W) uint8 occupied mask), oldest first
         self.history: list[tuple[int, int, int, NDArray[np.uint8]]] = []
         cs = self.coarse_size
@@ -387,10 +397,13 @@ class StaticRefuter:
         cur = np.empty((cs, cs), np.uint8)
         mask = np.empty((size, size), np.uint8)
         measure_kernel(
-            z_occ, m_free_prev, size, f, cfg.refutation_occupied_mass, cfg.refutation_free_mass,
-            cur, self.entered, mask.reshape(-1),
+            z_occ, m_free_prev, size, f, float(cfg.refutation_occupied_mass),
+            float(cfg.refutation_free_mass), cur, self.entered, mask.reshape(-1),
         )  # fmt: skip
         i = self.reference(timestamp_us)
+        if i is not None and timestamp_us - self.history[i][0] > self.max_age_us:
+            self.history.clear()  # too old to match against: start again
+            i = None
         if i is not None:
             t_ref, kx_ref, ky_ref, mask_ref = self.history[i]
             del self.history[:i]
@@ -404,10 +417,12 @@ class StaticRefuter:
             )
             # the reference has no cells in the band that entered the grid since
             border = shift + 1 + -(-max(abs(dkx), abs(dky)) // f)
+            min_shift = cfg.refutation_min_speed_mps * age_s / self.coarse_m
             self.moved_regions, self.best_shift, self.mismatch = region_motion_kernel(
                 self.labels, self.regions, ref, self.entered, shift, border,
                 cfg.refutation_min_cells, cfg.refutation_max_cells, cfg.refutation_min_gain_cells,
-                cfg.refutation_max_ratio, cfg.refutation_min_entered_cells,
+                float(cfg.refutation_max_ratio), cfg.refutation_min_entered_cells,
+                float(min_shift * min_shift),
             )  # fmt: skip
             self.moved = int(self.moved_regions.sum())
         self.history.append((int(timestamp_us), int(kx), int(ky), mask))

@@ -30,8 +30,9 @@ def measure_reference(
     free_threshold: float,
 ) -> tuple[NDArray[np.uint8], NDArray[np.int32], NDArray[np.uint8]]:
     """(cur (cs, cs) uint8, entered (cs, cs) int32, mask (size * size,) uint8)."""
-    occ = np.asarray(z_occ).reshape(size, size) >= occ_threshold
-    ent = occ & (np.asarray(m_free_prev).reshape(size, size) >= free_threshold)
+    # compared in float64, like the kernel
+    occ = np.asarray(z_occ, np.float64).reshape(size, size) >= occ_threshold
+    ent = occ & (np.asarray(m_free_prev, np.float64).reshape(size, size) >= free_threshold)
     cur = _pool(occ.astype(np.int64), factor, "max").astype(np.uint8)
     entered = _pool(ent.astype(np.int64), factor, "sum").astype(np.int32)
     return cur, entered, occ.astype(np.uint8).reshape(-1)
@@ -56,6 +57,7 @@ def region_motion_reference(
     min_gain: int,
     max_ratio: float,
     min_entered: int,
+    min_shift2: float,
 ) -> tuple[NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
     """(moved (nlab + 1,), best shift (nlab + 1, 2), mismatch at zero / best (nlab + 1, 2))."""
     h, w = labels.shape
@@ -91,8 +93,18 @@ def region_motion_reference(
             bdr, bdc, mb = 0, 0, m0
         best[lab] = (bdr, bdc)
         mism[lab] = (m0, mb)
-        moved[lab] = (bdr, bdc) != (0, 0) and m0 - mb >= min_gain and mb <= max_ratio * m0
+        moved[lab] = (
+            (bdr, bdc) != (0, 0)
+            and bdr * bdr + bdc * bdc >= min_shift2
+            and m0 - mb >= min_gain
+            and mb <= max_ratio * m0
+        )
     return moved, best, mism
+
+
+def _seq_sum(a: NDArray[np.float32]) -> float:
+    """Float64 sum in index order (the kernels' order; np.sum is pairwise)."""
+    return float(np.cumsum(a.astype(np.float64))[-1]) if a.size else 0.0
 
 
 def _drop_slow_reference(
@@ -100,8 +112,8 @@ def _drop_slow_reference(
     total: float,
 ) -> NDArray[np.float32]:  # fmt: skip
     fast = (vx.astype(np.float64) ** 2 + vy.astype(np.float64) ** 2) >= v_static * v_static
-    wf = float(w[fast].astype(np.float64).sum())
-    ws = float(w[~fast].astype(np.float64).sum())
+    wf = _seq_sum(w[fast])
+    ws = _seq_sum(w[~fast])
     if wf <= 0.0 or ws <= 0.0:
         return w.copy()
     return np.where(fast, (w.astype(np.float64) * (total / wf)).astype(np.float32), 0.0).astype(
@@ -133,7 +145,7 @@ def refute_static_reference(
     for c in np.flatnonzero((fine_labels > 0) & moved[fine_labels]):
         lo, hi = cell_start[c], cell_start[c + 1]
         if hi > lo and rho_p[c] > 0.0:
-            total = float(sw[lo:hi].astype(np.float64).sum())
+            total = _seq_sum(sw[lo:hi])
             sw[lo:hi] = _drop_slow_reference(svx[lo:hi], svy[lo:hi], sw[lo:hi], v_static, total)
         blo, bhi = born_start[c], born_start[c + 1]
         if bhi > blo:

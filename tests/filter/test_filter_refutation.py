@@ -13,8 +13,8 @@ from dogm_pipeline.filter import refutation_reference as RR
 from dogm_pipeline.filter.perfect_sensor import perfect_measurement
 
 #: region_motion_kernel arguments after (labels, n, ref, entered): max_shift, border,
-#: min_cells, max_cells, min_gain, max_ratio, min_entered
-MOTION_ARGS = (4, 1, 6, 4000, 6, 0.4, 4)
+#: min_cells, max_cells, min_gain, max_ratio, min_entered, min_shift2
+MOTION_ARGS = (4, 1, 6, 4000, 6, 0.4, 4, 0.0)
 
 
 def _motion(cur: np.ndarray, ref: np.ndarray, entered: np.ndarray | None = None, args=MOTION_ARGS):  # type: ignore[no-untyped-def]
@@ -64,7 +64,7 @@ def test_flickering_wall_with_fixed_ends_does_not_move():
         rng = np.random.default_rng(seed)
         ref = _rect((80, 80), 10, 12, 5, 75) & (rng.random((80, 80)) < 0.8)
         cur = _rect((80, 80), 10, 12, 5, 75) & (rng.random((80, 80)) < 0.8)
-        _, n, (moved, _, _) = _motion(cur, ref, args=(4, 0, 6, 4000, 6, 0.4, 4))
+        _, n, (moved, _, _) = _motion(cur, ref, args=(4, 0, 6, 4000, 6, 0.4, 4, 0.0))
         assert not moved[1:].any(), seed
 
 
@@ -74,12 +74,22 @@ def test_regions_need_entered_cells_size_and_room_from_the_border():
     no_entry = np.zeros((60, 60), np.int32)
     _, _, (moved, _, _) = _motion(cur, ref, entered=no_entry)
     assert not moved[1]
-    small = (4, 1, 60, 4000, 6, 0.4, 4)  # needs 60 cells, the box has 50
+    small = (4, 1, 60, 4000, 6, 0.4, 4, 0.0)  # needs 60 cells, the box has 50
     _, _, (moved, _, _) = _motion(cur, ref, args=small)
     assert not moved[1]
-    wide_border = (4, 30, 6, 4000, 6, 0.4, 4)
+    wide_border = (4, 30, 6, 4000, 6, 0.4, 4, 0.0)
     _, _, (moved, _, _) = _motion(cur, ref, args=wide_border)
     assert not moved[1]
+
+
+def test_a_shift_too_short_for_the_speed_threshold_does_not_move():
+    # min_shift2 = 6.25: at 2 Hz and 0.2 m cells a 1 m/s minimum speed is 2.5 cells
+    ref = _rect((60, 60), 20, 30, 20, 25)
+    args = (4, 1, 6, 4000, 3, 0.4, 4, 6.25)
+    _, _, (moved, best, _) = _motion(_rect((60, 60), 21, 31, 20, 25), ref, args=args)
+    assert tuple(best[1]) == (1, 0) and not moved[1]
+    _, _, (moved, best, _) = _motion(_rect((60, 60), 22, 32, 22, 27), ref, args=args)
+    assert tuple(best[1]) == (2, 2) and moved[1]  # 8 >= 6.25
 
 
 def test_separate_regions_are_judged_apart():
@@ -122,7 +132,7 @@ def test_region_motion_kernel_matches_twin_on_random_scenes():
             ref[r : r + rng.integers(2, 8), c : c + rng.integers(2, 8)] = 1
         cur = np.roll(ref, (1, 2), axis=(0, 1)) | (rng.random((50, 50)) < 0.03)
         ent = rng.integers(0, 3, (50, 50)).astype(np.int32)
-        _motion(cur, ref, entered=ent, args=(3, 2, 3, 200, 3, 0.6, 2))  # asserts parity
+        _motion(cur, ref, entered=ent, args=(3, 2, 3, 200, 3, 0.6, 2, 2.0))  # asserts parity
 
 
 def _cells_with_particles(rng, ncells, per_cell):  # type: ignore[no-untyped-def]
@@ -144,8 +154,8 @@ def test_refute_static_kernel_matches_twin_and_keeps_cell_masses():
     ncells = size * size
     labels = rng.integers(0, 4, (6, 6)).astype(np.int32)
     moved = np.array([False, True, False, True])
-    cs, svx, svy, sw = _cells_with_particles(rng, ncells, 6)
-    bs, bvx, bvy, bw = _cells_with_particles(rng, ncells, 4)
+    cs, svx, svy, sw = _cells_with_particles(rng, ncells, 40)  # > 8: summation order
+    bs, bvx, bvy, bw = _cells_with_particles(rng, ncells, 12)
     rho_p = rng.random(ncells).astype(np.float32)
     rho_p[::5] = 0.0
     rho_b = np.array([bw[bs[c] : bs[c + 1]].sum() for c in range(ncells)], np.float32)
@@ -221,6 +231,85 @@ def test_manoeuvre_noise_only_above_the_process_noise():
     assert not np.array_equal(base.particles()[2], noisy.particles()[2])
 
 
+def _label_at(pf: ParticleFilter, center: tuple[float, float], x: float, y: float) -> int:
+    """The refuter's coarse label under the world point (x, y)."""
+    ref = pf.refuter
+    assert ref is not None
+    half = 0.5 * pf.config.size_cells * pf.config.resolution_m
+    r = int((half - (x - center[0])) / ref.coarse_m)
+    c = int((half - (y - center[1])) / ref.coarse_m)
+    return int(ref.labels[r, c])
+
+
+def test_ego_moving_at_default_resolution_static_box_stays_and_mover_shift_is_right():
+    # 0.1 m cells, 0.2 m coarse cells (factor 2), the grid shifting under a moving ego:
+    # the static box is never found moving, the moving box is, with its displacement over
+    # the cycle in coarse cells (rows grow along -x, columns along -y)
+    cfg = FilterConfig(size_cells=300, num_persistent=300_000, num_birth=30_000, seed=0)
+    pf = ParticleFilter(cfg)
+    ref = pf.refuter
+    assert ref is not None and ref.factor == 2
+    heading, speed, found = 0.5, 10.0, 0
+    for k in range(12):
+        t = 0.05 * k
+        ego = (8.0 * t, -3.0 * t)
+        mover = [
+            2 + speed * t * np.cos(heading),
+            -6 + speed * t * np.sin(heading),
+            heading,
+            4.5,
+            2.0,
+        ]
+        boxes = np.array([mover, [6.0, 7.0, 0.3, 4.5, 2.0]])
+        pf.place_grid(*ego)
+        pose = pf.grid_pose()
+        zo, zf = perfect_measurement(cfg.grid, (pose.x_m, pose.y_m), boxes)
+        pf.step(zo, zf, int(round(t * 1e6)))
+        if k == 0:
+            continue
+        center = (pose.x_m, pose.y_m)
+        s_lab, m_lab = _label_at(pf, center, 6.0, 7.0), _label_at(pf, center, *mover[:2])
+        assert s_lab > 0 and m_lab > 0 and s_lab != m_lab
+        assert not ref.moved_regions[s_lab], k
+        assert tuple(ref.best_shift[s_lab]) == (0, 0), k
+        if ref.moved_regions[m_lab]:
+            found += 1
+            step = speed * 0.05 / ref.coarse_m  # 2.5 coarse cells per cycle
+            want = (-step * np.cos(heading), -step * np.sin(heading))
+            assert abs(ref.best_shift[m_lab, 0] - want[0]) <= 1.0, (k, ref.best_shift[m_lab])
+            assert abs(ref.best_shift[m_lab, 1] - want[1]) <= 1.0, (k, ref.best_shift[m_lab])
+    assert found >= 9
+
+
+def test_creeping_box_at_two_hertz_is_not_refuted():
+    # 0.4 m/s at 2 Hz moves 0.2 m, one coarse cell, between keyframes: too slow to refute
+    # the particles below 0.5 m/s (refutation_min_speed_mps)
+    speeds = {}
+    for refute in (False, True):
+        cfg = FilterConfig.small(static_refutation=refute, seed=0)
+        pf = ParticleFilter(cfg)
+        for k in range(10):
+            t = 0.5 * k
+            pf.place_grid(0.0, 0.0)
+            box = np.array([[5 + 0.4 * t, -8.0, 0.0, 4.5, 2.0]])
+            zo, zf = perfect_measurement(cfg.grid, (0.0, 0.0), box)
+            pf.step(zo, zf, int(round(t * 1e6)))
+            if refute:
+                assert pf.refuter is not None and pf.refuter.moved == 0, k
+        x, y, vx, vy, w = pf.persistent()
+        speeds[refute] = float(np.sum(w * np.hypot(vx, vy)) / np.sum(w))
+    assert speeds[True] == speeds[False]
+
+
+def test_a_reference_older_than_the_max_age_is_dropped():
+    cfg = FilterConfig.small(refutation_max_age_s=0.5)
+    ref = R.StaticRefuter(cfg)
+    z = np.zeros(cfg.num_cells, np.float32)
+    ref.find(z, z, 0, 0, 0)
+    ref.find(z, z, 2_000_000, 0, 0)  # 2 s later: nothing to match against
+    assert ref.regions == 0 and [t for t, *_ in ref.history] == [2_000_000]
+
+
 def test_reference_is_newest_old_enough_else_oldest():
     ref = R.StaticRefuter(FilterConfig.small(refutation_baseline_s=0.1))
     assert ref.reference(0) is None
@@ -280,6 +369,8 @@ def test_refutation_removes_static_weight_from_a_moving_box_and_keeps_cell_masse
         ("refutation_cell_m", 0.0),
         ("refutation_occupied_mass", 0.0),
         ("refutation_baseline_s", -1.0),
+        ("refutation_max_age_s", 0.0),
+        ("refutation_min_speed_mps", -1.0),
         ("refutation_max_speed_mps", 0.0),
         ("refutation_max_ratio", 1.5),
         ("refutation_free_mass", 2.0),

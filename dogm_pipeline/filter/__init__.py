@@ -3,7 +3,13 @@ world-referenced velocities (Nuss et al. 2018; CONVENTIONS.md §3)."""
 
 from dogm_pipeline.filter.config import RATE_REFERENCE_S, FilterConfig, SensorModelConfig
 from dogm_pipeline.filter.errors import FilterError
-from dogm_pipeline.filter.frames import STATE_NAMES, DogmFrame, frame_from_filter, run_scene
+from dogm_pipeline.filter.frames import (
+    STATE_NAMES,
+    DogmFrame,
+    frame_from_filter,
+    iter_scene,
+    run_scene,
+)
 from dogm_pipeline.filter.particle_filter import ParticleFilter
 from dogm_pipeline.filter.sensor_model import InverseSensorModel
 
@@ -17,5 +23,6 @@ __all__ = [
     "ParticleFilter",
     "SensorModelConfig",
     "frame_from_filter",
+    "iter_scene",
     "run_scene",
 ]

@@ -37,7 +37,7 @@ since LiDAR evidence spreads past the box edge):
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,7 +48,7 @@ from numpy.typing import NDArray
 from dogm_pipeline.categories import VEHICLE_CATEGORIES
 from dogm_pipeline.filter.config import FilterConfig
 from dogm_pipeline.filter.errors import FilterError
-from dogm_pipeline.filter.frames import DogmFrame, run_scene
+from dogm_pipeline.filter.frames import DogmFrame, iter_scene
 from dogm_pipeline.filter.perfect_sensor import box_mask
 from dogm_pipeline.geometry import grid_channels_to_world_vectors
 from dogm_pipeline.sensors.records import SceneRecord
@@ -228,9 +228,10 @@ def _score_frame(
 
 
 def score_synthetic(
-    frames: Sequence[DogmFrame], truth_path: Path, counts: EvalCounts, margin_m: float = 0.3
+    frames: Iterable[DogmFrame], truth_path: Path, counts: EvalCounts, margin_m: float = 0.3
 ) -> None:
-    """Add one synthetic scene's frames to ``counts`` (truth file of synthetic/writer)."""
+    """Add one synthetic scene's frames (in time order; any iterable, read once) to
+    ``counts`` (truth file of synthetic/writer)."""
     if not truth_path.exists():
         raise FilterError(f"synthetic truth file {truth_path} is missing")
     t = np.load(truth_path)
@@ -246,13 +247,21 @@ def score_synthetic(
         np.column_stack([sb[:, 0], sb[:, 1], sb[:, 2], sb[:, 3], sb[:, 4]]) if len(sb) else None
     )
     # "in view": the first keyframe where the object's (grown) footprint holds an occupied
-    # cell of the filter output (the truth file has no per-object LiDAR point counts)
+    # cell of the filter output (the truth file has no per-object LiDAR point counts). One
+    # pass in time order: a frame only needs the first sightings up to its own time, so the
+    # frames can come from a generator and are not kept
     never = np.iinfo(np.int64).max
     first_us = np.full(cats.shape[0], never, dtype=np.int64)
+    times_s = (stamps - stamps[0]) * 1e-6
+    speeds = np.hypot(vel[..., 0], vel[..., 1])
+    last_us: int | None = None
     for fr in frames:
+        if last_us is not None and fr.timestamp_us <= last_us:
+            raise FilterError(f"{truth_path}: frames must come in time order")
+        last_us = fr.timestamp_us
         idx = np.flatnonzero(stamps == fr.timestamp_us)
         if idx.size == 0:
-            continue
+            raise FilterError(f"{truth_path}: no truth for timestamp {fr.timestamp_us} us")
         ti = int(idx[0])
         occ = (fr.states[1] + fr.states[2]) >= 0.5
         center = (fr.grid_pose.x_m, fr.grid_pose.y_m)
@@ -260,13 +269,6 @@ def score_synthetic(
             box = np.array([pose[ti, j, 0], pose[ti, j, 1], pose[ti, j, 2], size[j, 1], size[j, 0]])
             if (box_mask(fr.grid, center, _grown(box, margin_m)) & occ).any():
                 first_us[j] = fr.timestamp_us
-    times_s = (stamps - stamps[0]) * 1e-6
-    speeds = np.hypot(vel[..., 0], vel[..., 1])
-    for fr in frames:
-        idx = np.flatnonzero(stamps == fr.timestamp_us)
-        if idx.size == 0:
-            raise FilterError(f"{truth_path}: no truth for timestamp {fr.timestamp_us} us")
-        ti = int(idx[0])
         objs = []
         for j in range(cats.shape[0]):
             if not present[ti, j]:
@@ -297,9 +299,10 @@ def score_synthetic(
 
 
 def score_annotations(
-    frames: Sequence[DogmFrame], scene: SceneRecord, counts: EvalCounts, margin_m: float = 0.3
+    frames: Iterable[DogmFrame], scene: SceneRecord, counts: EvalCounts, margin_m: float = 0.3
 ) -> None:
-    """Add one real scene's frames to ``counts`` (keyframe annotations)."""
+    """Add one real scene's frames (any iterable, read once) to ``counts`` (keyframe
+    annotations)."""
     by_token = {kf.sample_token: kf for kf in scene.keyframes}
     first_us: dict[str, int] = {}
     track: dict[str, list[tuple[float, float]]] = {}  # instance -> (t s, speed) where known
@@ -384,7 +387,7 @@ def evaluate_dataset(
     counts = EvalCounts()
     for i, name in enumerate(names):
         scene = reader.scene(name)
-        frames = run_scene(scene, config)
+        frames = iter_scene(scene, config)  # scored as they come, not kept
         if synthetic:
             score_synthetic(frames, truth_dir / f"{name}.npz", counts)
         else:

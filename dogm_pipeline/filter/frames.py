@@ -8,7 +8,7 @@ fused per rigid region of dynamic cells when FilterConfig.velocity_fusion is "ri
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -88,14 +88,16 @@ def _load_default(sweep: LidarSweep) -> NDArray[np.float32]:
     return load_lidar_points(sweep)
 
 
-def run_scene(
+def iter_scene(
     scene: SceneRecord,
     config: FilterConfig,
     *,
     load_points: Callable[[LidarSweep], NDArray[np.float32]] | None = None,
     on_sweep: Callable[[int, int], None] | None = None,
-) -> list[DogmFrame]:
-    """Filter every LiDAR record of the scene in time order; one DogmFrame per keyframe.
+) -> Iterator[DogmFrame]:
+    """Filter every LiDAR record of the scene in time order, yielding one DogmFrame per
+    keyframe as soon as it is made (a caller that scores or writes frames one by one
+    holds one keyframe's grids, not the scene's).
 
     Args:
         scene: the reader's record; ``scene.lidar`` is filtered in order.
@@ -112,7 +114,6 @@ def run_scene(
         raise FilterError(f"scene {scene.name}: LiDAR timestamps are not strictly increasing")
     pf = ParticleFilter(config)
     ism = InverseSensorModel(config)
-    frames: list[DogmFrame] = []
     n = len(scene.lidar)
     for i, sweep in enumerate(scene.lidar):
         pts = load(sweep)
@@ -123,8 +124,23 @@ def run_scene(
             pts, sweep.world_from_ego, sweep.ego_from_lidar, (pose.x_m, pose.y_m)
         )
         pf.step(z_occ, z_free, sweep.timestamp_us, compute_moments=sweep.is_key_frame)
-        if sweep.is_key_frame:
-            frames.append(frame_from_filter(pf, sweep.timestamp_us, sweep.sample_token))
+        frame = (
+            frame_from_filter(pf, sweep.timestamp_us, sweep.sample_token)
+            if sweep.is_key_frame
+            else None
+        )
         if on_sweep is not None:
             on_sweep(i, n)
-    return frames
+        if frame is not None:
+            yield frame
+
+
+def run_scene(
+    scene: SceneRecord,
+    config: FilterConfig,
+    *,
+    load_points: Callable[[LidarSweep], NDArray[np.float32]] | None = None,
+    on_sweep: Callable[[int, int], None] | None = None,
+) -> list[DogmFrame]:
+    """All keyframes of :func:`iter_scene` in a list (same arguments)."""
+    return list(iter_scene(scene, config, load_points=load_points, on_sweep=on_sweep))

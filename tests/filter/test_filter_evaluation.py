@@ -6,8 +6,10 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from dogm_pipeline.filter import DogmFrame
+from dogm_pipeline.filter.errors import FilterError
 from dogm_pipeline.filter.evaluation import EvalCounts, _phase, _speed_rate, score_synthetic
 from dogm_pipeline.filter.perfect_sensor import box_mask
 from dogm_pipeline.geometry import FlatPose, GridSpec, world_vectors_to_grid_channels
@@ -82,6 +84,21 @@ def test_scores_of_a_perfect_and_a_wrong_filter(tmp_path):
     score_synthetic(bad, tmp_path / "t.npz", c, margin_m=0.0)
     rep = c.report()
     assert rep["dynamic_detection_rate"] == 0.0 and rep["parked_false_dynamic_rate"] == 1.0
+
+
+def test_frames_scored_from_a_generator_as_from_a_list_and_in_time_order(tmp_path):
+    # eval-filter scores frames as the filter yields them (iter_scene), keeping none
+    stamps = [i * 500_000 for i in range(5)]
+    _truth(tmp_path / "t.npz", stamps)
+    frames = [_frame(t, (2.0 + 0.5 * i, 0.0), i % 2 == 0, False) for i, t in enumerate(stamps)]
+    listed, streamed = EvalCounts(), EvalCounts()
+    score_synthetic(frames, tmp_path / "t.npz", listed, margin_m=0.0)
+    score_synthetic((f for f in frames), tmp_path / "t.npz", streamed, margin_m=0.0)
+    a, b = listed.report(), streamed.report()
+    assert a["moving_vehicle_keyframes"] == 3 and a["dynamic_detection_rate"] == 2 / 3
+    assert {k: v for k, v in a.items() if v == v} == {k: v for k, v in b.items() if v == v}
+    with pytest.raises(FilterError, match="time order"):
+        score_synthetic(frames[::-1], tmp_path / "t.npz", EvalCounts(), margin_m=0.0)
 
 
 def test_velocity_error_breakdown_along_across_and_per_object(tmp_path):

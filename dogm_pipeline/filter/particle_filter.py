@@ -263,9 +263,8 @@ class ParticleFilter:
             zo, m_free_prev, timestamp_us, self.kx, self.ky
         ):
             R.refute_static_kernel(
-                self.refuter.labels, self.refuter.moved_regions, size, self.refuter.factor,
-                self.cell_start, svx, svy, sw, self.rho_p, self.born_start, bvx, bvy, bw,
-                self.rho_b, cfg.dynamic_speed_mps,
+                self.refuter.cells, self.cell_start, svx, svy, sw, self.rho_p, self.born_start,
+                bvx, bvy, bw, self.rho_b, cfg.dynamic_speed_mps,
             )  # fmt: skip
         t4r = time.perf_counter()
         t["refute"] = t4r - t4
@@ -299,8 +298,8 @@ class ParticleFilter:
         extra = cfg.manoeuvre_accel_noise_mps2**2 - cfg.accel_noise_mps2**2
         if self.refuter is not None and self.refuter.moved and extra > 0.0:
             R.manoeuvre_noise_kernel(
-                self.refuter.labels, self.refuter.moved_regions, size, self.refuter.factor,
-                self._out_start, vx, vy, self.normals, K.stream_key(seed, cyc, STREAM_MANOEUVRE),
+                self.refuter.cells, self._out_start, vx, vy, self.normals,
+                K.stream_key(seed, cyc, STREAM_MANOEUVRE),
                 math.sqrt(extra * RATE_REFERENCE_S * dt), cfg.max_speed_mps,
             )  # fmt: skip
         t["refute"] += time.perf_counter() - t6

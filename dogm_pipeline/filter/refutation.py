@@ -255,73 +255,80 @@ def _drop_slow(lo, hi, vx, vy, w, v2, total):  # type: ignore[no-untyped-def]
     return fast
 
 
+@njit(cache=True)
+def moved_cells_kernel(labels, moved, size, factor):  # type: ignore[no-untyped-def]
+    """(n,) int64 flat indices, ascending, of the fine cells whose coarse cell belongs to a
+    moved region (``labels`` (cs, cs) int32 of the coarse grid, ``moved`` (nlab + 1,) bool;
+    fine cell (r, c) lies in coarse cell (r // factor, c // factor))."""
+    n = 0
+    for r in range(size):
+        for c in range(size):
+            lab = labels[r // factor, c // factor]
+            if lab > 0 and moved[lab]:
+                n += 1
+    out = np.empty(n, np.int64)
+    i = 0
+    for r in range(size):
+        for c in range(size):
+            lab = labels[r // factor, c // factor]
+            if lab > 0 and moved[lab]:
+                out[i] = r * size + c
+                i += 1
+    return out
+
+
 @njit(parallel=True, cache=True)
 def refute_static_kernel(  # type: ignore[no-untyped-def]
-    labels, moved, size, factor, cell_start, svx, svy, sw, rho_p, born_start, bvx, bvy, bw,
-    rho_b, v_static,
+    cells, cell_start, svx, svy, sw, rho_p, born_start, bvx, bvy, bw, rho_b, v_static,
 ):  # fmt: skip
-    """In the fine cells of moved regions (``labels`` (cs, cs) int32 of the coarse grid,
-    ``moved`` (nlab + 1,) bool), move the weight of the particles slower than ``v_static``
-    to the faster ones of the same cell, for the persistent particles (their weights keep
-    their sum, which the update's ratio scales to rho_p) and the new-born ones (scaled to
-    sum to rho_b). Slow particles get weight 0. A cell without a faster particle is left
-    as is. Returns nothing; the weights change in place."""
-    cs = labels.shape[0]
+    """In the fine ``cells`` of moved regions (:func:`moved_cells_kernel`), move the weight
+    of the particles slower than ``v_static`` to the faster ones of the same cell, for the
+    persistent particles (their weights keep their sum, which the update's ratio scales to
+    rho_p) and the new-born ones (scaled to sum to rho_b). Slow particles get weight 0. A
+    cell without a faster particle is left as is. The weights change in place."""
     v2 = v_static * v_static
-    for rc in prange(cs):
-        for cc in range(cs):
-            lab = labels[rc, cc]
-            if lab == 0 or not moved[lab]:
-                continue
-            for r in range(rc * factor, min((rc + 1) * factor, size)):
-                for col in range(cc * factor, min((cc + 1) * factor, size)):
-                    c = r * size + col
-                    lo = cell_start[c]
-                    hi = cell_start[c + 1]
-                    if hi > lo and rho_p[c] > 0.0:
-                        s = 0.0
-                        for k in range(lo, hi):
-                            s += float(sw[k])
-                        _drop_slow(lo, hi, svx, svy, sw, v2, s)
-                    blo = born_start[c]
-                    bhi = born_start[c + 1]
-                    if bhi > blo:
-                        _drop_slow(blo, bhi, bvx, bvy, bw, v2, float(rho_b[c]))
+    for i in prange(cells.shape[0]):
+        c = cells[i]
+        lo = cell_start[c]
+        hi = cell_start[c + 1]
+        if hi > lo and rho_p[c] > 0.0:
+            s = 0.0
+            for k in range(lo, hi):
+                s += float(sw[k])
+            _drop_slow(lo, hi, svx, svy, sw, v2, s)
+        blo = born_start[c]
+        bhi = born_start[c + 1]
+        if bhi > blo:
+            _drop_slow(blo, bhi, bvx, bvy, bw, v2, float(rho_b[c]))
 
 
 @njit(parallel=True, cache=True)
 def manoeuvre_noise_kernel(  # type: ignore[no-untyped-def]
-    labels, moved, size, factor, out_start, vx, vy, normals, key, vel_std, max_speed,
+    cells, out_start, vx, vy, normals, key, vel_std, max_speed,
 ):  # fmt: skip
     """Extra velocity noise ``vel_std`` * N(0, 1) per axis on the resampled particles
-    (cell order, ``out_start``) of the fine cells of moved regions; particles with exactly
-    zero velocity (static hypotheses) are left alone, speeds clamped to ``max_speed``.
-    The normals are read from the table at an offset hashed from (key, particle)."""
-    cs = labels.shape[0]
+    (cell order, ``out_start``) of the fine ``cells`` of moved regions; particles with
+    exactly zero velocity (static hypotheses) are left alone, speeds clamped to
+    ``max_speed``. The normals are read from the table at an offset hashed from
+    (key, particle)."""
     vmax2 = max_speed * max_speed
-    for rc in prange(cs):
-        for cc in range(cs):
-            lab = labels[rc, cc]
-            if lab == 0 or not moved[lab]:
+    for i in prange(cells.shape[0]):
+        c = cells[i]
+        for k in range(out_start[c], out_start[c + 1]):
+            ovx = vx[k]
+            ovy = vy[k]
+            if ovx == 0.0 and ovy == 0.0:
                 continue
-            for r in range(rc * factor, min((rc + 1) * factor, size)):
-                for col in range(cc * factor, min((cc + 1) * factor, size)):
-                    c = r * size + col
-                    for k in range(out_start[c], out_start[c + 1]):
-                        ovx = vx[k]
-                        ovy = vy[k]
-                        if ovx == 0.0 and ovy == 0.0:
-                            continue
-                        j = _hash(key, k) & _TABLE_MASK
-                        nvx = float(ovx) + vel_std * float(normals[j])
-                        nvy = float(ovy) + vel_std * float(normals[j + np.uint64(1)])
-                        sp2 = nvx * nvx + nvy * nvy
-                        if sp2 > vmax2:
-                            sc = max_speed / math.sqrt(sp2)
-                            nvx *= sc
-                            nvy *= sc
-                        vx[k] = np.float32(nvx)
-                        vy[k] = np.float32(nvy)
+            j = _hash(key, k) & _TABLE_MASK
+            nvx = float(ovx) + vel_std * float(normals[j])
+            nvy = float(ovy) + vel_std * float(normals[j + np.uint64(1)])
+            sp2 = nvx * nvx + nvy * nvy
+            if sp2 > vmax2:
+                sc = max_speed / math.sqrt(sp2)
+                nvx *= sc
+                nvy *= sc
+            vx[k] = np.float32(nvx)
+            vy[k] = np.float32(nvy)
 
 
 def coarse_factor(resolution_m: float, cell_m: float) -> int:
@@ -363,6 +370,8 @@ class StaticRefuter:
         self.best_shift = np.zeros((1, 2), np.int64)
         self.mismatch = np.zeros((1, 2), np.int64)
         self.entered = np.zeros((cs, cs), np.int32)
+        #: flat indices of the fine cells of the moved regions
+        self.cells = np.zeros(0, np.int64)
         #: regions labelled / found moved in the last cycle
         self.regions = 0
         self.moved = 0
@@ -387,13 +396,15 @@ class StaticRefuter:
         ky: int,
     ) -> bool:
         """Find the regions of the measurement ``z_occ`` (flat, current grid) that moved
-        since the reference (True when any did; :attr:`labels`, :attr:`moved_regions`)
+        since the reference (True when any did; :attr:`labels`, :attr:`moved_regions`,
+        their fine cells :attr:`cells`)
         and add it to the history (entries older than the reference are dropped).
         ``m_free_prev``: the grid's free mass before this update, on the current grid;
         (kx, ky): the current grid's lattice offset."""
         cfg = self.config
         size, f, cs = self.size, self.factor, self.coarse_size
         self.regions = self.moved = 0
+        self.cells = np.zeros(0, np.int64)
         cur = np.empty((cs, cs), np.uint8)
         mask = np.empty((size, size), np.uint8)
         measure_kernel(
@@ -425,5 +436,7 @@ class StaticRefuter:
                 float(min_shift * min_shift),
             )  # fmt: skip
             self.moved = int(self.moved_regions.sum())
+            if self.moved:
+                self.cells = moved_cells_kernel(self.labels, self.moved_regions, size, f)
         self.history.append((int(timestamp_us), int(kx), int(ky), mask))
         return self.moved > 0

@@ -121,11 +121,16 @@ def _drop_slow_reference(
     )
 
 
+def moved_cells_reference(
+    labels: NDArray[np.int32], moved: NDArray[np.bool_], size: int, factor: int
+) -> NDArray[np.int64]:
+    rows = np.arange(size) // factor
+    fine_labels = labels[rows[:, None], rows[None, :]].reshape(-1)
+    return np.flatnonzero((fine_labels > 0) & moved[fine_labels]).astype(np.int64)
+
+
 def refute_static_reference(
-    labels: NDArray[np.int32],
-    moved: NDArray[np.bool_],
-    size: int,
-    factor: int,
+    cells: NDArray[np.int64],
     cell_start: NDArray[np.int32],
     svx: NDArray[np.float32],
     svy: NDArray[np.float32],
@@ -140,9 +145,7 @@ def refute_static_reference(
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """(persistent weights, new-born weights) after the refutation."""
     sw, bw = sw.copy(), bw.copy()
-    rows = np.arange(size) // factor
-    fine_labels = labels[rows[:, None], rows[None, :]].reshape(-1)
-    for c in np.flatnonzero((fine_labels > 0) & moved[fine_labels]):
+    for c in cells:
         lo, hi = cell_start[c], cell_start[c + 1]
         if hi > lo and rho_p[c] > 0.0:
             total = _seq_sum(sw[lo:hi])
@@ -156,10 +159,7 @@ def refute_static_reference(
 
 
 def manoeuvre_noise_reference(
-    labels: NDArray[np.int32],
-    moved: NDArray[np.bool_],
-    size: int,
-    factor: int,
+    cells: NDArray[np.int64],
     out_start: NDArray[np.int32],
     vx: NDArray[np.float32],
     vy: NDArray[np.float32],
@@ -170,10 +170,9 @@ def manoeuvre_noise_reference(
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """(vx, vy) after the extra velocity noise of the particles of moved regions."""
     vx, vy = vx.copy(), vy.copy()
-    rows = np.arange(size) // factor
-    fine_labels = labels[rows[:, None], rows[None, :]].reshape(-1)
-    cells = np.repeat(np.arange(size * size), np.diff(out_start))
-    k = np.flatnonzero((fine_labels[cells] > 0) & moved[fine_labels[cells]])
+    chosen = np.zeros(out_start.shape[0] - 1, bool)
+    chosen[cells] = True
+    k = np.flatnonzero(np.repeat(chosen, np.diff(out_start)))
     k = k[(vx[k] != 0) | (vy[k] != 0)]
     j = (counter_hash(key, k) & np.uint64(NORMAL_TABLE_SIZE - 1)).astype(np.int64)
     nvx = vx[k].astype(np.float64) + vel_std * normals[j].astype(np.float64)

@@ -148,6 +148,18 @@ def _cells_with_particles(rng, ncells, per_cell):  # type: ignore[no-untyped-def
     return start, vx, vy, w
 
 
+def test_moved_cells_kernel_matches_twin():
+    rng = np.random.default_rng(2)
+    for size, factor in ((12, 2), (13, 2), (10, 3), (8, 1)):
+        cs = -(-size // factor)
+        labels = rng.integers(0, 5, (cs, cs)).astype(np.int32)
+        moved = np.array([False, True, False, True, True])
+        got = R.moved_cells_kernel(labels, moved, size, factor)
+        np.testing.assert_array_equal(got, RR.moved_cells_reference(labels, moved, size, factor))
+        r, c = np.divmod(got, size)
+        assert moved[labels[r // factor, c // factor]].all()
+
+
 def test_refute_static_kernel_matches_twin_and_keeps_cell_masses():
     rng = np.random.default_rng(11)
     size, factor = 12, 2
@@ -159,14 +171,12 @@ def test_refute_static_kernel_matches_twin_and_keeps_cell_masses():
     rho_p = rng.random(ncells).astype(np.float32)
     rho_p[::5] = 0.0
     rho_b = np.array([bw[bs[c] : bs[c + 1]].sum() for c in range(ncells)], np.float32)
+    cells = R.moved_cells_kernel(labels, moved, size, factor)
     want_sw, want_bw = RR.refute_static_reference(
-        labels, moved, size, factor, cs, svx, svy, sw, rho_p, bs, bvx, bvy, bw, rho_b, 0.5
+        cells, cs, svx, svy, sw, rho_p, bs, bvx, bvy, bw, rho_b, 0.5
     )
     got_sw, got_bw = sw.copy(), bw.copy()
-    R.refute_static_kernel(
-        labels, moved, size, factor, cs, svx, svy, got_sw, rho_p, bs, bvx, bvy, got_bw, rho_b,
-        0.5,
-    )  # fmt: skip
+    R.refute_static_kernel(cells, cs, svx, svy, got_sw, rho_p, bs, bvx, bvy, got_bw, rho_b, 0.5)
     np.testing.assert_array_equal(got_sw, want_sw)
     np.testing.assert_array_equal(got_bw, want_bw)
     fine_lab = labels[np.arange(size)[:, None] // factor, np.arange(size)[None, :] // factor]
@@ -206,11 +216,10 @@ def test_manoeuvre_noise_kernel_matches_twin_and_spares_static_and_unmoved_cells
     vx[3] = 24.9  # clamped at 25 m/s once the noise pushes it over
     normals = make_normal_table(0)
     key = stream_key(0, 3, 6)
-    want = RR.manoeuvre_noise_reference(
-        labels, moved, size, factor, start, vx, vy, normals, key, 0.7, 25.0
-    )
+    chosen = R.moved_cells_kernel(labels, moved, size, factor)
+    want = RR.manoeuvre_noise_reference(chosen, start, vx, vy, normals, key, 0.7, 25.0)
     gx, gy = vx.copy(), vy.copy()
-    R.manoeuvre_noise_kernel(labels, moved, size, factor, start, gx, gy, normals, key, 0.7, 25.0)
+    R.manoeuvre_noise_kernel(chosen, start, gx, gy, normals, key, 0.7, 25.0)
     np.testing.assert_array_equal(gx, want[0])
     np.testing.assert_array_equal(gy, want[1])
     fine_lab = labels[np.arange(size)[:, None] // factor, np.arange(size)[None, :] // factor]

@@ -257,23 +257,29 @@ def _drop_slow(lo, hi, vx, vy, w, v2, total):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def moved_cells_kernel(labels, moved, size, factor):  # type: ignore[no-untyped-def]
-    """(n,) int64 flat indices, ascending, of the fine cells whose coarse cell belongs to a
-    moved region (``labels`` (cs, cs) int32 of the coarse grid, ``moved`` (nlab + 1,) bool;
-    fine cell (r, c) lies in coarse cell (r // factor, c // factor))."""
+    """(n,) int64 flat indices of the fine cells whose coarse cell belongs to a moved
+    region (``labels`` (cs, cs) int32 of the coarse grid, ``moved`` (nlab + 1,) bool; fine
+    cell (r, c) lies in coarse cell (r // factor, c // factor)), coarse cell by coarse
+    cell in row-major order. Only the coarse grid is scanned."""
+    cs = labels.shape[0]
     n = 0
-    for r in range(size):
-        for c in range(size):
-            lab = labels[r // factor, c // factor]
+    for rc in range(cs):
+        for cc in range(cs):
+            lab = labels[rc, cc]
             if lab > 0 and moved[lab]:
-                n += 1
+                n += (min((rc + 1) * factor, size) - rc * factor) * (
+                    min((cc + 1) * factor, size) - cc * factor
+                )
     out = np.empty(n, np.int64)
     i = 0
-    for r in range(size):
-        for c in range(size):
-            lab = labels[r // factor, c // factor]
+    for rc in range(cs):
+        for cc in range(cs):
+            lab = labels[rc, cc]
             if lab > 0 and moved[lab]:
-                out[i] = r * size + c
-                i += 1
+                for r in range(rc * factor, min((rc + 1) * factor, size)):
+                    for c in range(cc * factor, min((cc + 1) * factor, size)):
+                        out[i] = r * size + c
+                        i += 1
     return out
 
 

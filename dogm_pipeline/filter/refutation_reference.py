@@ -124,6 +124,7 @@ def _drop_slow_reference(
 def moved_cells_reference(
     labels: NDArray[np.int32], moved: NDArray[np.bool_], size: int, factor: int
 ) -> NDArray[np.int64]:
+    """The kernel's cells, ascending (the kernel lists them coarse cell by coarse cell)."""
     rows = np.arange(size) // factor
     fine_labels = labels[rows[:, None], rows[None, :]].reshape(-1)
     return np.flatnonzero((fine_labels > 0) & moved[fine_labels]).astype(np.int64)

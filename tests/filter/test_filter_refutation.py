@@ -155,7 +155,9 @@ def test_moved_cells_kernel_matches_twin():
         labels = rng.integers(0, 5, (cs, cs)).astype(np.int32)
         moved = np.array([False, True, False, True, True])
         got = R.moved_cells_kernel(labels, moved, size, factor)
-        np.testing.assert_array_equal(got, RR.moved_cells_reference(labels, moved, size, factor))
+        want = RR.moved_cells_reference(labels, moved, size, factor)
+        np.testing.assert_array_equal(np.sort(got), want)
+        assert np.unique(got).size == got.size
         r, c = np.divmod(got, size)
         assert moved[labels[r // factor, c // factor]].all()
 

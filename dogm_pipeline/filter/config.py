@@ -279,6 +279,11 @@ class FilterConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
                 raise ConfigError(f"{name} must be an integer in [{lo}, {hi}], got {value!r}")
+        if self.refutation_max_age_s < self.refutation_baseline_s:
+            raise ConfigError(
+                "need refutation_baseline_s <= refutation_max_age_s, got "
+                f"{self.refutation_baseline_s} and {self.refutation_max_age_s}"
+            )
         if self.refutation_min_cells > self.refutation_max_cells:
             raise ConfigError(
                 "need refutation_min_cells <= refutation_max_cells, got "

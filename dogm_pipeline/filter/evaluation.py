@@ -257,7 +257,10 @@ def score_synthetic(
     last_us: int | None = None
     for fr in frames:
         if last_us is not None and fr.timestamp_us <= last_us:
-            raise FilterError(f"{truth_path}: frames must come in time order")
+            raise FilterError(
+                f"{truth_path}: frames must come in strictly increasing time order, got "
+                f"{fr.timestamp_us} us after {last_us} us"
+            )
         last_us = fr.timestamp_us
         idx = np.flatnonzero(stamps == fr.timestamp_us)
         if idx.size == 0:

@@ -411,16 +411,19 @@ class StaticRefuter:
         size, f, cs = self.size, self.factor, self.coarse_size
         self.regions = self.moved = 0
         self.cells = np.zeros(0, np.int64)
+        self.labels.fill(0)
+        self.moved_regions = np.zeros(1, np.bool_)
+        self.best_shift = np.zeros((1, 2), np.int64)
+        self.mismatch = np.zeros((1, 2), np.int64)
         cur = np.empty((cs, cs), np.uint8)
         mask = np.empty((size, size), np.uint8)
         measure_kernel(
             z_occ, m_free_prev, size, f, float(cfg.refutation_occupied_mass),
             float(cfg.refutation_free_mass), cur, self.entered, mask.reshape(-1),
         )  # fmt: skip
+        # entries too old to match against go first; then the reference among the rest
+        self.history = [h for h in self.history if timestamp_us - h[0] <= self.max_age_us]
         i = self.reference(timestamp_us)
-        if i is not None and timestamp_us - self.history[i][0] > self.max_age_us:
-            self.history.clear()  # too old to match against: start again
-            i = None
         if i is not None:
             t_ref, kx_ref, ky_ref, mask_ref = self.history[i]
             del self.history[:i]

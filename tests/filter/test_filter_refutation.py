@@ -398,6 +398,21 @@ def test_config_rejects_bad_refutation_parameters(field, value):
         FilterConfig(**{field: value})
 
 
+def test_config_rejects_a_max_age_below_the_baseline():
+    with pytest.raises(ConfigError, match="refutation_baseline_s <= refutation_max_age_s"):
+        FilterConfig(refutation_baseline_s=0.5, refutation_max_age_s=0.2)
+
+
+def test_only_references_past_the_max_age_are_dropped():
+    cfg = FilterConfig.small(refutation_baseline_s=0.1, refutation_max_age_s=1.0)
+    ref = R.StaticRefuter(cfg)
+    z = np.zeros(cfg.num_cells, np.float32)
+    for t in (0, 980_000, 1_020_000):
+        ref.find(z, z, t, 0, 0)
+    # at 1.02 s the entry of 0 s is too old, the one of 0.98 s is kept (and used)
+    assert [t for t, *_ in ref.history] == [980_000, 1_020_000]
+
+
 def test_config_rejects_min_cells_above_max_cells():
     with pytest.raises(ConfigError, match="refutation_min_cells <= refutation_max_cells"):
         FilterConfig(refutation_min_cells=10, refutation_max_cells=5)

@@ -176,16 +176,17 @@ class FilterConfig:
     velocity_fusion: str = "rigid"
     fusion_cov_floor_mps2: float = 0.01
     fusion_bridge_cells: int = 1
-    #: object-level refutation of static hypotheses (filter/refutation.py): regions of the
-    #: occupied measurement (cells >= refutation_occupied_mass, OR-pooled onto
-    #: refutation_cell_m cells) that match a translated copy of the newest measurement at
-    #: least refutation_baseline_s old (at most refutation_max_age_s) better than an unmoved
-    #: one (the best shift implies >= refutation_min_speed_mps, lowers
-    #: the mismatch by >= refutation_min_gain_cells coarse cells and to <=
-    #: refutation_max_ratio of the zero shift's; shifts up to refutation_max_speed_mps x
-    #: age, at most refutation_max_shift_cells; regions of refutation_min_cells to
-    #: refutation_max_cells coarse cells) moved, and their cells' particles slower than
-    #: dynamic_speed_mps give their weight to the faster ones of the same cell
+    #: object-level refutation of static hypotheses (filter/refutation.py). Each cycle the
+    #: occupied measurement cells (>= refutation_occupied_mass) are OR-pooled onto
+    #: refutation_cell_m cells; each 8-connected region of refutation_min_cells to
+    #: refutation_max_cells coarse cells, with >= refutation_min_entered_cells fine cells
+    #: measured occupied where the grid's free mass was >= refutation_free_mass, is matched
+    #: against the newest measurement at least refutation_baseline_s old (at most
+    #: refutation_max_age_s) over shifts up to refutation_max_speed_mps x age (at most
+    #: refutation_max_shift_cells). It moved when its best shift implies >=
+    #: refutation_min_speed_mps and lowers the zero shift's mismatch by >=
+    #: refutation_min_gain_cells coarse cells and to <= refutation_max_ratio of it; then its
+    #: cells' particles slower than dynamic_speed_mps give their weight to the faster ones
     static_refutation: bool = True
     refutation_cell_m: float = 0.2
     refutation_occupied_mass: float = 0.5

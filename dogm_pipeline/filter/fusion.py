@@ -29,6 +29,12 @@ from scipy import ndimage
 _EIGHT = np.ones((3, 3), dtype=bool)
 
 
+def label_regions(mask: NDArray[np.bool_] | NDArray[np.uint8]) -> tuple[NDArray[np.int32], int]:
+    """8-connected labels (int32, 0: background, regions 1..n) of a 2-D mask, and n."""
+    labels, n = ndimage.label(mask, structure=_EIGHT)
+    return labels.astype(np.int32, copy=False), int(n)
+
+
 def dynamic_regions(
     states: NDArray[np.float32],
     velocity_valid: NDArray[np.bool_],
@@ -73,9 +79,9 @@ def dynamic_regions(
         for dr in range(-bridge_cells, bridge_cells + 1):
             for dc in range(-bridge_cells, bridge_cells + 1):
                 grown[np.clip(rr + dr, 0, h - 1), np.clip(cc + dc, 0, w - 1)] = True
-    boxed, n = ndimage.label(grown, structure=_EIGHT)
+    boxed, n = label_regions(grown)
     labels[r0:r1, c0:c1] = np.where(box, boxed, 0)
-    return labels, int(n)
+    return labels, n
 
 
 def fuse_rigid_velocity(

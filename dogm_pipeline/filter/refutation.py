@@ -44,13 +44,10 @@ import math
 import numpy as np
 from numba import njit, prange
 from numpy.typing import NDArray
-from scipy import ndimage
 
 from dogm_pipeline.filter.config import FilterConfig
+from dogm_pipeline.filter.fusion import label_regions
 from dogm_pipeline.filter.rng import _TABLE_MASK, _hash
-
-#: 8-connectivity of the region labelling
-_EIGHT = np.ones((3, 3), dtype=bool)
 
 
 @njit(parallel=True, cache=True)
@@ -235,18 +232,22 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
 @njit(cache=True, inline="always")
 def _drop_slow(lo, hi, vx, vy, w, v2, total):  # type: ignore[no-untyped-def]
     """Zero the weights of particles lo..hi slower than sqrt(v2) and scale the others so
-    the weights sum to ``total``; returns the faster particles' weight before scaling
-    (nothing changes when it is 0 or when no particle is slower)."""
+    the weights sum to ``total`` (< 0: to their present sum, taken in index order);
+    returns the faster particles' weight before scaling (nothing changes when it is 0 or
+    when no particle is slower)."""
     fast = 0.0
     slow = 0.0
+    present = 0.0
     for k in range(lo, hi):
+        wk = float(w[k])
+        present += wk
         if float(vx[k]) ** 2 + float(vy[k]) ** 2 >= v2:
-            fast += float(w[k])
+            fast += wk
         else:
-            slow += float(w[k])
+            slow += wk
     if fast <= 0.0 or slow <= 0.0:
         return fast
-    s = total / fast
+    s = (present if total < 0.0 else total) / fast
     for k in range(lo, hi):
         if float(vx[k]) ** 2 + float(vy[k]) ** 2 >= v2:
             w[k] = np.float32(float(w[k]) * s)
@@ -298,10 +299,7 @@ def refute_static_kernel(  # type: ignore[no-untyped-def]
         lo = cell_start[c]
         hi = cell_start[c + 1]
         if hi > lo and rho_p[c] > 0.0:
-            s = 0.0
-            for k in range(lo, hi):
-                s += float(sw[k])
-            _drop_slow(lo, hi, svx, svy, sw, v2, s)
+            _drop_slow(lo, hi, svx, svy, sw, v2, -1.0)  # keeps their sum
         blo = born_start[c]
         bhi = born_start[c + 1]
         if bhi > blo:
@@ -340,12 +338,6 @@ def manoeuvre_noise_kernel(  # type: ignore[no-untyped-def]
 def coarse_factor(resolution_m: float, cell_m: float) -> int:
     """Fine cells per coarse cell side: round(cell_m / resolution_m), at least 1."""
     return max(1, int(round(cell_m / resolution_m)))
-
-
-def label_regions(coarse: NDArray[np.uint8]) -> tuple[NDArray[np.int32], int]:
-    """8-connected labels (int32, 0: background) of a coarse occupancy grid."""
-    labels, n = ndimage.label(coarse, structure=_EIGHT)
-    return labels.astype(np.int32, copy=False), int(n)
 
 
 def max_shift_cells(age_s: float, max_speed_mps: float, cell_m: float, cap: int) -> int:

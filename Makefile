@@ -9,7 +9,7 @@ TORCH_SPEC ?= torch==2.13.0
 DEMO_OUT ?= demo_out
 PYTEST_WORKERS ?= 2
 
-.PHONY: install test lint format demo bench clean
+.PHONY: install test lint format demo bench golden clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV) || python3 -m venv $(VENV)
@@ -31,6 +31,10 @@ lint: $(STAMP)
 format: $(STAMP)
 	$(VENV)/bin/ruff format dogm_pipeline predictor cli data_schemas tests
 	$(VENV)/bin/ruff check --fix dogm_pipeline predictor cli data_schemas tests
+
+# the schema's golden file changes only here, on purpose (review its diff)
+golden: $(STAMP)
+	$(PY) -m tests.data_schemas.write_golden
 
 demo: $(STAMP)
 	$(VENV)/bin/dogm demo --out $(DEMO_OUT)

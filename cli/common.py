@@ -11,8 +11,7 @@ from typing import Any, TypeVar
 import typer
 from rich.console import Console
 
-from dogm_pipeline.errors import DogmError
-from predictor.errors import PredictorError
+from data_schemas.errors import DogmFlowError
 
 console = Console()
 err_console = Console(stderr=True)
@@ -38,7 +37,7 @@ def setup_logging(verbose: bool) -> None:
 
 
 #: Errors that mean bad input or bad state: reported in one line, exit code 1.
-USER_ERRORS: tuple[type[BaseException], ...] = (DogmError, PredictorError, FileNotFoundError)
+USER_ERRORS: tuple[type[BaseException], ...] = (DogmFlowError, FileNotFoundError)
 
 
 def handle_errors(fn: F) -> F:

@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 
 from cli.common import console, err_console, handle_errors
+from data_schemas import v1
 
 
 def _split(value: str) -> str | None:
@@ -129,7 +130,9 @@ def bench_train_cmd(
         help="Windows per step (default: the preset's; 2 for paper-size presets on CPU).",
     ),
     steps: int = typer.Option(3, "--steps", help="Timed steps (after one warm-up step)."),
-    grid: int = typer.Option(240, "--grid", help="Grid cells per side of the random windows."),
+    grid: int = typer.Option(
+        v1.GRID_CELLS, "--grid", help="Grid cells per side of the random windows."
+    ),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:i]."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:

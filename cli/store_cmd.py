@@ -23,22 +23,6 @@ from dogm_pipeline.errors import ConfigError
 EXIT_SCENES_FAILED = 2
 
 
-def _build_config(
-    config_file: Path | None, semantics: str | None, flow: str | None, lidar_rate: str | None
-) -> Any:
-    from dogm_pipeline.pipeline import PreprocessConfig
-
-    base = PreprocessConfig.from_file(config_file) if config_file else PreprocessConfig()
-    data = base.to_dict()
-    if semantics is not None:
-        data["semantics"] = semantics
-    if flow is not None:
-        data["ground_truth"]["flow_mode"] = flow
-    if lidar_rate is not None:
-        data["lidar_rate"] = lidar_rate
-    return PreprocessConfig.from_dict(data)
-
-
 def print_store_summary(path: Path) -> dict[str, Any]:
     """Print a table of :func:`dogm_pipeline.storage.summarize_store` and return it (for demo)."""
     from dogm_pipeline.storage import summarize_store
@@ -100,9 +84,11 @@ def preprocess_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
 ) -> None:
     """Filter every scene, make ground truth and windows, write a resumable store."""
-    from dogm_pipeline.pipeline import ProgressHooks, preprocess
+    from dogm_pipeline.preprocess import PreprocessConfig, ProgressHooks, preprocess
 
-    config = _build_config(config_file, semantics, flow, lidar_rate)
+    config = PreprocessConfig.load(
+        config_file, semantics=semantics, flow_mode=flow, lidar_rate=lidar_rate
+    )
     names = [n for s in scenes or [] for n in s.split(",") if n] or None
     progress = Progress(
         TextColumn("{task.description}"),
@@ -216,7 +202,7 @@ def regen_flow_cmd(
     ),
 ) -> None:
     """Recompute vehicle grids, instances, flows, validity and dynamic flags (no filter)."""
-    from dogm_pipeline.pipeline import regen_flow
+    from dogm_pipeline.preprocess import regen_flow
 
     if flow is not None and flow not in ("centroid", "rigid"):
         raise ConfigError(f"--flow must be centroid or rigid, got {flow!r}")
@@ -239,7 +225,7 @@ def regen_flow_cmd(
 def _demo_store(tmp: Path) -> Path:
     """A small store from a synthetic world (small filter preset) for the loader benchmark."""
     from dogm_pipeline.filter import FilterConfig
-    from dogm_pipeline.pipeline import PreprocessConfig, preprocess
+    from dogm_pipeline.preprocess import PreprocessConfig, preprocess
     from dogm_pipeline.synthetic import SynthConfig, write_world
 
     world = tmp / "world"

@@ -1,8 +1,24 @@
-"""Errors of the pipeline. Every message names the file, token or parameter and says what to do."""
+"""Errors of the pipeline. Every message names the file, token or parameter and says what to do.
+
+:class:`ConfigError` and :class:`StoreError` are the classes every package shares (defined in
+:mod:`data_schemas.errors`); the others are the pipeline's own.
+"""
+
+from data_schemas.errors import ConfigError, DogmFlowError, StoreError
+
+__all__ = [
+    "ConfigError",
+    "DataRootError",
+    "DogmError",
+    "DogmFlowError",
+    "PreprocessError",
+    "SensorDataError",
+    "StoreError",
+]
 
 
-class DogmError(Exception):
-    """Base class of every error the pipeline raises on bad input or bad state."""
+class DogmError(DogmFlowError):
+    """Base class of the pipeline's own errors on bad input or bad state."""
 
 
 class DataRootError(DogmError):
@@ -13,9 +29,5 @@ class SensorDataError(DogmError):
     """A sensor file (point cloud, image) is missing, truncated or holds invalid values."""
 
 
-class ConfigError(DogmError, ValueError):
-    """A configuration value is out of range; the message names the parameter."""
-
-
-class StoreError(DogmError):
-    """A store is missing, of another schema version or config, or fails validation."""
+class PreprocessError(DogmError):
+    """A scene failed (without --keep-going) or the request is inconsistent."""

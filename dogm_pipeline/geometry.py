@@ -19,6 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from data_schemas import v1
+from dogm_pipeline.errors import ConfigError
+
 
 @dataclass(frozen=True, kw_only=True)
 class FlatPose:
@@ -85,9 +88,9 @@ class GridSpec:
 
     def __post_init__(self) -> None:
         if self.size_cells <= 0:
-            raise ValueError(f"size_cells must be positive, got {self.size_cells}")
+            raise ConfigError(f"size_cells must be positive, got {self.size_cells}")
         if not self.resolution_m > 0:
-            raise ValueError(f"resolution_m must be positive, got {self.resolution_m}")
+            raise ConfigError(f"resolution_m must be positive, got {self.resolution_m}")
 
     @property
     def length_m(self) -> float:
@@ -147,5 +150,5 @@ def grid_channels_to_world_vectors(
     return rotate_vectors_2d(grid_yaw_rad, grid_channels_to_local_vectors(vec_grid))
 
 
-#: The output grid of CONVENTIONS.md §2: 60 m x 60 m, 240 x 240 cells of 0.25 m.
-OUTPUT_GRID = GridSpec(size_cells=240, resolution_m=0.25)
+#: The output grid of CONVENTIONS.md §2, as schema v1 declares it.
+OUTPUT_GRID = GridSpec(size_cells=v1.GRID_CELLS, resolution_m=v1.GRID_RESOLUTION_M)

@@ -17,6 +17,7 @@ from typing import Any
 
 import torch
 
+from data_schemas import v1
 from predictor.config import RunConfig
 from predictor.data.batch import INPUT_CHANNELS, WindowBatch
 from predictor.losses import compute_losses
@@ -32,14 +33,14 @@ class BenchTrainConfig:
     Attributes:
         steps: timed training steps.
         warmup_steps: untimed steps first (allocator, kernels).
-        grid_cells: H = W of the random windows (240 for the paper's grid).
+        grid_cells: H = W of the random windows (the store's grid for the paper's network).
         device: ``auto``, ``cpu`` or ``cuda[:i]``.
         seed: of the weights and the random tensors.
     """
 
     steps: int = 3
     warmup_steps: int = 1
-    grid_cells: int = 240
+    grid_cells: int = v1.GRID_CELLS
     device: str = "auto"
     seed: int = 0
 
@@ -52,12 +53,14 @@ class BenchTrainConfig:
             raise ValueError(f"grid_cells must be >= 16, got {self.grid_cells}")
 
 
-def random_batch(batch_size: int, grid_cells: int, horizon: int = 4, seed: int = 0) -> WindowBatch:
+def random_batch(
+    batch_size: int, grid_cells: int, horizon: int = v1.FUTURE_FRAMES, seed: int = 0
+) -> WindowBatch:
     """A WindowBatch of random tensors with the shapes and dtypes of a store's windows."""
     g = torch.Generator().manual_seed(seed)
     b, p, n = batch_size, horizon, grid_cells
     return WindowBatch(
-        inputs=torch.rand(b, 3, len(INPUT_CHANNELS), n, n, generator=g),
+        inputs=torch.rand(b, v1.INPUT_FRAMES, len(INPUT_CHANNELS), n, n, generator=g),
         vehicle=(torch.rand(b, p + 1, n, n, generator=g) > 0.9).float(),
         flow=torch.randn(b, p, 2, n, n, generator=g) * 2.0,
         flow_valid=torch.rand(b, p, n, n, generator=g) > 0.5,

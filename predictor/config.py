@@ -21,6 +21,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from data_schemas import v1
 from predictor.data.batch import INPUT_CHANNELS
 from predictor.errors import PredictorError
 
@@ -72,8 +73,8 @@ class FlowGuidedConfig:
     """
 
     input_channels: tuple[str, ...] = INPUT_CHANNELS
-    num_past: int = 3
-    horizon: int = 4
+    num_past: int = v1.INPUT_FRAMES
+    horizon: int = v1.FUTURE_FRAMES
     encoder_channels: tuple[int, ...] = (64, 128)
     convlstm_layers: int = 4
     convlstm_hidden: int = 128
@@ -149,8 +150,8 @@ class PredRNNConfig:
     """
 
     input_channels: tuple[str, ...] = SEMANTIC_OGM_CHANNELS
-    num_past: int = 3
-    horizon: int = 4
+    num_past: int = v1.INPUT_FRAMES
+    horizon: int = v1.FUTURE_FRAMES
     num_layers: int = 4
     num_hidden: int = 128
     patch_size: int = 4

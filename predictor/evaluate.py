@@ -11,7 +11,6 @@ All metrics go through :class:`predictor.metrics.MetricSuite` (streaming over th
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -235,16 +234,6 @@ def report_markdown(report: dict[str, Any]) -> str:
     return text
 
 
-def store_two_wheelers(store: Path) -> bool:
-    """Whether the store's ground truth counted two-wheelers as vehicles (its config)."""
-    try:
-        attrs = json.loads((Path(store) / "zarr.json").read_text()).get("attributes", {})
-    except (OSError, ValueError):
-        return False
-    gt = (attrs.get("config") or {}).get("ground_truth") or {}
-    return bool(gt.get("include_two_wheelers", False))
-
-
 def load_predictor(run: str | Path) -> tuple[str, nn.Module, int]:
     """(label, model, horizon) of a run directory or of the name ``copy-present``."""
     from predictor.checkpoint import load_run
@@ -271,7 +260,7 @@ def evaluate_on_store(
 
     label, model, horizon = load_predictor(run)
     dataset = WindowDataset(store, splits=None if split is None else [split])
-    config = replace(config, two_wheelers_as_vehicles=store_two_wheelers(store))
+    config = replace(config, two_wheelers_as_vehicles=dataset.ground_truth.include_two_wheelers)
     results = evaluate(model, dataset, config, horizon=horizon, collate_fn=store_collate)
     return {
         "run": label,

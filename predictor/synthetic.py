@@ -19,13 +19,12 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from data_schemas import v1
 from predictor.data.batch import WindowBatch
 
-#: Keyframe spacing and cell size of the output grid (CONVENTIONS.md §1-2).
-STEP_S = 0.5
-CELL_M = 0.25
-NUM_FRAMES = 7  # t-2 .. t+4
-NUM_PAST = 3
+#: Keyframe spacing, in seconds, and cell size of the output grid (CONVENTIONS.md §1-2).
+STEP_S = v1.KEYFRAME_PERIOD_US * 1e-6
+CELL_M = v1.GRID_RESOLUTION_M
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -97,7 +96,7 @@ def make_window(rng: np.random.Generator, config: SyntheticWindowConfig, index: 
     """
     n = config.grid_cells
     num = int(rng.integers(config.num_vehicles[0], config.num_vehicles[1] + 1))
-    coverage = np.zeros((num, NUM_FRAMES, n, n), np.float32)
+    coverage = np.zeros((num, v1.WINDOW_FRAMES, n, n), np.float32)
     velocity = np.zeros((num, 2), np.float64)  # (col, row) cells/step
     for i in range(num):
         length = rng.uniform(*config.vehicle_length_cells)
@@ -113,23 +112,23 @@ def make_window(rng: np.random.Generator, config: SyntheticWindowConfig, index: 
         # Centre at t, kept inside the grid at t.
         cr = rng.uniform(size_r / 2 + 1, n - size_r / 2 - 1)
         cc = rng.uniform(size_c / 2 + 1, n - size_c / 2 - 1)
-        for f in range(NUM_FRAMES):
-            dt = f - (NUM_PAST - 1)
+        for f in range(v1.WINDOW_FRAMES):
+            dt = v1.FRAME_OFFSETS[f]
             r = cr + v[1] * dt
             c = cc + v[0] * dt
             coverage[i, f] = box_coverage(
                 n, r - size_r / 2, r + size_r / 2, c - size_c / 2, c + size_c / 2
             )
-    vehicle = coverage.max(axis=0)  # (7, H, W)
-    instance = np.zeros((NUM_FRAMES, n, n), np.int64)
+    vehicle = coverage.max(axis=0)  # (frames, H, W)
+    instance = np.zeros((v1.WINDOW_FRAMES, n, n), np.int64)
     for i in range(num):
-        instance[coverage[i] >= 0.5] = i + 1
-    present_in_frame = (coverage >= 0.5).any(axis=(2, 3))  # (num, 7)
+        instance[coverage[i] >= v1.POSITIVE_COVERAGE] = i + 1
+    present_in_frame = (coverage >= v1.POSITIVE_COVERAGE).any(axis=(2, 3))  # (num, frames)
 
-    flow = np.zeros((4, 2, n, n), np.float32)
-    flow_valid = np.zeros((4, n, n), bool)
-    for k in range(4):
-        f = NUM_PAST + k  # frame index of t+1+k
+    flow = np.zeros((v1.FUTURE_FRAMES, 2, n, n), np.float32)
+    flow_valid = np.zeros((v1.FUTURE_FRAMES, n, n), bool)
+    for k in range(v1.FUTURE_FRAMES):
+        f = v1.PRESENT_INDEX + 1 + k  # frame index of t+1+k
         for i in range(num):
             cells = instance[f] == i + 1
             if not present_in_frame[i, f - 1]:
@@ -145,31 +144,32 @@ def make_window(rng: np.random.Generator, config: SyntheticWindowConfig, index: 
         obstacles = np.maximum(obstacles, box_coverage(n, r0, r0 + h, c0, c0 + w))
 
     moving = (np.abs(velocity).sum(axis=1) > 0).astype(np.float32)
-    inputs = np.zeros((NUM_PAST, 6, n, n), np.float32)
-    for f in range(NUM_PAST):
+    ch = {name: i for i, name in enumerate(v1.INPUT_CHANNELS)}
+    inputs = np.zeros((v1.INPUT_FRAMES, len(v1.INPUT_CHANNELS), n, n), np.float32)
+    for f in range(v1.INPUT_FRAMES):
         dyn = (coverage[:, f] * moving[:, None, None]).max(axis=0)
         parked = (coverage[:, f] * (1.0 - moving)[:, None, None]).max(axis=0)
         static = np.maximum(parked, obstacles)
         occ = np.clip(dyn + static, 0.0, 1.0)
         unknown = config.unknown_level * (1.0 - occ)
         noise = rng.uniform(-config.noise, config.noise, size=(3, n, n)).astype(np.float32)
-        inputs[f, 0] = np.clip(unknown + noise[0], 0.0, 1.0)
-        inputs[f, 1] = np.clip(dyn * 0.9 + noise[1], 0.0, 1.0)
-        inputs[f, 2] = np.clip(static * 0.9 + noise[2], 0.0, 1.0)
+        inputs[f, ch["unknown"]] = np.clip(unknown + noise[0], 0.0, 1.0)
+        inputs[f, ch["dynamic"]] = np.clip(dyn * 0.9 + noise[1], 0.0, 1.0)
+        inputs[f, ch["static"]] = np.clip(static * 0.9 + noise[2], 0.0, 1.0)
         for i in range(num):
-            on = coverage[i, f] >= 0.5
+            on = coverage[i, f] >= v1.POSITIVE_COVERAGE
             # m/s = cells/step * m/cell / s/step
-            inputs[f, 3][on] = velocity[i, 0] * CELL_M / STEP_S
-            inputs[f, 4][on] = velocity[i, 1] * CELL_M / STEP_S
-        inputs[f, 5] = vehicle[f]
+            inputs[f, ch["velocity_u"]][on] = velocity[i, 0] * CELL_M / STEP_S
+            inputs[f, ch["velocity_v"]][on] = velocity[i, 1] * CELL_M / STEP_S
+        inputs[f, ch["semantics"]] = vehicle[f]
     speed_mps = np.linalg.norm(velocity, axis=1) * CELL_M / STEP_S
-    instance_dynamic = np.concatenate([[False], speed_mps >= 0.5])
+    instance_dynamic = np.concatenate([[False], speed_mps >= v1.DYNAMIC_SPEED_MPS])
     return {
         "inputs": torch.from_numpy(inputs),
-        "vehicle": torch.from_numpy(vehicle[NUM_PAST - 1 :].copy()),
+        "vehicle": torch.from_numpy(vehicle[v1.PRESENT_INDEX :].copy()),
         "flow": torch.from_numpy(flow),
         "flow_valid": torch.from_numpy(flow_valid),
-        "instance": torch.from_numpy(instance[NUM_PAST - 1 :].copy()),
+        "instance": torch.from_numpy(instance[v1.PRESENT_INDEX :].copy()),
         "instance_dynamic": torch.from_numpy(instance_dynamic.astype(bool)),
         "index": torch.tensor(index, dtype=torch.int64),
     }

@@ -15,28 +15,35 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-#: Version of the store layout; bump (new subpackage v2/) on any change to this module.
-SCHEMA_VERSION = "1"
-
-#: Instance slots per window: ids 1..K-1 name the window's vehicle instances, 0 = none.
-MAX_INSTANCES = 256
-
-#: Grid of the windows group (CONVENTIONS.md §2): 240 x 240 cells of 0.25 m.
-WINDOW_GRID_CELLS = 240
-WINDOW_GRID_RESOLUTION_M = 0.25
-
-INPUT_CHANNELS: tuple[str, ...] = (
-    "unknown",
-    "dynamic",
-    "static",
-    "velocity_u",
-    "velocity_v",
-    "semantics",
+from data_schemas.v1.attributes import (
+    GROUND_TRUTH_KEYS,
+    OPTIONAL_ROOT_ATTRIBUTES,
+    ROOT_ATTRIBUTES,
 )
-INPUT_CHANNEL_UNITS: tuple[str, ...] = ("1", "1", "1", "m/s", "m/s", "1")
-STATE_CHANNELS: tuple[str, ...] = ("free", "static", "dynamic", "unknown")
-POSE_FIELDS: tuple[str, ...] = ("x_m", "y_m", "yaw_rad")
-COVARIANCE_FIELDS: tuple[str, ...] = ("var_u", "var_v", "cov_uv")
+from data_schemas.v1.codecs import BLOSC_LZ4, BLOSC_ZSTD3, CHUNK_KEY_SEPARATOR, CodecSpec
+from data_schemas.v1.layout import (
+    COVARIANCE_FIELDS,
+    FLOW_TIME_OFFSETS,
+    FRAME_OFFSETS,
+    FUTURE_FRAMES,
+    GRID_CELLS,
+    GRID_RESOLUTION_M,
+    INPUT_CHANNEL_UNITS,
+    INPUT_CHANNELS,
+    INPUT_FRAMES,
+    INPUT_TIME_OFFSETS,
+    MAX_INSTANCES,
+    POSE_FIELDS,
+    PRESENT_INDEX,
+    STATE_CHANNELS,
+    TARGET_FRAMES,
+    TARGET_TIME_OFFSETS,
+    VECTOR_AXES,
+    WINDOW_FRAMES,
+)
+
+#: Version of the store layout; bump (new subpackage v2/) on any change to this package.
+SCHEMA_VERSION = "1"
 
 WINDOWS_GROUP = "windows"
 SCENES_GROUP = "scenes"
@@ -65,6 +72,9 @@ class ArraySpec:
         fill_value: value of never-written chunks.
         sentinel: what the fill value (or another special value) means.
         description: one line.
+        compressor: the chunks' compressor (the serializer follows from ``dtype``, see
+            :mod:`data_schemas.v1.codecs`).
+        attributes: further array attributes every reader may rely on (e.g. channel names).
     """
 
     name: str
@@ -76,6 +86,8 @@ class ArraySpec:
     fill_value: float | int | bool | str
     sentinel: str
     description: str
+    compressor: CodecSpec = BLOSC_ZSTD3
+    attributes: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         if len(self.chunks) != len(self.dims):
@@ -90,24 +102,34 @@ class ArraySpec:
 
 WINDOW_DIMENSIONS: tuple[DimensionSpec, ...] = (
     DimensionSpec(name="window", size=None, description="window index; one chunk per window"),
-    DimensionSpec(name="input_time", size=3, description="input keyframes t-2, t-1, t"),
-    DimensionSpec(name="input_channel", size=6, description="CONVENTIONS.md §3 input channels"),
-    DimensionSpec(name="target_time", size=5, description="target keyframes t..t+4"),
-    DimensionSpec(name="flow_time", size=4, description="flow steps t+1..t+4"),
-    DimensionSpec(name="frame", size=7, description="all keyframes of the window, t-2..t+4"),
-    DimensionSpec(name="vector", size=2, description="grid axes (col, row)"),
-    DimensionSpec(name="pose_field", size=3, description="x_m, y_m, yaw_rad"),
+    DimensionSpec(name="input_time", size=INPUT_FRAMES, description="input keyframes t-2, t-1, t"),
+    DimensionSpec(
+        name="input_channel",
+        size=len(INPUT_CHANNELS),
+        description="CONVENTIONS.md §3 input channels",
+    ),
+    DimensionSpec(name="target_time", size=TARGET_FRAMES, description="target keyframes t..t+4"),
+    DimensionSpec(name="flow_time", size=FUTURE_FRAMES, description="flow steps t+1..t+4"),
+    DimensionSpec(
+        name="frame", size=WINDOW_FRAMES, description="all keyframes of the window, t-2..t+4"
+    ),
+    DimensionSpec(name="vector", size=len(VECTOR_AXES), description="grid axes (col, row)"),
+    DimensionSpec(name="pose_field", size=len(POSE_FIELDS), description="x_m, y_m, yaw_rad"),
     DimensionSpec(name="instance_slot", size=MAX_INSTANCES, description="instance id; 0 = none"),
-    DimensionSpec(name="row", size=WINDOW_GRID_CELLS, description="grid row, grows backward (-x)"),
-    DimensionSpec(name="col", size=WINDOW_GRID_CELLS, description="grid col, grows right (-y)"),
+    DimensionSpec(name="row", size=GRID_CELLS, description="grid row, grows backward (-x)"),
+    DimensionSpec(name="col", size=GRID_CELLS, description="grid col, grows right (-y)"),
 )
 
 SCENE_DIMENSIONS: tuple[DimensionSpec, ...] = (
     DimensionSpec(name="keyframe", size=None, description="keyframe index in the scene"),
-    DimensionSpec(name="state", size=4, description="free, static, dynamic, unknown"),
-    DimensionSpec(name="vector", size=2, description="filter grid axes (col, row)"),
-    DimensionSpec(name="covariance", size=3, description="var_u, var_v, cov_uv"),
-    DimensionSpec(name="pose_field", size=3, description="x_m, y_m, yaw_rad"),
+    DimensionSpec(
+        name="state", size=len(STATE_CHANNELS), description="free, static, dynamic, unknown"
+    ),
+    DimensionSpec(name="vector", size=len(VECTOR_AXES), description="filter grid axes (col, row)"),
+    DimensionSpec(
+        name="covariance", size=len(COVARIANCE_FIELDS), description="var_u, var_v, cov_uv"
+    ),
+    DimensionSpec(name="pose_field", size=len(POSE_FIELDS), description="x_m, y_m, yaw_rad"),
     DimensionSpec(name="scene_instance", size=None, description="scene instance id - 1"),
     DimensionSpec(name="filter_row", size=None, description="filter grid row"),
     DimensionSpec(name="filter_col", size=None, description="filter grid col"),
@@ -130,6 +152,12 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         sentinel="unwritten window: all 0 (never read: window_complete is false)",
         description="allo-centric DOGM inputs at t-2..t in the frame of t, CONVENTIONS.md §3 order; "
         "cells outside the filter grid: unknown = 1, others 0",
+        compressor=BLOSC_LZ4,
+        attributes=(
+            ("channel_names", INPUT_CHANNELS),
+            ("channel_units", INPUT_CHANNEL_UNITS),
+            ("input_time_offsets", INPUT_TIME_OFFSETS),
+        ),
     ),
     ArraySpec(
         name="vehicle",
@@ -141,6 +169,7 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value=0.0,
         sentinel="0 = no vehicle",
         description="vehicle box coverage of each cell at t..t+4, in [0, 1]; >= 0.5 is positive",
+        attributes=(("target_time_offsets", TARGET_TIME_OFFSETS),),
     ),
     ArraySpec(
         name="flow",
@@ -153,6 +182,7 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         sentinel="0 where flow_valid is false",
         description="backward flow F_{t+k}, k=1..4: position at t+k-1 minus position at t+k, "
         "grid axes (col, row), cells of the 240 grid",
+        attributes=(("flow_time_offsets", FLOW_TIME_OFFSETS), ("vector_axes", VECTOR_AXES)),
     ),
     ArraySpec(
         name="flow_valid",
@@ -164,6 +194,7 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value=False,
         sentinel="false = no flow (no vehicle at t+k, or its instance absent at t+k-1)",
         description="cells where flow is defined",
+        attributes=(("flow_time_offsets", FLOW_TIME_OFFSETS), ("vector_axes", VECTOR_AXES)),
     ),
     ArraySpec(
         name="instance",
@@ -175,6 +206,7 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value=0,
         sentinel="0 = no vehicle",
         description="per-window vehicle instance id of each positive cell (coverage >= 0.5) at t..t+4",
+        attributes=(("target_time_offsets", TARGET_TIME_OFFSETS),),
     ),
     ArraySpec(
         name="instance_dynamic",
@@ -208,6 +240,7 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value="",
         sentinel="'' = unwritten window",
         description="sample tokens of t-2..t+4",
+        attributes=(("frame_offsets", FRAME_OFFSETS),),
     ),
     ArraySpec(
         name="timestamp_us",
@@ -219,6 +252,7 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value=0,
         sentinel="0 = unwritten window",
         description="keyframe timestamps of t-2..t+4",
+        attributes=(("frame_offsets", FRAME_OFFSETS),),
     ),
     ArraySpec(
         name="frame_pose",
@@ -229,7 +263,9 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         chunks=(1, None, None),
         fill_value=0.0,
         sentinel="0 = unwritten window",
-        description="flat world pose of the ego at t-2..t+4; frame 2 (t) is the window's frame",
+        description="flat world pose of the ego at t-2..t+4; frame PRESENT_INDEX (t) is the "
+        "window's frame",
+        attributes=(("frame_offsets", FRAME_OFFSETS),),
     ),
     ArraySpec(
         name="scene_name",
@@ -401,16 +437,6 @@ SCENE_ARRAYS: tuple[ArraySpec, ...] = (
     ),
 )
 
-#: Attributes of the root group; each key must be present.
-ROOT_ATTRIBUTES: dict[str, str] = {
-    "schema_version": "SCHEMA_VERSION of the package that wrote the store",
-    "config": "the full preprocessing config (dict), compared on resume",
-    "source": "{'dataroot': str, 'version': str}",
-    "code_version": "dogm-flow version and git commit that wrote the store",
-    "counts": "{'scenes': int, 'windows': int, 'windows_per_split': {split: int}}",
-    "scenes": "ordered list of {'name', 'split', 'keyframes', 'window_start', 'window_stop'}",
-}
-
 #: Attributes of a committed scene group.
 SCENE_ATTRIBUTES: dict[str, str] = {
     "complete": "true; written when the scene is staged, the group is renamed into place last",
@@ -447,22 +473,54 @@ def scene_array(name: str) -> ArraySpec:
     raise KeyError(f"scenes/*/{name} is not an array of schema v{SCHEMA_VERSION}")
 
 
+def array_attributes(spec: ArraySpec) -> dict[str, Any]:
+    """The attributes a writer gives the array of ``spec`` (JSON-ready)."""
+    attrs: dict[str, Any] = {
+        "units": spec.units,
+        "description": spec.description,
+        "sentinel": spec.sentinel,
+    }
+    attrs.update({k: list(v) if isinstance(v, tuple) else v for k, v in spec.attributes})
+    return attrs
+
+
+def _spec_as_dict(spec: ArraySpec) -> dict[str, Any]:
+    return {
+        "name": spec.name,
+        "group": spec.group,
+        "dims": list(spec.dims),
+        "dtype": spec.dtype,
+        "units": spec.units,
+        "chunks": list(spec.chunks),
+        "fill_value": spec.fill_value,
+        "sentinel": spec.sentinel,
+        "description": spec.description,
+        "compressor": spec.compressor.metadata(spec.dtype),
+        "attributes": array_attributes(spec),
+    }
+
+
 def schema_as_dict() -> dict[str, Any]:
     """The whole schema as JSON-ready data (the golden file of the tests)."""
     return {
         "schema_version": SCHEMA_VERSION,
+        "window_frames": WINDOW_FRAMES,
+        "present_index": PRESENT_INDEX,
+        "grid_cells": GRID_CELLS,
+        "grid_resolution_m": GRID_RESOLUTION_M,
         "max_instances": MAX_INSTANCES,
         "input_channels": list(INPUT_CHANNELS),
         "input_channel_units": list(INPUT_CHANNEL_UNITS),
         "state_channels": list(STATE_CHANNELS),
         "pose_fields": list(POSE_FIELDS),
         "covariance_fields": list(COVARIANCE_FIELDS),
+        "chunk_key_separator": CHUNK_KEY_SEPARATOR,
         "window_dimensions": [asdict(d) for d in WINDOW_DIMENSIONS],
         "scene_dimensions": [asdict(d) for d in SCENE_DIMENSIONS],
-        "arrays": [
-            {**asdict(a), "dims": list(a.dims), "chunks": list(a.chunks)} for a in all_arrays()
-        ],
+        "arrays": [_spec_as_dict(a) for a in all_arrays()],
         "root_attributes": dict(ROOT_ATTRIBUTES),
+        "optional_root_attributes": dict(OPTIONAL_ROOT_ATTRIBUTES),
+        "ground_truth_keys": list(GROUND_TRUTH_KEYS),
         "scene_attributes": dict(SCENE_ATTRIBUTES),
         "partial_suffix": PARTIAL_SUFFIX,
     }

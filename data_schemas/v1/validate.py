@@ -16,20 +16,26 @@ import numpy as np
 from numpy.typing import NDArray
 
 from data_schemas.v1.arrays import (
-    MAX_INSTANCES,
     PARTIAL_SUFFIX,
-    ROOT_ATTRIBUTES,
     SCENE_ARRAYS,
     SCENE_ATTRIBUTES,
     SCENE_DIMENSIONS,
     SCENES_GROUP,
-    SCHEMA_VERSION,
     WINDOW_ARRAYS,
     WINDOW_DIMENSIONS,
     WINDOWS_GROUP,
     ArraySpec,
     DimensionSpec,
 )
+from data_schemas.v1.attributes import root_attribute_problems
+from data_schemas.v1.codecs import CHUNK_KEY_SEPARATOR, codec_problems
+from data_schemas.v1.layout import (
+    INPUT_CHANNELS,
+    INPUT_PROBABILITY_CHANNELS,
+    MAX_INSTANCES,
+    POSITIVE_COVERAGE,
+)
+from data_schemas.v1.store import schema_version_problem
 
 #: Tolerance of the probability checks (float16 storage rounds to ~1e-3).
 PROBABILITY_TOLERANCE = 2e-3
@@ -130,6 +136,18 @@ def _check_array(
         problems.append(
             Problem(location=path, message=f"fill_value {fill!r}, expected {spec.fill_value!r}")
         )
+    for message in codec_problems(meta.get("codecs") or [], spec.dtype, spec.compressor):
+        problems.append(Problem(location=path, message=message))
+    key = meta.get("chunk_key_encoding") or {}
+    separator = (key.get("configuration") or {}).get("separator", "/")
+    if key.get("name") != "default" or separator != CHUNK_KEY_SEPARATOR:
+        problems.append(
+            Problem(
+                location=path,
+                message=f"chunk_key_encoding {key!r}, expected default with separator "
+                f"{CHUNK_KEY_SEPARATOR!r}",
+            )
+        )
     units = (meta.get("attributes") or {}).get("units")
     if units != spec.units:
         problems.append(
@@ -154,18 +172,14 @@ def validate_metadata(nodes: Mapping[str, Mapping[str, Any]]) -> list[Problem]:
     if root is None or root.get("node_type") != "group":
         return [Problem(location="/", message="no root group")]
     attrs = root.get("attributes") or {}
-    for key in ROOT_ATTRIBUTES:
-        if key not in attrs:
-            problems.append(Problem(location="/attributes", message=f"missing attribute {key!r}"))
     version = attrs.get("schema_version")
-    if version is not None and str(version) != SCHEMA_VERSION:
+    version_problem = schema_version_problem(version) if version is not None else None
+    if version_problem is not None:
         problems.append(
-            Problem(
-                location="/attributes/schema_version",
-                message=f"store has schema version {version!r}, this validator checks {SCHEMA_VERSION!r}",
-            )
+            Problem(location="/attributes/schema_version", message=f"store has {version_problem}")
         )
         return problems
+    problems += [Problem(location=loc, message=msg) for loc, msg in root_attribute_problems(attrs)]
     for path, meta in nodes.items():
         if "_unreadable" in meta:
             problems.append(
@@ -313,7 +327,7 @@ def check_window_values(arrays: Mapping[str, NDArray[Any]], index: int) -> list[
     inputs = np.asarray(arrays["inputs"], dtype=np.float32)
     if not np.isfinite(inputs).all():
         problems.append(Problem(location=loc.format("inputs"), message="non-finite values"))
-    probs = inputs[:, [0, 1, 2, 5]]
+    probs = inputs[:, [INPUT_CHANNELS.index(c) for c in INPUT_PROBABILITY_CHANNELS]]
     if probs.size and (probs.min() < -tol or probs.max() > 1 + tol):
         problems.append(
             Problem(
@@ -321,7 +335,8 @@ def check_window_values(arrays: Mapping[str, NDArray[Any]], index: int) -> list[
                 message=f"probability channels outside [0, 1]: [{probs.min():.4f}, {probs.max():.4f}]",
             )
         )
-    total = inputs[:, 0] + inputs[:, 1] + inputs[:, 2]
+    u, d, st = (INPUT_CHANNELS.index(c) for c in ("unknown", "dynamic", "static"))
+    total = inputs[:, u] + inputs[:, d] + inputs[:, st]
     if total.size and total.max() > 1 + 3 * tol:
         problems.append(
             Problem(
@@ -353,10 +368,11 @@ def check_window_values(arrays: Mapping[str, NDArray[Any]], index: int) -> list[
         problems.append(
             Problem(location=loc.format("instance"), message=f"ids outside [0, {MAX_INSTANCES})")
         )
-    elif (instance > 0).any() and (vehicle[instance > 0] < 0.5 - tol).any():
+    elif (instance > 0).any() and (vehicle[instance > 0] < POSITIVE_COVERAGE - tol).any():
         problems.append(
             Problem(
-                location=loc.format("instance"), message="instance id on a cell with coverage < 0.5"
+                location=loc.format("instance"),
+                message=f"instance id on a cell with coverage < {POSITIVE_COVERAGE}",
             )
         )
     tokens = np.asarray(arrays["instance_token"], dtype=object)

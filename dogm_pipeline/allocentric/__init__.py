@@ -6,28 +6,18 @@ from dogm_pipeline.allocentric.resample import (
     vector_rotation,
 )
 from dogm_pipeline.allocentric.window import (
-    INPUT_FRAMES,
-    PRESENT_INDEX,
-    WINDOW_FRAMES,
     AllocentricConfig,
     DogmGrid,
     input_frame,
-    window_count,
     window_inputs,
-    window_keyframes,
 )
 
 __all__ = [
-    "INPUT_FRAMES",
-    "PRESENT_INDEX",
-    "WINDOW_FRAMES",
     "AllocentricConfig",
     "DogmGrid",
     "input_frame",
     "resample_dogm",
     "source_pixel_from_target_pixel",
     "vector_rotation",
-    "window_count",
     "window_inputs",
-    "window_keyframes",
 ]

@@ -9,13 +9,10 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import NDArray
 
+from data_schemas import v1
 from dogm_pipeline.allocentric.resample import DYNAMIC, STATIC, UNKNOWN, resample_dogm
+from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.geometry import OUTPUT_GRID, FlatPose, GridSpec
-
-#: Keyframes per window t-2..t+4, inputs t-2..t, targets t..t+4.
-WINDOW_FRAMES = 7
-INPUT_FRAMES = 3
-PRESENT_INDEX = 2
 
 
 class DogmGrid(Protocol):
@@ -34,16 +31,6 @@ class DogmGrid(Protocol):
     def velocity(self) -> NDArray[np.float32]: ...
 
 
-def window_count(num_keyframes: int) -> int:
-    """Windows of a scene: one per run of 7 consecutive keyframes (40 keyframes -> 34)."""
-    return max(0, num_keyframes - WINDOW_FRAMES + 1)
-
-
-def window_keyframes(window_in_scene: int) -> range:
-    """Keyframe indices t-2..t+4 of the scene's window number ``window_in_scene``."""
-    return range(window_in_scene, window_in_scene + WINDOW_FRAMES)
-
-
 @dataclass(frozen=True, kw_only=True)
 class AllocentricConfig:
     """Allo-centric resampling.
@@ -57,7 +44,7 @@ class AllocentricConfig:
 
     def __post_init__(self) -> None:
         if not 1 <= self.samples_per_side <= 8:
-            raise ValueError(f"samples_per_side must be in [1, 8], got {self.samples_per_side}")
+            raise ConfigError(f"samples_per_side must be in [1, 8], got {self.samples_per_side}")
 
 
 def input_frame(
@@ -67,7 +54,7 @@ def input_frame(
     config: AllocentricConfig,
     target: GridSpec = OUTPUT_GRID,
 ) -> NDArray[np.float32]:
-    """(6, H, W) float32 input channels of one DOGM frame in the target frame.
+    """(C, H, W) float32 input channels (v1.INPUT_CHANNELS) of one DOGM frame in the target frame.
 
     Channels (CONVENTIONS.md §3): unknown, dynamic, static (probabilities), velocity u, v (m/s,
     world-referenced, target grid channels (col, row)), semantics (the given (H, W) grid).
@@ -81,9 +68,15 @@ def input_frame(
         world_from_target,
         samples_per_side=config.samples_per_side,
     )
-    return np.stack(
-        [states[UNKNOWN], states[DYNAMIC], states[STATIC], velocity[0], velocity[1], semantics]
-    ).astype(np.float32)
+    channels = {
+        "unknown": states[UNKNOWN],
+        "dynamic": states[DYNAMIC],
+        "static": states[STATIC],
+        "velocity_u": velocity[0],
+        "velocity_v": velocity[1],
+        "semantics": semantics,
+    }
+    return np.stack([channels[name] for name in v1.INPUT_CHANNELS]).astype(np.float32)
 
 
 def window_inputs(
@@ -93,9 +86,10 @@ def window_inputs(
     config: AllocentricConfig,
     target: GridSpec = OUTPUT_GRID,
 ) -> NDArray[np.float32]:
-    """(3, 6, H, W) float32 inputs of a window: DOGMs t-2..t moved into the ego frame at t."""
-    if len(frames) != INPUT_FRAMES or len(semantics) != INPUT_FRAMES:
-        raise ValueError(f"expected {INPUT_FRAMES} frames and semantics grids")
+    """(T, C, H, W) float32 inputs of a window (v1.INPUT_FRAMES, v1.INPUT_CHANNELS): the DOGMs
+    t-2..t moved into the ego frame at t."""
+    if len(frames) != v1.INPUT_FRAMES or len(semantics) != v1.INPUT_FRAMES:
+        raise ValueError(f"expected {v1.INPUT_FRAMES} frames and semantics grids")
     return np.stack(
         [
             input_frame(f, world_from_present, s, config, target)

@@ -11,9 +11,6 @@ from dogm_pipeline.ground_truth.config import (
 )
 from dogm_pipeline.ground_truth.raster import Footprints, rasterize_footprints
 from dogm_pipeline.ground_truth.window import (
-    MAX_INSTANCES,
-    PRESENT_INDEX,
-    WINDOW_FRAMES,
     FrameTruth,
     GroundTruthError,
     WindowTruth,
@@ -24,11 +21,8 @@ from dogm_pipeline.ground_truth.window import (
 )
 
 __all__ = [
-    "MAX_INSTANCES",
-    "PRESENT_INDEX",
     "TWO_WHEELER_CATEGORIES",
     "VEHICLE_CATEGORIES",
-    "WINDOW_FRAMES",
     "FlatBoxes",
     "FlowMode",
     "Footprints",

@@ -5,7 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from data_schemas import v1
 from dogm_pipeline.categories import TWO_WHEELER_CATEGORIES, VEHICLE_CATEGORIES
+from dogm_pipeline.errors import ConfigError
 
 __all__ = ["TWO_WHEELER_CATEGORIES", "VEHICLE_CATEGORIES", "GroundTruthConfig"]
 
@@ -33,19 +35,19 @@ class GroundTruthConfig:
     include_two_wheelers: bool = False
     flow_mode: FlowMode = "centroid"
     supersample: int = 4
-    dynamic_speed_mps: float = 0.5
-    positive_coverage: float = 0.5
+    dynamic_speed_mps: float = v1.DYNAMIC_SPEED_MPS
+    positive_coverage: float = v1.POSITIVE_COVERAGE
     extra_categories: tuple[str, ...] = field(default=())
 
     def __post_init__(self) -> None:
         if self.flow_mode not in ("centroid", "rigid"):
-            raise ValueError(f"flow_mode must be 'centroid' or 'rigid', got {self.flow_mode!r}")
+            raise ConfigError(f"flow_mode must be 'centroid' or 'rigid', got {self.flow_mode!r}")
         if not 1 <= self.supersample <= 16:
-            raise ValueError(f"supersample must be in [1, 16], got {self.supersample}")
+            raise ConfigError(f"supersample must be in [1, 16], got {self.supersample}")
         if not self.dynamic_speed_mps >= 0:
-            raise ValueError(f"dynamic_speed_mps must be >= 0, got {self.dynamic_speed_mps}")
+            raise ConfigError(f"dynamic_speed_mps must be >= 0, got {self.dynamic_speed_mps}")
         if not 0 < self.positive_coverage <= 1:
-            raise ValueError(f"positive_coverage must be in (0, 1], got {self.positive_coverage}")
+            raise ConfigError(f"positive_coverage must be in (0, 1], got {self.positive_coverage}")
 
     @property
     def categories(self) -> tuple[str, ...]:
@@ -70,5 +72,5 @@ class GroundTruthConfig:
             known["extra_categories"] = tuple(known["extra_categories"])
         unknown = sorted(set(data) - set(known))
         if unknown:
-            raise ValueError(f"unknown ground-truth config keys {unknown}")
+            raise ConfigError(f"unknown ground-truth config keys {unknown}")
         return GroundTruthConfig(**known)

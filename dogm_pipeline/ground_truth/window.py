@@ -12,18 +12,13 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from data_schemas.v1 import MAX_INSTANCES
+from data_schemas.v1 import MAX_INSTANCES, PRESENT_INDEX, TARGET_FRAMES, WINDOW_FRAMES
 from dogm_pipeline.errors import DogmError
 from dogm_pipeline.geometry import FlatPose, GridSpec
 from dogm_pipeline.ground_truth.boxes import FlatBoxes, vehicle_boxes
 from dogm_pipeline.ground_truth.config import GroundTruthConfig
 from dogm_pipeline.ground_truth.raster import rasterize_footprints
 from dogm_pipeline.sensors.records import Keyframe
-
-#: Keyframes per window: t-2..t+4 (CONVENTIONS.md §1).
-WINDOW_FRAMES = 7
-#: Index of the present keyframe t in a window.
-PRESENT_INDEX = 2
 
 
 class GroundTruthError(DogmError):
@@ -123,7 +118,7 @@ def window_ground_truth(
         tokens[slot] = tok
 
     h, w = grid.shape
-    n_targets = WINDOW_FRAMES - PRESENT_INDEX
+    n_targets = TARGET_FRAMES
     vehicle = np.zeros((n_targets, h, w), np.float32)
     instance = np.zeros((n_targets, h, w), np.int32)
     flow = np.zeros((n_targets - 1, 2, h, w), np.float32)

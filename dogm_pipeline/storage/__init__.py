@@ -1,11 +1,13 @@
 """Stores of schema v1 (zarr v3): the only package of the pipeline that imports zarr."""
 
-from dogm_pipeline.storage.inspect import summarize_store, validate_store
-from dogm_pipeline.storage.records import SceneArrays, ScenePlan, WindowArrays
+from dogm_pipeline.storage.records import SceneArrays, WindowArrays
+from dogm_pipeline.storage.summary import summarize_store
+from dogm_pipeline.storage.validation import validate_store
 from dogm_pipeline.storage.zarr_store import (
     begin_scene,
     check_compatible,
     commit_scene,
+    create_array,
     create_store,
     open_windows,
     read_root_attributes,
@@ -21,11 +23,11 @@ from dogm_pipeline.storage.zarr_store import (
 
 __all__ = [
     "SceneArrays",
-    "ScenePlan",
     "WindowArrays",
     "begin_scene",
     "check_compatible",
     "commit_scene",
+    "create_array",
     "create_store",
     "open_windows",
     "read_root_attributes",

@@ -2,45 +2,12 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-
-@dataclass(frozen=True, kw_only=True)
-class ScenePlan:
-    """Where a scene's windows go, fixed from the tables before any filtering."""
-
-    name: str
-    split: str
-    keyframes: int
-    window_start: int
-    window_stop: int
-
-    @property
-    def num_windows(self) -> int:
-        return self.window_stop - self.window_start
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "split": self.split,
-            "keyframes": self.keyframes,
-            "window_start": self.window_start,
-            "window_stop": self.window_stop,
-        }
-
-    @staticmethod
-    def from_dict(d: dict[str, Any]) -> ScenePlan:
-        return ScenePlan(
-            name=str(d["name"]),
-            split=str(d["split"]),
-            keyframes=int(d["keyframes"]),
-            window_start=int(d["window_start"]),
-            window_stop=int(d["window_stop"]),
-        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -75,6 +42,14 @@ class SceneArrays:
     sample_token: NDArray[np.object_]
     attributes: dict[str, Any]
 
+    def fields(self) -> dict[str, NDArray[Any]]:
+        """The arrays by their ``scenes/<name>/`` array name."""
+        return {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.name != "attributes"
+        }
+
 
 @dataclass(frozen=True, kw_only=True)
 class WindowArrays:
@@ -91,13 +66,6 @@ class WindowArrays:
     timestamp_us: NDArray[np.int64]
     frame_pose: NDArray[np.float64]
 
-    def ground_truth_fields(self) -> dict[str, NDArray[Any]]:
-        """The arrays that ``regen-flow`` replaces."""
-        return {
-            "vehicle": self.vehicle,
-            "flow": self.flow,
-            "flow_valid": self.flow_valid,
-            "instance": self.instance,
-            "instance_dynamic": self.instance_dynamic,
-            "instance_token": self.instance_token,
-        }
+    def fields(self) -> dict[str, NDArray[Any]]:
+        """The arrays by their ``windows/`` array name."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}

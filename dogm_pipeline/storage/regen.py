@@ -18,11 +18,10 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import zarr
 
 from data_schemas import v1
-from dogm_pipeline.storage.zarr_store import _create, _extra_window_attrs
+from dogm_pipeline.storage.zarr_store import as_stored, create_array
 
 #: The window arrays that regen-flow recomputes.
 GROUND_TRUTH_ARRAYS: tuple[str, ...] = (
@@ -61,7 +60,7 @@ def begin_staging(path: Path, num_windows: int) -> zarr.Group:
     for name in GROUND_TRUTH_ARRAYS:
         spec = v1.window_array(name)
         shape = (num_windows,) + tuple(int(sizes[d] or 0) for d in spec.dims[1:])
-        _create(group, spec, shape, _extra_window_attrs(name))
+        create_array(group, spec, shape)
     return group
 
 
@@ -70,11 +69,7 @@ def write_staged(group: zarr.Group, index: int, values: Mapping[str, Any]) -> No
     for name in GROUND_TRUTH_ARRAYS:
         arr = group[name]
         assert isinstance(arr, zarr.Array)
-        spec = v1.window_array(name)
-        data = (
-            values[name] if spec.dtype == "string" else np.asarray(values[name]).astype(spec.dtype)
-        )
-        arr[index : index + 1] = data[None]
+        arr[index : index + 1] = as_stored(v1.window_array(name), values[name])[None]
 
 
 def stage_scene(path: Path, scene: str, values: Mapping[str, Any]) -> None:
@@ -82,10 +77,8 @@ def stage_scene(path: Path, scene: str, values: Mapping[str, Any]) -> None:
     group = zarr.open_group(str(path / STAGING / v1.SCENES_GROUP / scene), mode="w", zarr_format=3)
     for name in SCENE_GROUND_TRUTH_ARRAYS:
         spec = v1.scene_array(name)
-        data = (
-            values[name] if spec.dtype == "string" else np.asarray(values[name]).astype(spec.dtype)
-        )
-        arr = _create(group, spec, tuple(data.shape))
+        data = as_stored(spec, values[name])
+        arr = create_array(group, spec, tuple(data.shape))
         if data.size:
             arr[...] = data
 

@@ -31,7 +31,7 @@ from data_schemas import v1
 from dogm_pipeline.errors import StoreError
 from dogm_pipeline.geometry import FlatPose, GridSpec
 from dogm_pipeline.storage.codecs import compressor
-from dogm_pipeline.storage.records import SceneArrays, ScenePlan, WindowArrays
+from dogm_pipeline.storage.records import SceneArrays, WindowArrays
 
 #: Suffix of a store being created (renamed to its name when complete).
 CREATING_SUFFIX = ".creating"
@@ -45,51 +45,28 @@ def _jsonable(value: Any) -> Any:
     return json.loads(json.dumps(value))
 
 
-def _fill(spec: v1.ArraySpec) -> Any:
-    return spec.fill_value
-
-
-def _create(
-    group: zarr.Group,
-    spec: v1.ArraySpec,
-    shape: tuple[int, ...],
-    extra: Mapping[str, Any] | None = None,
-) -> zarr.Array:
+def create_array(group: zarr.Group, spec: v1.ArraySpec, shape: tuple[int, ...]) -> zarr.Array:
+    """Create (or replace) the array of ``spec`` in ``group`` as the schema declares it."""
     dtype: Any = str if spec.dtype == "string" else spec.dtype
-    attrs: dict[str, Any] = {
-        "units": spec.units,
-        "description": spec.description,
-        "sentinel": spec.sentinel,
-    }
-    if extra:
-        attrs.update(extra)
     return group.create_array(
         spec.name,
         shape=shape,
         chunks=spec.chunk_shape(shape),
         dtype=dtype,
-        compressors=[compressor(spec.name)],
-        fill_value=_fill(spec),
+        compressors=[compressor(spec)],
+        fill_value=spec.fill_value,
         dimension_names=spec.dims,
-        attributes=attrs,
+        attributes=v1.array_attributes(spec),
+        chunk_key_encoding={"name": "default", "separator": v1.CHUNK_KEY_SEPARATOR},
         overwrite=True,
     )
 
 
-def _extra_window_attrs(name: str) -> dict[str, Any]:
-    if name == "inputs":
-        return {
-            "channel_names": list(v1.INPUT_CHANNELS),
-            "channel_units": list(v1.INPUT_CHANNEL_UNITS),
-            "input_time_offsets": [-2, -1, 0],
-        }
-    if name in ("vehicle", "instance"):
-        return {"target_time_offsets": [0, 1, 2, 3, 4]}
-    if name in ("flow", "flow_valid"):
-        return {"flow_time_offsets": [1, 2, 3, 4], "vector_axes": ["col", "row"]}
-    if name in ("sample_token", "timestamp_us", "frame_pose"):
-        return {"frame_offsets": [-2, -1, 0, 1, 2, 3, 4]}
-    return {}
+def as_stored(spec: v1.ArraySpec, value: Any) -> NDArray[Any]:
+    """``value`` in the dtype the schema declares for ``spec`` (strings as an object array)."""
+    if spec.dtype == "string":
+        return np.asarray(value, dtype=object)
+    return np.asarray(value).astype(spec.dtype)
 
 
 def _object(values: Sequence[str]) -> NDArray[np.object_]:
@@ -100,7 +77,7 @@ def _object(values: Sequence[str]) -> NDArray[np.object_]:
 
 def create_store(
     path: Path,
-    plans: Sequence[ScenePlan],
+    plans: Sequence[v1.SceneEntry],
     attributes: Mapping[str, Any],
 ) -> None:
     """Create an empty store for these scenes (overwrites whatever is at ``path``).
@@ -123,8 +100,9 @@ def create_store(
     attrs.update(
         schema_version=v1.SCHEMA_VERSION,
         counts={"scenes": len(plans), "windows": n, "windows_per_split": per_split},
-        scenes=[p.to_dict() for p in plans],
+        scenes=[p.to_json() for p in plans],
     )
+    v1.parse_root_attributes(attrs, where=f"the new store {final}")  # never write a malformed one
     root.attrs.update(attrs)
     root.create_group(v1.SCENES_GROUP)
     windows = root.create_group(
@@ -133,58 +111,50 @@ def create_store(
     arrays = {}
     for spec in v1.WINDOW_ARRAYS:
         shape = (n,) + tuple(_WINDOW_SHAPES[d][0] for d in spec.dims[1:])
-        arrays[spec.name] = _create(windows, spec, shape, _extra_window_attrs(spec.name))
+        arrays[spec.name] = create_array(windows, spec, shape)
     if n:
         arrays["scene_name"][:] = _object([p.name for p in plans for _ in range(p.num_windows)])
         arrays["split"][:] = _object([p.split for p in plans for _ in range(p.num_windows)])
         arrays["present_keyframe"][:] = np.array(
-            [2 + i for p in plans for i in range(p.num_windows)], dtype=np.int32
+            [v1.present_keyframe(i) for p in plans for i in range(p.num_windows)], dtype=np.int32
         )
     if final.exists():
         shutil.rmtree(final)
     os.replace(path, final)
 
 
-def read_root_attributes(path: Path) -> dict[str, Any]:
-    """Root attributes of an existing store.
+def read_root_attributes(path: Path) -> v1.RootAttributes:
+    """Typed root attributes of an existing store (its schema version checked).
 
     Raises:
-        StoreError: no zarr v3 store at ``path``.
+        StoreError: no store at ``path``, another schema version or malformed attributes.
     """
-    meta = path / "zarr.json"
-    if not meta.is_file():
-        raise StoreError(f"{path} is not a dogm-flow store (no zarr.json); check the path")
-    try:
-        doc = json.loads(meta.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise StoreError(
-            f"{meta} is unreadable ({exc}); remove the store or pass --overwrite"
-        ) from None
-    return dict(doc.get("attributes") or {})
+    return v1.open_store(path).attributes
 
 
-def check_compatible(path: Path, attributes: Mapping[str, Any], plans: Sequence[ScenePlan]) -> None:
+def check_compatible(
+    path: Path, attributes: Mapping[str, Any], plans: Sequence[v1.SceneEntry]
+) -> None:
     """Refuse to resume a store made with another schema version, config, source or scenes.
 
     Raises:
         StoreError: naming the store and what differs; the fix is --overwrite or another --out.
     """
-    found = read_root_attributes(path)
     hint = "pass --overwrite to replace it, or choose another --out"
-    version = found.get("schema_version")
-    if str(version) != v1.SCHEMA_VERSION:
-        raise StoreError(
-            f"store {path} has schema version {version!r}, this code writes {v1.SCHEMA_VERSION!r}; {hint}"
-        )
+    try:
+        found = read_root_attributes(path)
+    except StoreError as exc:
+        raise StoreError(f"{exc}; {hint}") from None
     want = _jsonable(dict(attributes))
-    if found.get("config") != want.get("config"):
-        diff = _dict_diff(found.get("config") or {}, want.get("config") or {})
+    if found.config != want.get("config"):
+        diff = _dict_diff(found.config, want.get("config") or {})
         raise StoreError(f"store {path} was made with another config (differs in {diff}); {hint}")
-    if found.get("source") != want.get("source"):
+    source = {"dataroot": found.source.dataroot, "version": found.source.version}
+    if source != want.get("source"):
         raise StoreError(
-            f"store {path} was made from source {found.get('source')}, not {want.get('source')}; {hint}"
+            f"store {path} was made from source {source}, not {want.get('source')}; {hint}"
         )
-    if found.get("scenes") != [p.to_dict() for p in plans]:
+    if list(found.scenes) != list(plans):
         raise StoreError(f"store {path} was made for other scenes or windows; {hint}")
 
 
@@ -213,7 +183,7 @@ def window_flags(path: Path) -> NDArray[np.bool_]:
     return np.asarray(arr[:], dtype=bool)
 
 
-def scene_is_committed(path: Path, plan: ScenePlan) -> bool:
+def scene_is_committed(path: Path, plan: v1.SceneEntry) -> bool:
     """The scene's group is in place and marked complete (its windows may still be pending)."""
     meta = _scene_dir(path, plan.name) / "zarr.json"
     if not meta.is_file():
@@ -225,7 +195,9 @@ def scene_is_committed(path: Path, plan: ScenePlan) -> bool:
     return attrs.get("complete") is True
 
 
-def scene_is_finished(path: Path, plan: ScenePlan, flags: NDArray[np.bool_] | None = None) -> bool:
+def scene_is_finished(
+    path: Path, plan: v1.SceneEntry, flags: NDArray[np.bool_] | None = None
+) -> bool:
     """Committed and every window of it complete: a resume skips it."""
     if not scene_is_committed(path, plan):
         return False
@@ -253,7 +225,7 @@ def remove_stale_partials(path: Path) -> list[str]:
     return removed
 
 
-def begin_scene(path: Path, plan: ScenePlan) -> None:
+def begin_scene(path: Path, plan: v1.SceneEntry) -> None:
     """Step 1: mark the scene's windows incomplete and drop any earlier copy of it."""
     if plan.num_windows:
         flags = zarr.open_array(str(path / v1.WINDOWS_GROUP / "window_complete"), mode="r+")
@@ -272,46 +244,23 @@ def write_window(
     group: zarr.Group, index: int, window: WindowArrays, fields: Sequence[str] | None = None
 ) -> None:
     """Step 2: write window ``index`` (every array, or only ``fields``)."""
-    values: dict[str, Any] = {
-        "inputs": window.inputs.astype(np.float16),
-        "vehicle": window.vehicle.astype(np.float16),
-        "flow": window.flow.astype(np.float16),
-        "flow_valid": window.flow_valid.astype(bool),
-        "instance": window.instance.astype(np.int32),
-        "instance_dynamic": window.instance_dynamic.astype(bool),
-        "instance_token": window.instance_token,
-        "sample_token": window.sample_token,
-        "timestamp_us": window.timestamp_us.astype(np.int64),
-        "frame_pose": window.frame_pose.astype(np.float64),
-    }
+    values = window.fields()
     for name in fields if fields is not None else values:
         arr = group[name]
         assert isinstance(arr, zarr.Array)
-        arr[index : index + 1] = values[name][None]
+        arr[index : index + 1] = as_stored(v1.window_array(name), values[name])[None]
 
 
-def commit_scene(path: Path, plan: ScenePlan, scene: SceneArrays) -> None:
+def commit_scene(path: Path, plan: v1.SceneEntry, scene: SceneArrays) -> None:
     """Steps 3-5: stage the scene group, rename it into place, mark its windows complete."""
     staging = _partial_dir(path, plan.name)
     if staging.exists():
         shutil.rmtree(staging)
     group = zarr.open_group(str(staging), mode="w", zarr_format=3)
-    values: dict[str, Any] = {
-        "states": scene.states.astype(np.float16),
-        "velocity": scene.velocity.astype(np.float16),
-        "velocity_cov": scene.velocity_cov.astype(np.float16),
-        "velocity_valid": scene.velocity_valid.astype(bool),
-        "vehicle": scene.vehicle.astype(np.float16),
-        "instance": scene.instance.astype(np.int32),
-        "instance_token": scene.instance_token,
-        "grid_pose": scene.grid_pose.astype(np.float64),
-        "ego_pose": scene.ego_pose.astype(np.float64),
-        "timestamp_us": scene.timestamp_us.astype(np.int64),
-        "sample_token": scene.sample_token,
-    }
+    values = scene.fields()
     for spec in v1.SCENE_ARRAYS:
-        data = values[spec.name]
-        arr = _create(group, spec, tuple(data.shape))
+        data = as_stored(spec, values[spec.name])
+        arr = create_array(group, spec, tuple(data.shape))
         if data.size:
             arr[...] = data
     group.attrs.update(

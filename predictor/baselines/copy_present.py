@@ -5,6 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from data_schemas import v1
 from predictor.data.batch import INPUT_CHANNELS
 from predictor.model.outputs import LatentMode, ModelOutput
 
@@ -21,7 +22,9 @@ class CopyPresent(nn.Module):
             ``semantics``); all six stored channels by default.
     """
 
-    def __init__(self, horizon: int = 4, input_channels: tuple[str, ...] = INPUT_CHANNELS):
+    def __init__(
+        self, horizon: int = v1.FUTURE_FRAMES, input_channels: tuple[str, ...] = INPUT_CHANNELS
+    ):
         super().__init__()
         if "semantics" not in input_channels:
             raise ValueError(f"input_channels must contain 'semantics', got {input_channels}")

@@ -1,11 +1,10 @@
-"""Fast reads of one window's chunk: decode the chunk file directly when the array's zarr v3
-metadata is the simple layout the store writes, else go through zarr.
+"""Fast reads of one window's chunk, decoded as :mod:`data_schemas.v1` declares it.
 
-The store writes every ``windows/`` array with a regular grid of one window per chunk, the
-default chunk-key encoding (``c/<i>/0/...``), a little-endian ``bytes`` codec and one blosc or
-zstd compressor. For exactly that metadata a chunk is ``decompress(file)`` viewed as the
-array's dtype: this skips zarr's asyncio machinery, which costs ~1-2 ms per array read and
-dominated the loader. Anything else (other codecs, a remote store) takes the zarr path.
+Every ``windows/`` array holds one window per chunk. When an array's ``zarr.json`` shows the
+codecs, chunk grid and chunk-key encoding that the schema declares for it, a chunk is
+``decompress(file)`` viewed as the array's dtype: this skips zarr's asyncio machinery, which
+costs about a millisecond per array read and dominated the loader. Anything else (another
+layout, string arrays) is read through zarr.
 """
 
 from __future__ import annotations
@@ -18,43 +17,47 @@ import numcodecs
 import numpy as np
 from numpy.typing import NDArray
 
-_NUMERIC = {"float16", "float32", "float64", "int32", "int64", "uint8", "bool"}
+from data_schemas import v1
+
+
+def _decoder(codec: v1.CodecSpec) -> Any:
+    """The numcodecs decoder of a declared compressor (decompression reads its own header)."""
+    conf = codec.config
+    if codec.name == "blosc":
+        return numcodecs.Blosc(cname=conf["cname"], clevel=conf["clevel"])
+    return numcodecs.Zstd(level=conf.get("level", 0))
 
 
 class WindowChunkReader:
-    """Reads ``array[index]`` of a zarr v3 array whose chunks hold one window each."""
+    """Reads ``windows/<name>[index]`` of a store.
 
-    def __init__(self, array_dir: Path | str) -> None:
+    Args:
+        array_dir: folder of the array (``<store>/windows/<name>``).
+        spec: the schema's declaration of the array (default: looked up by folder name).
+    """
+
+    def __init__(self, array_dir: Path | str, spec: v1.ArraySpec | None = None) -> None:
         self.array_dir = Path(array_dir)
+        self.spec = spec if spec is not None else v1.window_array(self.array_dir.name)
         meta = json.loads((self.array_dir / "zarr.json").read_text())
         self.shape = tuple(meta["shape"])
         self.dtype = str(meta["data_type"])
         self.fill_value = meta.get("fill_value")
-        self._decoder = self._direct_decoder(meta)
+        self._decoder = _decoder(self.spec.compressor) if self._declared(meta) else None
         self._zarr: Any = None
 
-    def _direct_decoder(self, meta: dict[str, Any]) -> Any:
-        if self.dtype not in _NUMERIC:
-            return None
+    def _declared(self, meta: dict[str, Any]) -> bool:
+        """The array is laid out exactly as the schema declares, with a numeric dtype."""
+        if self.spec.dtype == "string" or self.dtype != self.spec.dtype:
+            return False
         chunks = meta.get("chunk_grid", {}).get("configuration", {}).get("chunk_shape")
         key = meta.get("chunk_key_encoding", {})
+        separator = key.get("configuration", {}).get("separator", "/")
         if chunks != [1, *self.shape[1:]] or key.get("name") != "default":
-            return None
-        if key.get("configuration", {}).get("separator", "/") != "/":
-            return None
-        codecs = meta.get("codecs", [])
-        if len(codecs) != 2 or codecs[0].get("name") != "bytes":
-            return None
-        if codecs[0].get("configuration", {}).get(
-            "endian", "little"
-        ) != "little" and self.dtype not in ("bool",):
-            return None
-        name, conf = codecs[1].get("name"), codecs[1].get("configuration", {})
-        if name == "blosc":
-            return numcodecs.Blosc(cname=conf.get("cname", "zstd"), clevel=conf.get("clevel", 5))
-        if name == "zstd":
-            return numcodecs.Zstd(level=conf.get("level", 0))
-        return None
+            return False
+        if separator != v1.CHUNK_KEY_SEPARATOR:
+            return False
+        return not v1.codec_problems(meta.get("codecs", []), self.dtype, self.spec.compressor)
 
     @property
     def direct(self) -> bool:
@@ -79,9 +82,7 @@ class WindowChunkReader:
                 self._zarr = zarr.open_array(str(self.array_dir), mode="r")
             out[...] = np.asarray(self._zarr[index])
             return out
-        path = self.array_dir / "c" / str(index)
-        for _ in inner:
-            path = path / "0"
+        path = self.array_dir / v1.chunk_key((index, *(0 for _ in inner)))
         try:
             raw = path.read_bytes()
         except FileNotFoundError:

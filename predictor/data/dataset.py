@@ -18,14 +18,10 @@ import zarr
 from data_schemas import v1
 from predictor.data.batch import INPUT_CHANNELS, WindowBatch
 from predictor.data.chunks import WindowChunkReader
-from predictor.errors import PredictorError
+from predictor.errors import ConfigError
 
 _READ = ("inputs", "vehicle", "flow", "flow_valid", "instance", "instance_dynamic")
 _FIELDS = (*_READ, "index")
-
-
-class StoreReadError(PredictorError):
-    """A store is missing, of another schema version, or has no window to serve."""
 
 
 class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
@@ -42,7 +38,8 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
     ``instance (5, H, W) int64``, ``instance_dynamic (K,) bool``, ``index () int64``.
 
     Raises:
-        StoreReadError: no store, another schema version, unknown channel or split.
+        StoreError: no store, another schema version or malformed attributes.
+        ConfigError: an unknown channel or split.
     """
 
     def __init__(
@@ -52,26 +49,18 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
         splits: Sequence[str] | None = None,
         channels: Sequence[str] | None = None,
     ) -> None:
-        self.store = str(store)
-        meta = Path(self.store) / "zarr.json"
-        if not meta.is_file():
-            raise StoreReadError(
-                f"{self.store} is not a dogm-flow store (no zarr.json); run dogm preprocess"
-            )
-        root = zarr.open_group(self.store, mode="r")
-        version = root.attrs.get("schema_version")
-        if str(version) != v1.SCHEMA_VERSION:
-            raise StoreReadError(
-                f"store {self.store} has schema version {version!r}; this reader needs {v1.SCHEMA_VERSION!r}"
-            )
+        opened = v1.open_store(store)
+        self.store = str(opened.path)
+        #: the ground-truth settings of the store (state them with any result)
+        self.ground_truth = opened.attributes.ground_truth
         names = tuple(channels) if channels is not None else INPUT_CHANNELS
         unknown = [c for c in names if c not in v1.INPUT_CHANNELS]
         if unknown or not names:
-            raise StoreReadError(f"channels {unknown or names} not among {list(v1.INPUT_CHANNELS)}")
+            raise ConfigError(f"channels {unknown or names} not among {list(v1.INPUT_CHANNELS)}")
         self.channels = names
         self._channel_index = [v1.INPUT_CHANNELS.index(c) for c in names]
         self._all_channels = list(self._channel_index) == list(range(len(v1.INPUT_CHANNELS)))
-        windows = root[v1.WINDOWS_GROUP]
+        windows = zarr.open_group(str(opened.path / v1.WINDOWS_GROUP), mode="r")
         complete = np.asarray(windows["window_complete"][:], dtype=bool)  # type: ignore[index]
         split = np.asarray(windows["split"][:], dtype=object)  # type: ignore[index]
         keep = complete.copy()
@@ -79,7 +68,7 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
             known = set(split.tolist())
             bad = [s for s in splits if s not in known]
             if bad:
-                raise StoreReadError(
+                raise ConfigError(
                     f"splits {bad} not in store {self.store} (it has {sorted(known)})"
                 )
             keep &= np.isin(split, list(splits))
@@ -99,7 +88,7 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
     def _open(self) -> dict[str, Any]:
         if self._arrays is None:
             base = Path(self.store) / v1.WINDOWS_GROUP
-            self._arrays = {n: WindowChunkReader(base / n) for n in _READ}
+            self._arrays = {n: WindowChunkReader(base / n, v1.window_array(n)) for n in _READ}
         return self._arrays
 
     def __getitem__(self, item: int) -> dict[str, torch.Tensor]:
@@ -111,21 +100,22 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
         decoded into a reused float16 buffer and converted straight into the batch tensors,
         without the per-item tensors and the stack of the usual collate.
 
-        (Allocating the batch in shared memory here was measured slower than letting the
-        DataLoader move it: 35 vs 54 windows/s with 2 workers on the loaded 2-core machine.)"""
+        (The batch is not allocated in shared memory here: that was measured slower than
+        letting the DataLoader move it; see docs/predictor.md.)"""
         arrays = self._open()
         b, c = len(items), len(self.channels)
-        h = w = v1.WINDOW_GRID_CELLS
+        h = w = v1.GRID_CELLS
+        t_in, t_out, t_flow = v1.INPUT_FRAMES, v1.TARGET_FRAMES, v1.FUTURE_FRAMES
 
         def alloc(shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
             return torch.empty(shape, dtype=dtype)
 
         out = WindowBatch(
-            inputs=alloc((b, 3, c, h, w), torch.float32),
-            vehicle=alloc((b, 5, h, w), torch.float32),
-            flow=alloc((b, 4, 2, h, w), torch.float32),
-            flow_valid=alloc((b, 4, h, w), torch.bool),
-            instance=alloc((b, 5, h, w), torch.int64),
+            inputs=alloc((b, t_in, c, h, w), torch.float32),
+            vehicle=alloc((b, t_out, h, w), torch.float32),
+            flow=alloc((b, t_flow, len(v1.VECTOR_AXES), h, w), torch.float32),
+            flow_valid=alloc((b, t_flow, h, w), torch.bool),
+            instance=alloc((b, t_out, h, w), torch.int64),
             instance_dynamic=alloc((b, v1.MAX_INSTANCES), torch.bool),
             index=torch.empty(b, dtype=torch.int64),
         )

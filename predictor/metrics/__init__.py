@@ -14,7 +14,6 @@ A whole evaluation: ``MetricSuite`` / ``MetricSuiteConfig``; ``results_markdown`
 """
 
 from predictor.metrics.accumulators import (
-    GRID_RESOLUTION_M,
     EPEAccumulator,
     FlowGroundedAccumulator,
     IoUAccumulator,
@@ -45,7 +44,6 @@ from predictor.metrics.suite import GRID_KINDS, MetricSuite, MetricSuiteConfig, 
 
 __all__ = [
     "GRID_KINDS",
-    "GRID_RESOLUTION_M",
     "ConfusionCounts",
     "DiversityAccumulator",
     "EPEAccumulator",

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from data_schemas import v1
 from predictor.metrics.binary import (
     ConfusionCounts,
     PRCounts,
@@ -25,7 +26,6 @@ from predictor.metrics.binary import (
 from predictor.metrics.inputs import MetricInputError, as_mask, as_probabilities, check_same_shape
 
 #: Cell size of the output grid (CONVENTIONS.md §2), for EPE in metres.
-GRID_RESOLUTION_M = 0.25
 
 
 def _check_kind(self: object, other: object) -> None:
@@ -146,7 +146,7 @@ class EPEAccumulator:
     :func:`predictor.warp.flow_normalised_to_cells`); metres multiply by the resolution.
     """
 
-    def __init__(self, resolution_m: float = GRID_RESOLUTION_M) -> None:
+    def __init__(self, resolution_m: float = v1.GRID_RESOLUTION_M) -> None:
         if not resolution_m > 0:
             raise MetricInputError(f"resolution_m must be > 0, got {resolution_m}")
         self.resolution_m = resolution_m

@@ -33,8 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from data_schemas import v1
 from predictor.metrics.accumulators import (
-    GRID_RESOLUTION_M,
     EPEAccumulator,
     FlowGroundedAccumulator,
     IoUAccumulator,
@@ -66,12 +66,12 @@ class MetricSuiteConfig:
             as vehicles (CONVENTIONS.md §4: stated in every results table).
     """
 
-    num_future_steps: int = 4
-    step_s: float = 0.5
+    num_future_steps: int = v1.FUTURE_FRAMES
+    step_s: float = v1.KEYFRAME_PERIOD_US * 1e-6
     iou_threshold: float = 0.5
     num_thresholds: int = 100
-    soft_iou_target_threshold: float | None = 0.5
-    resolution_m: float = GRID_RESOLUTION_M
+    soft_iou_target_threshold: float | None = v1.POSITIVE_COVERAGE
+    resolution_m: float = v1.GRID_RESOLUTION_M
     retention_min_cells: int = 10
     retention_prob_threshold: float = 0.3
     two_wheelers_as_vehicles: bool = False

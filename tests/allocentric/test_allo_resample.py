@@ -13,9 +13,7 @@ from dogm_pipeline.allocentric import (
     AllocentricConfig,
     input_frame,
     resample_dogm,
-    window_count,
     window_inputs,
-    window_keyframes,
 )
 from dogm_pipeline.geometry import OUTPUT_GRID, FlatPose, GridSpec
 from dogm_pipeline.ground_truth.toy import toy_dogm_frame, toy_scene, turning_ego
@@ -161,10 +159,3 @@ def test_static_world_object_stays_on_its_cell_while_the_ego_drives_and_turns() 
     np.testing.assert_allclose(centroids[2], expected, atol=0.5)
     inputs = window_inputs(frames[:3], target, [zeros] * 3, AllocentricConfig())
     assert inputs.shape == (3, 6, 240, 240) and inputs.dtype == np.float32
-
-
-def test_window_layout() -> None:
-    assert window_count(40) == 34
-    assert window_count(7) == 1
-    assert window_count(6) == 0
-    assert list(window_keyframes(33)) == list(range(33, 40))

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -16,10 +15,9 @@ GOLDEN = Path(__file__).parent / "golden" / "v1.json"
 
 
 def test_schema_matches_the_golden_file() -> None:
-    """A change to v1 is a new schema version: make v2/ instead of editing v1."""
+    """A change to v1 is a new schema version: make v2/ instead of editing v1. The golden
+    file is rewritten only by ``make golden`` (tests/data_schemas/write_golden.py)."""
     current = json.loads(json.dumps(v1.schema_as_dict()))
-    if os.environ.get("DOGM_UPDATE_GOLDEN"):
-        GOLDEN.write_text(json.dumps(current, indent=2) + "\n")
     assert current == json.loads(GOLDEN.read_text())
 
 
@@ -41,39 +39,71 @@ def test_dimensions_are_consistent_within_each_group() -> None:
     assert len(v1.INPUT_CHANNELS) == {d.name: d.size for d in v1.WINDOW_DIMENSIONS}["input_channel"]
 
 
+def _array_meta(spec: v1.ArraySpec, shape: list[int]) -> dict:
+    """The zarr.json of an array of ``spec`` as a conforming writer makes it."""
+    serializer: dict = {"name": v1.serializer_name(spec.dtype)}
+    if serializer["name"] == "bytes":
+        serializer["configuration"] = {"endian": "little"}
+    return {
+        "node_type": "array",
+        "zarr_format": 3,
+        "data_type": spec.dtype,
+        "shape": shape,
+        "dimension_names": list(spec.dims),
+        "fill_value": spec.fill_value,
+        "chunk_grid": {
+            "name": "regular",
+            "configuration": {"chunk_shape": list(spec.chunk_shape(tuple(shape)))},
+        },
+        "chunk_key_encoding": {"name": "default", "configuration": {"separator": "/"}},
+        "codecs": [serializer, spec.compressor.metadata(spec.dtype)],
+        "attributes": v1.array_attributes(spec),
+    }
+
+
 def _metadata_for(n_windows: int) -> dict[str, dict]:
-    """zarr.json documents of a minimal valid store with no scenes."""
+    """zarr.json documents of a minimal valid store: one committed scene of n windows."""
     sizes = {d.name: d.size for d in v1.WINDOW_DIMENSIONS}
+    keyframes = n_windows + v1.WINDOW_FRAMES - 1
+    scene = {"name": "s", "split": "train", "keyframes": keyframes}
+    scene.update(window_start=0, window_stop=n_windows)
+    gt = {"include_two_wheelers": False, "flow_mode": "centroid"}
+    gt.update(dynamic_speed_mps=0.5, positive_coverage=0.5)
     nodes: dict[str, dict] = {
         "": {
             "node_type": "group",
             "zarr_format": 3,
             "attributes": {
                 "schema_version": v1.SCHEMA_VERSION,
-                "config": {},
-                "source": {},
+                "config": {"ground_truth": gt},
+                "source": {"dataroot": "/data", "version": "v1.0-test"},
                 "code_version": "x",
-                "counts": {"windows": n_windows},
-                "scenes": [],
+                "counts": {"scenes": 1, "windows": n_windows},
+                "scenes": [scene],
             },
         },
         "windows": {"node_type": "group", "zarr_format": 3, "attributes": {}},
+        "scenes": {"node_type": "group", "zarr_format": 3, "attributes": {}},
+        "scenes/s": {
+            "node_type": "group",
+            "zarr_format": 3,
+            "attributes": {
+                "complete": True,
+                "window_start": 0,
+                "window_stop": n_windows,
+                "grid_size_cells": 8,
+                "grid_resolution_m": 0.1,
+                "lidar_rate": "keyframes",
+                "num_lidar_sweeps": keyframes,
+            },
+        },
     }
     for a in v1.WINDOW_ARRAYS:
-        shape = [n_windows] + [sizes[d] for d in a.dims[1:]]
-        nodes[f"windows/{a.name}"] = {
-            "node_type": "array",
-            "zarr_format": 3,
-            "data_type": a.dtype,
-            "shape": shape,
-            "dimension_names": list(a.dims),
-            "fill_value": a.fill_value,
-            "chunk_grid": {
-                "name": "regular",
-                "configuration": {"chunk_shape": list(a.chunk_shape(tuple(shape)))},
-            },
-            "attributes": {"units": a.units},
-        }
+        nodes[f"windows/{a.name}"] = _array_meta(a, [n_windows] + [sizes[d] for d in a.dims[1:]])
+    scene_sizes = {d.name: d.size for d in v1.SCENE_DIMENSIONS}
+    scene_sizes.update(keyframe=keyframes, scene_instance=2, filter_row=8, filter_col=8)
+    for a in v1.SCENE_ARRAYS:
+        nodes[f"scenes/s/{a.name}"] = _array_meta(a, [scene_sizes[d] for d in a.dims])
     return nodes
 
 
@@ -81,7 +111,9 @@ def _metadata_for(n_windows: int) -> dict[str, dict]:
 @given(
     n=st.integers(0, 50),
     victim=st.sampled_from([a.name for a in v1.WINDOW_ARRAYS]),
-    field=st.sampled_from(["data_type", "dimension_names", "shape", "units", "missing"]),
+    field=st.sampled_from(
+        ["data_type", "dimension_names", "shape", "units", "codecs", "chunk_keys", "missing"]
+    ),
 )
 def test_metadata_round_trip_and_each_corruption_is_located(
     n: int, victim: str, field: str
@@ -97,6 +129,10 @@ def test_metadata_round_trip_and_each_corruption_is_located(
         meta["shape"] = [n + 1] + meta["shape"][1:]
     elif field == "units":
         meta["attributes"]["units"] = "furlongs"
+    elif field == "codecs":
+        meta["codecs"][1]["configuration"]["cname"] = "zlib"
+    elif field == "chunk_keys":
+        meta["chunk_key_encoding"] = {"name": "v2", "configuration": {"separator": "."}}
     else:
         del nodes[f"windows/{victim}"]
     problems = v1.validate_metadata(nodes)

@@ -15,9 +15,9 @@ from preprocess_helpers import (
     small_config_file,
 )
 
-from dogm_pipeline.errors import SensorDataError
+from dogm_pipeline.errors import PreprocessError, SensorDataError
 from dogm_pipeline.filter import FilterConfig
-from dogm_pipeline.pipeline import PreprocessConfig, PreprocessError, preprocess
+from dogm_pipeline.preprocess import PreprocessConfig, preprocess
 from dogm_pipeline.sensors import NuScenesReader, load_lidar_points
 
 
@@ -112,7 +112,7 @@ def test_store_of_another_schema_version_is_refused(synth_dataroot: Path, tmp_pa
     assert result.exit_code == 1
     text = " ".join(result.output.split())
     assert (
-        f"store {out} has schema version '0', this code writes '1'" in text
+        f"store {out} has schema version '0'; this code reads and writes '1'" in text
         and "--overwrite" in text
     )
     shutil.rmtree(out)

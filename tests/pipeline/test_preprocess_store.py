@@ -21,8 +21,9 @@ from preprocess_helpers import (
 )
 
 from data_schemas import v1
+from data_schemas.errors import ConfigError
 from predictor.data.batch import WindowBatch
-from predictor.data.dataset import StoreReadError, WindowDataset, collate_windows
+from predictor.data.dataset import WindowDataset, collate_windows
 
 
 def test_store_validates_and_reads_as_xarray_and_torch(reference: Path) -> None:
@@ -66,9 +67,9 @@ def test_store_validates_and_reads_as_xarray_and_torch(reference: Path) -> None:
             torch.testing.assert_close(getattr(first, name)[j], item[name])
     splits = set(ds["split"].values.tolist())
     assert sum(len(WindowDataset(reference, splits=[s])) for s in splits) == 6
-    with pytest.raises(StoreReadError, match="splits"):
+    with pytest.raises(ConfigError, match="splits"):
         WindowDataset(reference, splits=["nope"])
-    with pytest.raises(StoreReadError, match="channels"):
+    with pytest.raises(ConfigError, match="channels"):
         WindowDataset(reference, channels=("velocity_w",))
 
 

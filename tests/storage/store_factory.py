@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dogm_pipeline.storage import SceneArrays, ScenePlan, WindowArrays
+from data_schemas import v1
+from dogm_pipeline.preprocess import PreprocessConfig
+from dogm_pipeline.storage import SceneArrays, WindowArrays
 
 
 def obj(values: list[str]) -> np.ndarray:
@@ -71,12 +73,12 @@ def make_scene(keyframes: int, size: int = 32) -> SceneArrays:
     )
 
 
-def plans(*keyframes: int) -> list[ScenePlan]:
+def plans(*keyframes: int) -> list[v1.SceneEntry]:
     out, start = [], 0
     for i, k in enumerate(keyframes):
         n = max(0, k - 6)
         out.append(
-            ScenePlan(
+            v1.SceneEntry(
                 name=f"scene-{i:04d}",
                 split="train" if i % 2 == 0 else "val",
                 keyframes=k,
@@ -89,7 +91,7 @@ def plans(*keyframes: int) -> list[ScenePlan]:
 
 
 ATTRS = {
-    "config": {"a": 1, "nested": {"b": [1, 2]}},
+    "config": PreprocessConfig().to_dict(),
     "source": {"dataroot": "/x", "version": "v1.0-test"},
     "code_version": "test",
 }

@@ -6,8 +6,10 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 import zarr
 from store_factory import ATTRS, make_scene, make_window, plans
+from zarr.codecs import ZstdCodec
 
 from data_schemas import v1
 from dogm_pipeline.storage import (
@@ -39,11 +41,22 @@ def test_direct_reads_equal_zarr_reads(tmp_path: Path) -> None:
             assert got.dtype == arr.dtype
 
 
-def test_other_layouts_fall_back_to_zarr(tmp_path: Path) -> None:
-    arr = zarr.create_array(str(tmp_path / "a"), shape=(3, 4, 4), chunks=(2, 4, 4), dtype="float32")
-    arr[:] = np.arange(48, dtype=np.float32).reshape(3, 4, 4)
-    reader = WindowChunkReader(tmp_path / "a")
+@pytest.mark.parametrize("layout", ["chunks", "compressor"])
+def test_other_layouts_fall_back_to_zarr(tmp_path: Path, layout: str) -> None:
+    """An array laid out otherwise than the schema declares is read through zarr."""
+    chunks, compressors = (2, 4, 4), "auto"
+    if layout == "compressor":  # one window per chunk, but zstd instead of the declared blosc
+        chunks, compressors = (1, 4, 4), [ZstdCodec(level=3)]
+    arr = zarr.create_array(
+        str(tmp_path / "vehicle"),
+        shape=(3, 4, 4),
+        chunks=chunks,
+        dtype="float16",
+        compressors=compressors,
+    )
+    arr[:] = np.arange(48, dtype=np.float16).reshape(3, 4, 4)
+    reader = WindowChunkReader(tmp_path / "vehicle")
     assert not reader.direct
     np.testing.assert_array_equal(reader.read(2), arr[2])
-    meta = json.loads((tmp_path / "a" / "zarr.json").read_text())
-    assert meta["chunk_grid"]["configuration"]["chunk_shape"] == [2, 4, 4]
+    meta = json.loads((tmp_path / "vehicle" / "zarr.json").read_text())
+    assert meta["chunk_grid"]["configuration"]["chunk_shape"] == list(chunks)

@@ -127,7 +127,7 @@ def test_incomplete_scene_is_not_finished_and_its_windows_not_complete(tmp_path:
     ("change", "match"),
     [
         ("schema", "schema version '0'"),
-        ("config", r"another config \(differs in \['nested.b'\]\)"),
+        ("config", r"another config \(differs in \['ground_truth.flow_mode'\]\)"),
         ("source", "made from source"),
         ("scenes", "other scenes"),
     ],
@@ -140,7 +140,7 @@ def test_resume_refuses_another_store(store, change: str, match: str) -> None:
         doc["attributes"]["schema_version"] = "0"
         (path / "zarr.json").write_text(json.dumps(doc))
     elif change == "config":
-        attrs["config"]["nested"]["b"] = [1, 3]
+        attrs["config"]["ground_truth"]["flow_mode"] = "rigid"
     elif change == "source":
         attrs["source"]["version"] = "v1.0-other"
     else:

@@ -1,16 +1,13 @@
-"""Read-only views of a store: validation against schema v1 and a summary."""
+"""Validation of a store against schema v1: every problem with its location."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import zarr
 
 from data_schemas import v1
-from dogm_pipeline.errors import StoreError
-from dogm_pipeline.storage.zarr_store import read_root_attributes
 
 _VALUE_ARRAYS = (
     "inputs",
@@ -70,51 +67,3 @@ def validate_store(path: Path, *, max_windows: int | None = None) -> list[v1.Pro
             continue
         problems += v1.check_window_values(values, int(i))
     return problems
-
-
-def _dir_bytes(path: Path) -> int:
-    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
-
-
-def summarize_store(path: Path) -> dict[str, Any]:
-    """A JSON-ready summary: source, schema, counts, complete windows per split, sizes on disk.
-
-    Raises:
-        StoreError: no store at ``path``.
-    """
-    path = Path(path)
-    attrs = read_root_attributes(path)
-    try:
-        group = zarr.open_group(str(path / v1.WINDOWS_GROUP), mode="r")
-        flags = np.asarray(group["window_complete"][:], dtype=bool)  # type: ignore[index]
-        splits = np.asarray(group["split"][:], dtype=object)  # type: ignore[index]
-    except Exception as exc:
-        raise StoreError(
-            f"{path}: windows group unreadable ({exc}); run dogm validate {path}"
-        ) from None
-    complete_per_split: dict[str, int] = {}
-    for s in sorted(set(splits.tolist())):
-        complete_per_split[str(s)] = int((flags & (splits == s)).sum())
-    scenes = attrs.get("scenes") or []
-    committed = [
-        s["name"] for s in scenes if (path / v1.SCENES_GROUP / s["name"] / "zarr.json").is_file()
-    ]
-    windows_bytes = _dir_bytes(path / v1.WINDOWS_GROUP)
-    n_complete = int(flags.sum())
-    return {
-        "path": str(path),
-        "schema_version": attrs.get("schema_version"),
-        "source": attrs.get("source"),
-        "code_version": attrs.get("code_version"),
-        "scenes": len(scenes),
-        "scenes_committed": len(committed),
-        "windows": int(flags.size),
-        "windows_complete": n_complete,
-        "windows_complete_per_split": complete_per_split,
-        "semantics": (attrs.get("config") or {}).get("semantics"),
-        "flow_mode": ((attrs.get("config") or {}).get("ground_truth") or {}).get("flow_mode"),
-        "bytes_total": _dir_bytes(path),
-        "bytes_windows": windows_bytes,
-        "bytes_per_window": windows_bytes / n_complete if n_complete else None,
-        "last_run": attrs.get("last_run"),
-    }

@@ -1,0 +1,1 @@
+"""Benchmarks that print numbers (``dogm bench ...``); tests never time anything."""

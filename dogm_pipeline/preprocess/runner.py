@@ -1,0 +1,251 @@
+"""A preprocessing run: plan the scenes from the tables, create or resume the store, run
+every scene task (in process or in worker processes) and report what happened."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from data_schemas import v1
+from dogm_pipeline.errors import ConfigError, PreprocessError
+from dogm_pipeline.preprocess.config import PreprocessConfig
+from dogm_pipeline.preprocess.provenance import code_version
+from dogm_pipeline.preprocess.scene_task import (
+    SceneResult,
+    SceneTask,
+    cached_reader,
+    process_scene,
+)
+from dogm_pipeline.sensors import NuScenesReader
+from dogm_pipeline.storage import (
+    check_compatible,
+    create_store,
+    remove_stale_partials,
+    scene_is_committed,
+    scene_is_finished,
+    update_root_attributes,
+    window_flags,
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PreprocessSummary:
+    """Outcome of a run."""
+
+    store: str
+    results: tuple[SceneResult, ...]
+    seconds: float
+
+    @property
+    def failed(self) -> tuple[SceneResult, ...]:
+        return tuple(r for r in self.results if r.status == "failed")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "store": self.store,
+            "seconds": self.seconds,
+            "written": [r.name for r in self.results if r.status == "written"],
+            "skipped": {r.name: r.reason for r in self.results if r.status == "skipped"},
+            "failed": {r.name: r.reason for r in self.results if r.status == "failed"},
+        }
+
+
+def plan_scenes(reader: NuScenesReader, names: Sequence[str]) -> list[v1.SceneEntry]:
+    """Window index ranges of the scenes, from the tables alone (before any filtering)."""
+    plans, start = [], 0
+    for name in names:
+        k = len(reader.sample_tokens(name))
+        n = v1.window_count(k)
+        plans.append(
+            v1.SceneEntry(
+                name=name,
+                split=reader.split_of_scene(name),
+                keyframes=k,
+                window_start=start,
+                window_stop=start + n,
+            )
+        )
+        start += n
+    return plans
+
+
+@dataclass
+class ProgressHooks:
+    """Callbacks of a run (the CLI draws progress bars with them); all optional."""
+
+    on_plan: Callable[[list[v1.SceneEntry], list[str]], None] | None = None
+    on_scene_start: Callable[[str, int], None] | None = None
+    on_sweep: Callable[[str, int, int], None] | None = None
+    on_scene_done: Callable[[SceneResult], None] | None = None
+
+
+class _DirectQueue:
+    """put() straight into the hooks (single-process runs)."""
+
+    def __init__(self, hooks: ProgressHooks) -> None:
+        self.hooks = hooks
+
+    def put(self, event: tuple[Any, ...]) -> None:
+        _dispatch(self.hooks, event)
+
+
+def _dispatch(hooks: ProgressHooks, event: tuple[Any, ...]) -> None:
+    kind = event[0]
+    if kind == "start" and hooks.on_scene_start:
+        hooks.on_scene_start(event[1], event[2])
+    elif kind == "sweep" and hooks.on_sweep:
+        hooks.on_sweep(event[1], event[2], event[3])
+
+
+def preprocess(
+    dataroot: Path,
+    version: str,
+    out: Path,
+    config: PreprocessConfig,
+    *,
+    scenes: Sequence[str] | None = None,
+    keep_going: bool = False,
+    overwrite: bool = False,
+    workers: int = 1,
+    hooks: ProgressHooks | None = None,
+) -> PreprocessSummary:
+    """Preprocess scenes of a dataroot into the store ``out``; resumes an existing store.
+
+    Raises:
+        DataRootError: bad dataroot or version.
+        StoreError: ``out`` holds a store of another schema version, config, source or scene
+            list (pass ``overwrite``).
+        PreprocessError: a scene failed and ``keep_going`` is false (finished scenes stay).
+    """
+    t0 = time.perf_counter()
+    if workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    hooks = hooks or ProgressHooks()
+    reader = cached_reader(str(Path(dataroot).expanduser().resolve()), version)
+    known = reader.scene_names()
+    names = list(scenes) if scenes else known
+    missing = [n for n in names if n not in known]
+    if missing:
+        raise ConfigError(f"scenes {missing} are not in {version} at {dataroot}; see `dogm info`")
+    plans = plan_scenes(reader, names)
+    attrs = {
+        "config": config.to_dict(),
+        "source": {"dataroot": str(reader.dataroot), "version": version},
+        "code_version": code_version(),
+    }
+    out = Path(out)
+    if out.exists() and not overwrite:
+        check_compatible(out, attrs, plans)
+    else:
+        create_store(out, plans, attrs)
+    remove_stale_partials(out)
+    flags = window_flags(out)
+    results: list[SceneResult] = []
+    todo: list[v1.SceneEntry] = []
+    for p in plans:
+        if scene_is_finished(out, p, flags):
+            results.append(
+                SceneResult(
+                    name=p.name,
+                    status="skipped",
+                    windows=p.num_windows,
+                    reason="already in the store (finished by an earlier run)",
+                )
+            )
+        else:
+            todo.append(p)
+    if hooks.on_plan:
+        hooks.on_plan(plans, [p.name for p in todo])
+
+    def task(p: v1.SceneEntry, progress: Any) -> SceneTask:
+        return SceneTask(
+            dataroot=str(reader.dataroot),
+            version=version,
+            store=str(out),
+            plan=p,
+            config=config,
+            progress=progress,
+        )
+
+    def finish(result: SceneResult) -> None:
+        results.append(result)
+        if hooks.on_scene_done:
+            hooks.on_scene_done(result)
+        if result.status == "failed" and not keep_going:
+            raise PreprocessError(
+                f"scene {result.name} failed: {result.reason} (use --keep-going to skip it)"
+            )
+
+    try:
+        if workers == 1 or len(todo) <= 1:
+            direct = _DirectQueue(hooks)
+            for p in todo:
+                finish(process_scene(task(p, direct)))
+        else:
+            _run_pool(todo, task, finish, hooks, workers)
+    finally:
+        summary = PreprocessSummary(
+            store=str(out), results=tuple(results), seconds=time.perf_counter() - t0
+        )
+        update_root_attributes(out, {"last_run": summary.to_dict()})
+    return summary
+
+
+def _run_pool(
+    todo: Sequence[v1.SceneEntry],
+    task: Callable[[v1.SceneEntry, Any], SceneTask],
+    finish: Callable[[SceneResult], None],
+    hooks: ProgressHooks,
+    workers: int,
+) -> None:
+    import multiprocessing as mp
+    import queue as queue_mod
+
+    ctx = mp.get_context("spawn")  # zarr and numba keep threads: never fork them
+    with ctx.Manager() as manager:
+        q = manager.Queue()
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            names = {pool.submit(process_scene, task(p, q)): p.name for p in todo}
+            pending: set[Future[SceneResult]] = set(names)
+            try:
+                while pending:
+                    done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
+                    while True:
+                        try:
+                            _dispatch(hooks, q.get_nowait())
+                        except queue_mod.Empty:
+                            break
+                    for f in done:
+                        try:
+                            result = f.result()
+                        except BrokenProcessPool:
+                            # a worker died (killed, out of memory): never drop it silently
+                            result = SceneResult(
+                                name=names[f],
+                                status="failed",
+                                reason="its worker process died (killed or out of memory?); "
+                                "rerun to resume, with fewer --workers if memory is short",
+                            )
+                        finish(result)
+            except BaseException:
+                for f in pending:
+                    f.cancel()
+                raise
+
+
+def scene_status(out: Path, plans: Sequence[v1.SceneEntry]) -> dict[str, str]:
+    """``finished``, ``committed`` (windows pending) or ``missing`` per scene."""
+    flags = window_flags(out)
+    return {
+        p.name: "finished"
+        if scene_is_finished(out, p, flags)
+        else "committed"
+        if scene_is_committed(out, p)
+        else "missing"
+        for p in plans
+    }

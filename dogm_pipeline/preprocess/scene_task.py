@@ -1,0 +1,122 @@
+"""One scene of a preprocessing run as an independent, picklable task.
+
+The window layout follows from the tables before any filtering (scene -> window index range),
+so every scene writes disjoint chunks: :func:`process_scene` is a pure top-level function of a
+:class:`SceneTask`, run in process or in worker processes.
+"""
+
+from __future__ import annotations
+
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from data_schemas import v1
+from dogm_pipeline.errors import DogmFlowError, PreprocessError
+from dogm_pipeline.filter import run_scene
+from dogm_pipeline.preprocess.assembly import build_scene_arrays, build_window
+from dogm_pipeline.preprocess.config import PreprocessConfig
+from dogm_pipeline.semantics import SemanticsContext, make_semantics_source
+from dogm_pipeline.sensors import NuScenesReader
+from dogm_pipeline.storage import begin_scene, commit_scene, open_windows, write_window
+
+
+@dataclass(frozen=True, kw_only=True)
+class SceneTask:
+    """One scene to preprocess: picklable, everything a worker needs."""
+
+    dataroot: str
+    version: str
+    store: str
+    plan: v1.SceneEntry
+    config: PreprocessConfig
+    #: a queue-like object with put() for progress events, or None
+    progress: Any = None
+
+
+@dataclass(frozen=True, kw_only=True)
+class SceneResult:
+    """What happened to one scene."""
+
+    name: str
+    status: Literal["written", "skipped", "failed"]
+    windows: int = 0
+    sweeps: int = 0
+    seconds: float = 0.0
+    scene_seconds: float = 0.0
+    reason: str = ""
+    detail: str = ""
+
+
+_READERS: dict[tuple[str, str], NuScenesReader] = {}
+
+
+def cached_reader(dataroot: str, version: str) -> NuScenesReader:
+    """One reader per process and dataroot (the devkit loads the tables once)."""
+    key = (dataroot, version)
+    if key not in _READERS:
+        _READERS[key] = NuScenesReader(dataroot, version)
+    return _READERS[key]
+
+
+def _emit(task: SceneTask, *event: Any) -> None:
+    if task.progress is not None:
+        task.progress.put(event)
+
+
+def process_scene(task: SceneTask) -> SceneResult:
+    """Filter one scene, make its windows and commit it to the store (see storage)."""
+    t0 = time.perf_counter()
+    name = task.plan.name
+    config = task.config
+    try:
+        reader = cached_reader(task.dataroot, task.version)
+        scene = reader.scene(name, lidar_rate=config.lidar_rate)
+        if len(scene.keyframes) != task.plan.keyframes:
+            raise PreprocessError(
+                f"scene {name} has {len(scene.keyframes)} keyframes, the store planned {task.plan.keyframes}; "
+                "the tables changed since the store was made: pass --overwrite"
+            )
+        _emit(task, "start", name, len(scene.lidar))
+        frames = run_scene(
+            scene, config.filter, on_sweep=lambda i, n: _emit(task, "sweep", name, i + 1, n)
+        )
+        semantics = make_semantics_source(
+            config.semantics,
+            SemanticsContext(
+                dataroot=Path(task.dataroot), version=task.version, ground_truth=config.ground_truth
+            ),
+        )
+        store = Path(task.store)
+        begin_scene(store, task.plan)
+        group = open_windows(store)
+        for w in range(task.plan.num_windows):
+            write_window(
+                group, task.plan.window_start + w, build_window(scene, frames, w, config, semantics)
+            )
+            _emit(task, "window", name, w + 1, task.plan.num_windows)
+        commit_scene(store, task.plan, build_scene_arrays(scene, frames, config))
+        duration = (
+            (scene.keyframes[-1].timestamp_us - scene.keyframes[0].timestamp_us) * 1e-6
+            if scene.keyframes
+            else 0.0
+        )
+        return SceneResult(
+            name=name,
+            status="written",
+            windows=task.plan.num_windows,
+            sweeps=len(scene.lidar),
+            seconds=time.perf_counter() - t0,
+            scene_seconds=duration,
+        )
+    except Exception as exc:  # reported per scene; --keep-going decides whether to go on
+        reason = str(exc) if isinstance(exc, DogmFlowError) else f"{type(exc).__name__}: {exc}"
+        return SceneResult(
+            name=name,
+            status="failed",
+            seconds=time.perf_counter() - t0,
+            reason=reason,
+            detail=traceback.format_exc(),
+        )

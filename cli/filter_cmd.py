@@ -140,7 +140,7 @@ def eval_filter(
     small: bool = SMALL_OPT,
 ) -> None:
     """Accuracy of the filter against the synthetic truth file or the annotations."""
-    from dogm_pipeline.filter.evaluation import evaluate_dataset
+    from dogm_pipeline.evaluation import evaluate_dataset
 
     cfg = _load_config(config, small)
     names = [s.strip() for s in scenes.split(",") if s.strip()] or None

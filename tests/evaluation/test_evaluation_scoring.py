@@ -8,9 +8,10 @@ import math
 import numpy as np
 import pytest
 
+from dogm_pipeline.evaluation import EvalCounts, score_synthetic
+from dogm_pipeline.evaluation.frame import motion_phase, speed_rate_mps2
 from dogm_pipeline.filter import DogmFrame
 from dogm_pipeline.filter.errors import FilterError
-from dogm_pipeline.filter.evaluation import EvalCounts, _phase, _speed_rate, score_synthetic
 from dogm_pipeline.filter.perfect_sensor import box_mask
 from dogm_pipeline.geometry import FlatPose, GridSpec, world_vectors_to_grid_channels
 
@@ -139,12 +140,12 @@ def test_velocity_error_breakdown_along_across_and_per_object(tmp_path):
 def test_speed_rate_and_motion_phases():
     t = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
     v = np.array([5.0, 5.0, 6.0, 7.0, 7.0])
-    assert math.isclose(_speed_rate(t, v, 1.0), 2.0)  # (7 - 5) / 1 s
-    assert math.isclose(_speed_rate(t, v, 0.0), 0.0)  # window clipped to [0, 0.5]
-    assert math.isclose(_speed_rate(t, v, 0.25), 0.5 / 0.75)  # [0, 0.75]: 5 -> 5.5
-    assert math.isnan(_speed_rate(t[:1], v[:1], 0.0))
-    assert _phase(2.0) == "accelerating" and _phase(-0.6) == "braking"
-    assert _phase(0.3) == "steady" and _phase(float("nan")) is None
+    assert math.isclose(speed_rate_mps2(t, v, 1.0), 2.0)  # (7 - 5) / 1 s
+    assert math.isclose(speed_rate_mps2(t, v, 0.0), 0.0)  # window clipped to [0, 0.5]
+    assert math.isclose(speed_rate_mps2(t, v, 0.25), 0.5 / 0.75)  # [0, 0.75]: 5 -> 5.5
+    assert math.isnan(speed_rate_mps2(t[:1], v[:1], 0.0))
+    assert motion_phase(2.0) == "accelerating" and motion_phase(-0.6) == "braking"
+    assert motion_phase(0.3) == "steady" and motion_phase(float("nan")) is None
 
 
 def test_velocity_error_by_motion_phase(tmp_path):

@@ -1,0 +1,138 @@
+"""Scoring one DOGM frame against its truth objects, and the motion phase of a moving one.
+
+Shared by both truth sources (:mod:`.synthetic_truth`, :mod:`.annotations`): they classify
+each object as moving, parked or other and hand the frame here.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from dogm_pipeline.evaluation.counts import EvalCounts
+from dogm_pipeline.filter.frames import DogmFrame
+from dogm_pipeline.filter.perfect_sensor import box_mask
+from dogm_pipeline.geometry import grid_channels_to_world_vectors
+
+MOVING_SPEED_MPS = 0.5  # CONVENTIONS.md §6 dynamic threshold
+#: an object counts from its first second in view on
+FIRST_SECOND_US = 1_000_000
+#: motion phases of the velocity error: |d speed / dt| below this is steady, m/s^2
+ACCEL_THRESHOLD_MPS2 = 0.5
+#: half-width of the central difference that gives d speed / dt, seconds
+ACCEL_WINDOW_S = 0.5
+
+
+def motion_phase(accel_mps2: float) -> str | None:
+    """The phase of :data:`.counts.PHASES` of a truth acceleration (None: NaN, unknown)."""
+    if not math.isfinite(accel_mps2):
+        return None
+    if accel_mps2 >= ACCEL_THRESHOLD_MPS2:
+        return "accelerating"
+    if accel_mps2 <= -ACCEL_THRESHOLD_MPS2:
+        return "braking"
+    return "steady"
+
+
+def speed_rate_mps2(times_s: NDArray[np.float64], speeds: NDArray[np.float64], t_s: float) -> float:
+    """Central difference of speed over +- ACCEL_WINDOW_S around t_s (clipped to the samples
+    present; NaN with fewer than two distinct sample times)."""
+    if times_s.size < 2:
+        return float("nan")
+    t0 = max(t_s - ACCEL_WINDOW_S, float(times_s[0]))
+    t1 = min(t_s + ACCEL_WINDOW_S, float(times_s[-1]))
+    if t1 - t0 <= 1e-6:
+        return float("nan")
+    v0, v1 = np.interp([t0, t1], times_s, speeds)
+    return float((v1 - v0) / (t1 - t0))
+
+
+def grown_boxes(boxes: NDArray[np.float64], margin_m: float) -> NDArray[np.float64]:
+    """``boxes`` (N, 5) or (5,) x, y, yaw, length, width (world, m) as (N, 5) with length and
+    width grown by ``2 * margin_m``."""
+    b = np.array(boxes, dtype=np.float64).reshape(-1, 5)
+    b[:, 3:5] += 2 * margin_m
+    return b
+
+
+@dataclass(frozen=True)
+class TruthObject:
+    """One truth object at one keyframe, classified for scoring."""
+
+    box: NDArray[np.float64]  # (5,) x, y, yaw, length, width (world)
+    velocity: NDArray[np.float64]  # (2,) world m/s
+    kind: str  # "moving", "parked", "other"
+    key: str
+    #: d speed / dt of the truth, m/s^2 (NaN: unknown)
+    accel_mps2: float = float("nan")
+
+
+def score_frame(
+    frame: DogmFrame,
+    objects: Sequence[TruthObject],
+    static_boxes: NDArray[np.float64] | None,
+    counts: EvalCounts,
+    margin_m: float,
+    *,
+    truth_free: bool,
+) -> None:
+    """Add one frame to ``counts``: the moving and parked ``objects`` whose centre lies in
+    the grid, the occupied cells of ``static_boxes`` (N, 5) world boxes (None: not known),
+    and, when ``truth_free`` (the truth lists every object), the occupied / free agreement."""
+    grid = frame.grid
+    center = (frame.grid_pose.x_m, frame.grid_pose.y_m)
+    st = frame.states
+    occ = (st[1] + st[2]) >= 0.5
+    dyn = st[2] > st[1]
+    v_world = grid_channels_to_world_vectors(np.moveaxis(frame.velocity, 0, -1), 0.0)
+    counts.keyframes += 1
+    half = 0.5 * grid.length_m
+    for ob in objects:
+        if ob.kind == "other":
+            continue
+        if abs(ob.box[0] - center[0]) >= half or abs(ob.box[1] - center[1]) >= half:
+            continue  # centre outside the grid
+        m = box_mask(grid, center, grown_boxes(ob.box, margin_m)) & occ
+        if ob.kind == "moving":
+            counts.moving_seen += 1
+            if not m.any():
+                counts.moving_unobserved += 1
+                continue
+            share = st[2][m].sum() / max(float((st[1] + st[2])[m].sum()), 1e-12)
+            counts.moving_detected += int(share >= 0.5)
+            mv = m & frame.velocity_valid
+            if mv.any():
+                d = v_world[mv] - ob.velocity
+                counts.velocity_errors.append(np.linalg.norm(d, axis=1))
+                phase = motion_phase(ob.accel_mps2)
+                if phase is not None:
+                    counts.phase_errors[phase].append(counts.velocity_errors[-1])
+                along = ob.velocity / np.linalg.norm(ob.velocity)  # moving: >= 0.5 m/s
+                counts.along_errors.append(d @ along)
+                counts.cross_errors.append(np.abs(d @ np.array([-along[1], along[0]])))
+                wts = (st[1] + st[2])[mv].astype(np.float64)
+                mean = (v_world[mv] * wts[:, None]).sum(0) / wts.sum()
+                counts.object_errors.append(float(np.linalg.norm(mean - ob.velocity)))
+        else:
+            counts.parked_cells += int(m.sum())
+            counts.parked_dynamic += int((m & dyn).sum())
+    if static_boxes is not None:
+        sm = box_mask(grid, center, grown_boxes(static_boxes, margin_m)) & occ
+        counts.static_cells += int(sm.sum())
+        counts.static_dynamic += int((sm & dyn).sum())
+    if truth_free:
+        every = [o.box for o in objects]
+        if static_boxes is not None and len(static_boxes):
+            every.extend(list(static_boxes))
+        allb = np.array(every).reshape(-1, 5)
+        grown_mask = box_mask(grid, center, grown_boxes(allb, margin_m))
+        tight = box_mask(grid, center, allb)
+        free = st[0] >= 0.5
+        counts.occupied_cells += int(occ.sum())
+        counts.occupied_in_truth += int((occ & grown_mask).sum())
+        counts.free_cells += int(free.sum())
+        counts.free_outside_truth += int((free & ~tight).sum())

@@ -97,7 +97,7 @@ def bench_filter(
     small: bool = SMALL_OPT,
 ) -> None:
     """Cycle time of the filter (default config) on a synthetic scene made on the fly."""
-    from dogm_pipeline.filter.benchmark import bench_filter as run_bench
+    from dogm_pipeline.benchmarks.filter import bench_filter as run_bench
 
     cfg = _load_config(config, small)
     if as_json:

@@ -18,7 +18,7 @@ from dogm_pipeline.allocentric import (
     window_keyframes,
 )
 from dogm_pipeline.geometry import OUTPUT_GRID, FlatPose, GridSpec
-from dogm_pipeline.ground_truth.toy import toy_dogm_frame, toy_scene, turning_ego
+from tests.fixtures.toy import toy_dogm_frame, toy_scene, turning_ego
 
 FILTER_GRID = GridSpec(size_cells=800, resolution_m=0.1)  # 80 m at 0.1 m
 

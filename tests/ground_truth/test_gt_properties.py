@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from dogm_pipeline.geometry import OUTPUT_GRID, FlatPose
 from dogm_pipeline.ground_truth import GroundTruthConfig, window_ground_truth
-from dogm_pipeline.ground_truth.toy import ToyBox, toy_scene
+from tests.fixtures.toy import ToyBox, toy_scene
 
 DT = 0.5
 

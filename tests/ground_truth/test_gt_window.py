@@ -14,8 +14,8 @@ from dogm_pipeline.ground_truth import (
     vehicle_boxes,
     window_ground_truth,
 )
-from dogm_pipeline.ground_truth.toy import ToyBox, toy_scene, turning_ego
 from predictor.warp import backward_warp_numpy, flow_cells_to_normalised
+from tests.fixtures.toy import ToyBox, toy_scene, turning_ego
 
 DT = 0.5
 

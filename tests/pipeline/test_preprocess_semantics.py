@@ -10,7 +10,6 @@ import pytest
 from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.geometry import OUTPUT_GRID, FlatPose, GridSpec
 from dogm_pipeline.ground_truth import GroundTruthConfig, ego_flat_pose, window_ground_truth
-from dogm_pipeline.ground_truth.toy import ToyBox, toy_dogm_frame, toy_scene, turning_ego
 from dogm_pipeline.pipeline import PreprocessConfig, build_window
 from dogm_pipeline.semantics import (
     SemanticsContext,
@@ -20,6 +19,7 @@ from dogm_pipeline.semantics import (
     semantics_source_names,
 )
 from dogm_pipeline.sensors.records import SceneRecord
+from tests.fixtures.toy import ToyBox, toy_dogm_frame, toy_scene, turning_ego
 
 
 def _scene() -> SceneRecord:

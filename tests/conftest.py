@@ -1,4 +1,5 @@
-"""Shared fixtures: seeded synthetic nuScenes-format worlds and the optional real scene."""
+"""Shared fixtures: the synthetic world most tests read and the optional real scene (the data
+itself is made in tests/fixtures/worlds.py)."""
 
 from __future__ import annotations
 
@@ -6,19 +7,13 @@ from pathlib import Path
 
 import pytest
 
-REAL_DATAROOT = Path(__file__).resolve().parents[1].parent / "shared" / "nuscenes-real"
-REAL_VERSION = "v1.0-extract"
-SYNTH_VERSION = "v1.0-synthetic"
+from tests.fixtures.worlds import REAL_DATAROOT, REAL_VERSION, synthetic_world
 
 
 @pytest.fixture(scope="session")
 def synth_dataroot(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """One 6 s synthetic scene (20 Hz LiDAR, small cameras), made once per test worker."""
-    from dogm_pipeline.synthetic import SynthConfig, write_world
-
-    out = tmp_path_factory.mktemp("synth_world")
-    write_world(out, SynthConfig(num_scenes=1, duration_s=6.0, seed=7, camera_scale=0.1))
-    return out
+    """The ``one-scene-6s`` world: one 6 s scene (20 Hz LiDAR, small cameras)."""
+    return synthetic_world("one-scene-6s", tmp_path_factory).dataroot
 
 
 @pytest.fixture(scope="session")

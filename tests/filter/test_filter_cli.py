@@ -13,8 +13,7 @@ from typer.testing import CliRunner
 from cli.app import app
 from dogm_pipeline.filter import FilterConfig, FilterError, run_scene
 from dogm_pipeline.sensors.records import Keyframe, LidarSweep, SceneRecord
-
-SYNTH_VERSION = "v1.0-synthetic"
+from tests.fixtures.worlds import SYNTH_VERSION
 
 
 def _sweeps(n: int, dt_us: int, key_every: int) -> tuple[LidarSweep, ...]:

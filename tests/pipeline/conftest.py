@@ -5,16 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from preprocess_helpers import SYNTH_VERSION, run_cli, small_config_file
+from preprocess_helpers import run_cli
+
+from tests.fixtures.worlds import SYNTH_VERSION, small_config_file, synthetic_world
 
 
 @pytest.fixture(scope="session")
 def world(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from dogm_pipeline.synthetic import SynthConfig, write_world
-
-    out = tmp_path_factory.mktemp("world2")
-    write_world(out, SynthConfig(num_scenes=2, duration_s=4.0, seed=3, camera_scale=0.05))
-    return out
+    """The ``two-scenes-4s`` world."""
+    return synthetic_world("two-scenes-4s", tmp_path_factory).dataroot
 
 
 @pytest.fixture(scope="session")

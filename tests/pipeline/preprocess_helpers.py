@@ -1,8 +1,8 @@
-"""Shared helpers of the preprocess tests: CLI runs, small configs, shadow dataroots."""
+"""Shared helpers of the preprocess tests: CLI runs, shadow dataroots, store comparison
+(the worlds and the small config are in tests/fixtures/worlds.py)."""
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
@@ -11,18 +11,6 @@ import zarr
 from typer.testing import CliRunner
 
 from cli.app import app
-from dogm_pipeline.filter import FilterConfig
-
-SYNTH_VERSION = "v1.0-synthetic"
-
-
-def small_config_file(tmp: Path, **extra: object) -> Path:
-    """A preprocess config with the filter's small preset on keyframes only (fast)."""
-    path = tmp / "small_config.json"
-    path.write_text(
-        json.dumps({"filter": FilterConfig.small().to_dict(), "lidar_rate": "keyframes", **extra})
-    )
-    return path
 
 
 def run_cli(*args: str | Path):

@@ -7,18 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from preprocess_helpers import (
-    SYNTH_VERSION,
-    keyframe_lidar_file,
-    run_cli,
-    shadow_dataroot,
-    small_config_file,
-)
+from preprocess_helpers import keyframe_lidar_file, run_cli, shadow_dataroot
 
 from dogm_pipeline.errors import SensorDataError
-from dogm_pipeline.filter import FilterConfig
 from dogm_pipeline.pipeline import PreprocessConfig, PreprocessError, preprocess
 from dogm_pipeline.sensors import NuScenesReader, load_lidar_points
+from tests.fixtures.worlds import SMALL_FILTER, SMALL_LIDAR_RATE, SYNTH_VERSION, small_config_file
 
 
 def _nan_cloud() -> bytes:
@@ -76,7 +70,7 @@ def test_library_raises_sensor_data_error(
     synth_dataroot: Path, bad_file: str, tmp_path: Path
 ) -> None:
     root = shadow_dataroot(synth_dataroot, tmp_path / "root", replace={bad_file: b"\x00" * 22})
-    cfg = PreprocessConfig(filter=FilterConfig.small(), lidar_rate="keyframes")
+    cfg = PreprocessConfig(filter=SMALL_FILTER, lidar_rate=SMALL_LIDAR_RATE)
     with pytest.raises(PreprocessError, match=r"scene \S+ failed: LiDAR file .* is truncated"):
         preprocess(root, SYNTH_VERSION, tmp_path / "s.zarr", cfg)
     # the reader's own error type, for library users

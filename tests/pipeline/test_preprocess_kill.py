@@ -11,7 +11,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from preprocess_helpers import SYNTH_VERSION, assert_same_arrays, run_cli
+from preprocess_helpers import assert_same_arrays, run_cli
+
+from tests.fixtures.worlds import SYNTH_VERSION
 
 
 def test_two_workers_give_the_same_store(

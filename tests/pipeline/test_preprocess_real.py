@@ -6,10 +6,9 @@ import json
 from pathlib import Path
 
 import pytest
-from preprocess_helpers import run_cli, small_config_file
+from preprocess_helpers import run_cli
 
-#: the version folder of ../shared/nuscenes-real (as in tests/conftest.py)
-REAL_VERSION = "v1.0-extract"
+from tests.fixtures.worlds import REAL_VERSION, small_config_file
 
 
 @pytest.mark.real

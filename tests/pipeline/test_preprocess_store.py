@@ -12,17 +12,12 @@ import pytest
 import torch
 import xarray as xr
 import zarr
-from preprocess_helpers import (
-    SYNTH_VERSION,
-    keyframe_lidar_file,
-    run_cli,
-    shadow_dataroot,
-    store_arrays,
-)
+from preprocess_helpers import keyframe_lidar_file, run_cli, shadow_dataroot, store_arrays
 
 from data_schemas import v1
 from predictor.data.batch import WindowBatch
 from predictor.data.dataset import StoreReadError, WindowDataset, collate_windows
+from tests.fixtures.worlds import SYNTH_VERSION
 
 
 def test_store_validates_and_reads_as_xarray_and_torch(reference: Path) -> None:

@@ -5,18 +5,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 import torch
 from typer.testing import CliRunner
 
 from cli.app import app
 from predictor.ablation import ablation_presets
-from tests.predictor.tiny_store import make_tiny_store
+from tests.fixtures.worlds import tiny_store
 
 torch.set_num_threads(1)
 
 
-def test_ablation_end_to_end(tmp_path: Path) -> None:
-    store = make_tiny_store(tmp_path / "data")
+def test_ablation_end_to_end(tmp_path: Path, tmp_path_factory: pytest.TempPathFactory) -> None:
+    store = tiny_store(tmp_path_factory)
     out = tmp_path / "ablation"
     args = ["ablation", str(store), "--out", str(out), "--steps", "1", "--batch-size", "1"]
     args += ["--train-split", "all", "--eval-split", "all", "--max-windows", "1"]

@@ -11,7 +11,7 @@ import torch
 from typer.testing import CliRunner
 
 from cli.app import app
-from tests.predictor.tiny_store import make_tiny_store
+from tests.fixtures.worlds import tiny_store
 
 torch.set_num_threads(1)
 runner = CliRunner()
@@ -24,7 +24,7 @@ def _invoke(*args: object):
 @pytest.fixture(scope="module")
 def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One 4 s synthetic scene (3 windows), fast filter settings."""
-    return make_tiny_store(tmp_path_factory.mktemp("predictor_store"))
+    return tiny_store(tmp_path_factory)
 
 
 def test_train_resume_evaluate(store: Path, tmp_path: Path) -> None:

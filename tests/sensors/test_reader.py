@@ -21,7 +21,7 @@ from dogm_pipeline.sensors import (
 )
 from dogm_pipeline.sensors.layout import TABLES
 from dogm_pipeline.sensors.splits import hashed_split
-from tests.conftest import REAL_VERSION
+from tests.fixtures.worlds import REAL_VERSION, SYNTH_VERSION
 
 runner = CliRunner()
 
@@ -173,7 +173,7 @@ def test_info_cli_verbose_shows_traceback(tmp_path: Path) -> None:
 
 
 def test_synthetic_scenes_get_the_hashed_split(synth_dataroot: Path) -> None:
-    reader = NuScenesReader(synth_dataroot, "v1.0-synthetic")
+    reader = NuScenesReader(synth_dataroot, SYNTH_VERSION)
     name = reader.scene_names()[0]
     assert name.startswith("synth-")
     assert reader.split_of_scene(name) == hashed_split(name)

@@ -9,7 +9,7 @@ import pytest
 
 from dogm_pipeline.errors import DataRootError
 from dogm_pipeline.sensors import NuScenesReader, load_lidar_points
-from tests.conftest import SYNTH_VERSION
+from tests.fixtures.worlds import SYNTH_VERSION
 
 
 @pytest.fixture(scope="module")

@@ -20,19 +20,18 @@ from dogm_pipeline.sensors.layout import TABLES  # noqa: E402
 from dogm_pipeline.synthetic import (  # noqa: E402
     TRUTH_DIR,
     VERSION,
-    SynthConfig,
     ground_height_m,
     read_truth,
-    write_world,
 )
+from tests.fixtures.worlds import WORLDS, synthetic_world  # noqa: E402
 
-CFG = SynthConfig(num_scenes=1, duration_s=4.0, seed=3, camera_scale=0.1, instance_masks=True)
+CFG = WORLDS["devkit-4s"]
 
 
 @pytest.fixture(scope="module")
 def world(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str]]:
-    out = tmp_path_factory.mktemp("synth_devkit")
-    return out, write_world(out, CFG)
+    built = synthetic_world("devkit-4s", tmp_path_factory)
+    return built.dataroot, list(built.scene_names)
 
 
 @pytest.fixture(scope="module")

@@ -22,8 +22,8 @@ sweeps); visibility is the fraction of LiDAR rays that reach the object unobstru
 
 from dogm_pipeline.synthetic.config import SynthConfig
 from dogm_pipeline.synthetic.ground import ground_height_m
-from dogm_pipeline.synthetic.truth import read_truth
-from dogm_pipeline.synthetic.writer import TRUTH_DIR, VERSION, SynthOutputError, write_world
+from dogm_pipeline.synthetic.truth import TRUTH_DIR, read_truth
+from dogm_pipeline.synthetic.writer import VERSION, SynthOutputError, write_world
 
 __all__ = [
     "TRUTH_DIR",

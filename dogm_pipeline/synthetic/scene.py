@@ -27,11 +27,13 @@ from dogm_pipeline.synthetic.tables import (
     visibility_token,
     yaw_quaternion_wxyz,
 )
+from dogm_pipeline.synthetic.truth import TRUTH_DIR
 
 #: Objects within this distance of the ego (xy) are annotated at a keyframe.
 ANNOTATION_RANGE_M = 70.0
-#: Speed below which a vehicle counts as stopped and a pedestrian as standing.
-MOVING_SPEED_MPS = 0.2
+#: Speed below which an annotation gets the attribute vehicle.stopped / pedestrian.standing
+#: (the devkit's attribute labels; not the dynamic threshold of CONVENTIONS.md §6).
+ATTRIBUTE_MOVING_SPEED_MPS = 0.2
 #: Time between the end of one scene and the start of the next.
 SCENE_GAP_US = 60_000_000
 
@@ -379,7 +381,7 @@ def _write_mask(
     mask[is_obj] = 2 + lookup[instance[is_obj]]
     is_static = is_box & ~is_obj
     mask[is_static] = 2 + num_objects + instance[is_static] - len(object_idx)
-    path = out_dir / "synthetic_truth" / f"{ids.name}_masks" / f"{token}.png"
+    path = out_dir / TRUTH_DIR / f"{ids.name}_masks" / f"{token}.png"
     path.parent.mkdir(parents=True, exist_ok=True)
     ok, png = cv2.imencode(".png", mask.astype(np.uint16))
     assert ok, "OpenCV encodes any uint16 image"
@@ -441,7 +443,7 @@ def _rigid_inverse(transform: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _attribute(agent: Agent, speed_mps: float) -> str:
-    moving = speed_mps > MOVING_SPEED_MPS
+    moving = speed_mps > ATTRIBUTE_MOVING_SPEED_MPS
     if agent.kind == KIND_PEDESTRIAN:
         return "pedestrian.moving" if moving else "pedestrian.standing"
     if agent.kind == KIND_CYCLE:

@@ -34,6 +34,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+#: Folder of the truth files under a synthetic dataroot, one ``<scene>.npz`` per scene.
+TRUTH_DIR = "synthetic_truth"
+
 REQUIRED_ARRAYS = (
     "sweep_timestamps_us",
     "ego_pose",
@@ -95,7 +98,7 @@ def read_truth(dataroot: Path, scene_name: str) -> dict[str, NDArray]:
     Raises:
         FileNotFoundError: naming the file when the scene has no truth file.
     """
-    path = Path(dataroot) / "synthetic_truth" / f"{scene_name}.npz"
+    path = Path(dataroot) / TRUTH_DIR / f"{scene_name}.npz"
     if not path.is_file():
         raise FileNotFoundError(f"no truth file {path}: is {dataroot} a synthetic world?")
     with np.load(path, allow_pickle=False) as f:

@@ -21,13 +21,12 @@ from dogm_pipeline.synthetic.tables import (
     vocabulary_tables,
     write_tables,
 )
-from dogm_pipeline.synthetic.truth import check_truth, write_npz_deterministic
+from dogm_pipeline.synthetic.truth import TRUTH_DIR, check_truth, write_npz_deterministic
 
 #: Bump when the same config starts to give other files.
 GENERATOR_VERSION = "1"
 VERSION = "v1.0-synthetic"
 LOCATION = "singapore-onenorth"
-TRUTH_DIR = "synthetic_truth"
 
 
 class SynthOutputError(DogmError):

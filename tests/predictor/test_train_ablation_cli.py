@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
+import pytest
 import torch
 from typer.testing import CliRunner
 
+import predictor.train
 from cli.app import app
 from predictor.ablation import ablation_presets
 from tests.predictor.tiny_store import make_tiny_store
@@ -15,7 +18,21 @@ from tests.predictor.tiny_store import make_tiny_store
 torch.set_num_threads(1)
 
 
-def test_ablation_end_to_end(tmp_path: Path) -> None:
+def _count_training_steps(monkeypatch: pytest.MonkeyPatch) -> Counter[str]:
+    """From now on, count the optimiser steps each preset takes (one training forward pass
+    per step)."""
+    steps: Counter[str] = Counter()
+    forward = predictor.train.forward_train
+
+    def counting(model, run, batch):  # type: ignore[no-untyped-def]
+        steps[run.preset] += 1
+        return forward(model, run, batch)
+
+    monkeypatch.setattr(predictor.train, "forward_train", counting)
+    return steps
+
+
+def test_ablation_end_to_end(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     store = make_tiny_store(tmp_path / "data")
     out = tmp_path / "ablation"
     args = ["ablation", str(store), "--out", str(out), "--steps", "1", "--batch-size", "1"]
@@ -40,10 +57,23 @@ def test_ablation_end_to_end(tmp_path: Path) -> None:
     md = (out / "ablation.md").read_text()
     assert "Velocity in" in md and "Semantics + Flow" in md and "copy-present" in md
     assert "IoU Sem" in result.output
-    # A second call resumes every run at its last step instead of retraining.
-    before = (out / "tiny-sem-vel" / "checkpoint.pt").stat().st_mtime_ns
+    # A second call resumes every run at its last step: the runs that reached the requested
+    # steps take no step, and their weights stay those of the first call.
+    checkpoint = out / "tiny-sem-vel" / "checkpoint.pt"
+    first = torch.load(checkpoint, weights_only=True)
+    steps = _count_training_steps(monkeypatch)
     again = CliRunner().invoke(app, args + ["--no-baselines"])
     assert again.exit_code == 0, again.output
-    state = torch.load(out / "tiny-sem-vel" / "checkpoint.pt", weights_only=True)
+    assert sum(steps.values()) == 0, steps
+    state = torch.load(checkpoint, weights_only=True)
     assert state["step"] == 1
-    assert (out / "tiny-sem-vel" / "checkpoint.pt").stat().st_mtime_ns >= before
+    assert state["model"].keys() == first["model"].keys()
+    assert all(torch.equal(state["model"][k], v) for k, v in first["model"].items())
+    # One more step asked for: every row continues from its checkpoint with exactly one
+    # step (a retrained row would take two).
+    more = [*args, "--no-baselines"]
+    more[more.index("--steps") + 1] = "2"
+    third = CliRunner().invoke(app, more)
+    assert third.exit_code == 0, third.output
+    assert steps == Counter(dict.fromkeys(names[:6], 1)), steps
+    assert torch.load(checkpoint, weights_only=True)["step"] == 2

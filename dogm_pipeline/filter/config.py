@@ -118,8 +118,8 @@ class FilterConfig:
     survival_prob: float = 0.99
     free_discount: float = 0.9
     #: birth probability p_B of the persistent/new-born split, per cycle (not scaled with
-    #: dt: per 0.1 s it would be 0.096 at 2 Hz keyframes, and on the real scene that cut
-    #: the dynamic detection from 60 % to 4 %)
+    #: dt: per 0.1 s it would be 0.096 at 2 Hz keyframes, which cuts the dynamic detection
+    #: at keyframe rate; docs/filter.md)
     birth_prob: float = 0.02
     #: no new-born mass in cells whose posterior occupied mass is below this: the clipped
     #: masses of free and unobserved cells (~1e-4) would otherwise draw most of the births
@@ -134,17 +134,15 @@ class FilterConfig:
     #: with time constant accel_tau_s whose step over 0.1 s has std accel_walk_mps2 (exact
     #: discretisation: the same stationary spread at any rate), |a| <= max_accel_mps2;
     #: new-borns start at a = 0; stored as int16 fixed point, two per uint32). On 20 Hz
-    #: sweeps "ca" follows speed changes better (eval-filter, 20 s synthetic world, with the
-    #: rigid fusion: per cell 0.95 -> 0.68-0.72 m/s); on 2 Hz keyframes it detects fewer
-    #: movers (real scene: 60 -> 52 %). It costs one more 4-byte particle array: bench about
-    #: 42 -> 48 ms a cycle at the default config
+    #: sweeps "ca" follows speed changes better; on 2 Hz keyframes it detects fewer movers;
+    #: it costs one more 4-byte particle array every cycle (docs/filter.md)
     motion_model: str = "cv"
     accel_tau_s: float = 2.0
     accel_walk_mps2: float = 0.3
     max_accel_mps2: float = 4.0
     #: particles with exactly zero velocity (the narrow birth component when
     #: birth_narrow_std_mps is 0) get no process noise: a static hypothesis stays static
-    #: instead of random-walking (which leaves static cells with |v| ~ 0.3 m/s)
+    #: instead of random-walking (which leaves static cells with a non-zero mean speed)
     static_particles: bool = True
     #: birth velocity prior (world frame): a mixture of a narrow static-like zero-mean
     #: Gaussian (weight, std; std 0: exactly static particles, see static_particles) and a
@@ -205,9 +203,8 @@ class FilterConfig:
     #: moving (accel_noise_mps2 elsewhere): after resampling, their non-static particles
     #: get the extra velocity noise of the difference of the spectral densities. Objects
     #: that move are the ones that speed up, brake and turn; a high noise everywhere would
-    #: also shake static cells (static world: 1.2 % dynamic at 4 m/s^2). 20 s synthetic
-    #: world, per cell: 0.95 -> 0.65-0.69 m/s (three filter seeds). No effect when it is
-    #: <= accel_noise_mps2 or without static_refutation
+    #: also shake static cells (docs/filter.md). No effect when it is <= accel_noise_mps2
+    #: or without static_refutation
     manoeuvre_accel_noise_mps2: float = 10.0
     #: seed of the counter-based random numbers
     seed: int = 0

@@ -2,8 +2,8 @@
 
 A cell-level filter cannot tell a moving object seen for the first time from a parked one:
 the static hypotheses born at first sight hold the cells the object still covers for as
-long as it takes to pass them, and the moving hypotheses there carry less mass (README,
-"What the filter cannot do yet"). The measurements can tell: a moving object's occupied
+long as it takes to pass them, and the moving hypotheses there carry less mass
+(docs/filter.md). The measurements can tell: a moving object's occupied
 cells are a translated copy of an earlier measurement's, a parked car's are not.
 
 Each cycle, on a coarse grid (``refutation_cell_m``, OR-pooled occupied measurement cells):

@@ -365,8 +365,8 @@ class MetricSuite:
 def _warp_origins(target: np.ndarray, pred_flow_cells: np.ndarray) -> np.ndarray:
     """(B, P, H, W): GT coverage of t+k-1 warped by the predicted flow of t+k.
 
-    Uses :func:`predictor.warp.backward_warp` in float64 on the CPU (about 6x faster than
-    the numpy twin, equal to it within 1e-13; torch is imported only here).
+    Uses :func:`predictor.warp.backward_warp` in float64 on the CPU (faster than the numpy
+    twin and equal to it to float64 rounding, docs/predictor.md; torch is imported only here).
     """
     import torch
 

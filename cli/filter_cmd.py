@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import typer
 from rich.table import Table
@@ -24,27 +24,9 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
 
 
 def _load_config(config: Path | None, small: bool) -> FilterConfig:
-    from dogm_pipeline.errors import ConfigError
     from dogm_pipeline.filter import FilterConfig
 
-    base: dict[str, Any] = FilterConfig.small().to_dict() if small else {}
-    if config is not None:
-        if not config.exists():
-            raise ConfigError(f"--config {config} does not exist")
-        try:
-            data = json.loads(config.read_text())
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"--config {config} is not valid JSON: {exc}") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"--config {config} must hold a JSON object of FilterConfig fields")
-        sensor = {**base.get("sensor", {}), **data.pop("sensor", {})}
-        base.update(data)
-        if sensor:
-            base["sensor"] = sensor
-    try:
-        return FilterConfig.from_dict(base)
-    except (TypeError, ValueError) as exc:
-        raise ConfigError(str(exc)) from None
+    return FilterConfig.load(config, small=small)
 
 
 CONFIG_OPT = typer.Option(

@@ -3,42 +3,13 @@
 from __future__ import annotations
 
 import json
-from collections import Counter
 from pathlib import Path
 
 import typer
 from rich.table import Table
 
 from cli.common import console, handle_errors
-from dogm_pipeline.sensors import NuScenesReader
-
-
-def dataroot_info(dataroot: Path, version: str) -> dict[str, object]:
-    """Scenes, keyframes, LiDAR records present/missing and annotations per class."""
-    reader = NuScenesReader(dataroot, version)
-    scenes = [reader.scene_info(name) for name in reader.scene_names()]
-    per_class: Counter[str] = Counter()
-    for s in scenes:
-        per_class.update(s.annotations)
-    return {
-        "dataroot": str(reader.dataroot),
-        "version": version,
-        "scenes": [
-            {
-                "name": s.name,
-                "split": s.split,
-                "keyframes": s.keyframes,
-                "lidar_records": s.lidar_sweeps,
-                "lidar_files_present": s.lidar_files_present,
-                "lidar_files_missing": s.lidar_sweeps - s.lidar_files_present,
-            }
-            for s in scenes
-        ],
-        "keyframes": sum(s.keyframes for s in scenes),
-        "lidar_records": sum(s.lidar_sweeps for s in scenes),
-        "lidar_files_present": sum(s.lidar_files_present for s in scenes),
-        "annotations": dict(sorted(per_class.items())),
-    }
+from dogm_pipeline.sensors.inventory import dataroot_inventory
 
 
 def info(
@@ -47,7 +18,7 @@ def info(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Scenes, keyframes, LiDAR sweeps present and missing, annotations per class."""
-    report = dataroot_info(dataroot, version)
+    report = dataroot_inventory(dataroot, version)
     if as_json:
         typer.echo(json.dumps(report, indent=2))
         return

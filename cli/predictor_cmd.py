@@ -42,25 +42,20 @@ def train_cmd(
     from predictor.config import preset as get_preset
     from predictor.train import TrainConfig, train_on_store
 
-    if steps is None and epochs is None:
-        steps = 1000
     run = get_preset(preset)
     if batch_size is not None:
         run = run.with_batch_size(batch_size)
-    try:
-        config = TrainConfig(
-            steps=steps,
-            epochs=epochs,
-            seed=seed,
-            checkpoint_every=checkpoint_every,
-            workers=workers,
-            device=device,
-            tensorboard=not no_tensorboard,
-            resume=resume,
-        )
-    except ValueError as exc:
-        raise typer.BadParameter(str(exc)) from None
-    every = max(1, (steps or 100) // 20)
+    config = TrainConfig(
+        steps=steps,
+        epochs=epochs,
+        seed=seed,
+        checkpoint_every=checkpoint_every,
+        workers=workers,
+        device=device,
+        tensorboard=not no_tensorboard,
+        resume=resume,
+    )
+    every = max(1, (config.steps or 100) // 20)
 
     def on_step(step: int, total: int, terms) -> None:  # type: ignore[no-untyped-def]
         if step % every == 0 or step == total:
@@ -100,17 +95,14 @@ def evaluate_cmd(
     from predictor.checkpoint import atomic_write_text
     from predictor.evaluate import EvalConfig, evaluate_on_store, report_markdown
 
-    try:
-        config = EvalConfig(
-            samples=samples,
-            batch_size=batch_size,
-            workers=workers,
-            device=device,
-            seed=seed,
-            max_windows=max_windows,
-        )
-    except ValueError as exc:
-        raise typer.BadParameter(str(exc)) from None
+    config = EvalConfig(
+        samples=samples,
+        batch_size=batch_size,
+        workers=workers,
+        device=device,
+        seed=seed,
+        max_windows=max_windows,
+    )
     report = evaluate_on_store(run, store, config, split=_split(split))
     text = json.dumps(report, indent=2, allow_nan=False)
     if out is not None:
@@ -137,21 +129,12 @@ def bench_train_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Training windows/s and peak memory of a preset, on random tensors of store shapes."""
-    import torch
-
-    from predictor.bench_train import BenchTrainConfig, bench_train
+    from predictor.bench_train import BenchTrainConfig, bench_train, default_batch_size
     from predictor.config import preset as get_preset
 
     run = get_preset(preset)
-    on_gpu = device.startswith("cuda") or (device == "auto" and torch.cuda.is_available())
-    if batch_size is None and not on_gpu and not run.preset.startswith(("tiny", "predrnn-tiny")):
-        batch_size = 2  # a paper-size step of 18 windows takes minutes on a laptop CPU
-    if batch_size is not None:
-        run = run.with_batch_size(batch_size)
-    try:
-        config = BenchTrainConfig(steps=steps, grid_cells=grid, device=device)
-    except ValueError as exc:
-        raise typer.BadParameter(str(exc)) from None
+    run = run.with_batch_size(batch_size or default_batch_size(run, device))
+    config = BenchTrainConfig(steps=steps, grid_cells=grid, device=device)
     report = bench_train(run, config)
     if as_json:
         typer.echo(json.dumps(report, indent=2))
@@ -186,26 +169,21 @@ def ablation_cmd(
     ),
 ) -> None:
     """Table I: the six ablation rows, PredRNN and copy-present, trained and evaluated."""
-    from predictor.ablation import AblationConfig, run_ablation
+    from predictor.ablation import ABLATION_STEPS, AblationConfig, run_ablation
     from predictor.evaluate import EvalConfig
     from predictor.train import TrainConfig
 
     if steps is None and epochs is None:
-        steps = 300
-    try:
-        config = AblationConfig(
-            size=size,  # type: ignore[arg-type]
-            train=TrainConfig(
-                steps=steps, epochs=epochs, seed=seed, workers=workers, device=device
-            ),
-            eval=EvalConfig(max_windows=max_windows, workers=workers, device=device),
-            batch_size=batch_size,
-            train_split=_split(train_split),
-            eval_split=_split(eval_split),
-            baselines=not no_baselines,
-        )
-    except ValueError as exc:
-        raise typer.BadParameter(str(exc)) from None
+        steps = ABLATION_STEPS
+    config = AblationConfig(
+        size=size,  # type: ignore[arg-type]
+        train=TrainConfig(steps=steps, epochs=epochs, seed=seed, workers=workers, device=device),
+        eval=EvalConfig(max_windows=max_windows, workers=workers, device=device),
+        batch_size=batch_size,
+        train_split=_split(train_split),
+        eval_split=_split(eval_split),
+        baselines=not no_baselines,
+    )
 
     def on_run(name: str, stage: str) -> None:
         err_console.print(f"{stage} {name}", highlight=False)

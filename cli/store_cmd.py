@@ -133,10 +133,6 @@ def preprocess_cmd(
             hooks=hooks,
         )
     report = summary.to_dict()
-    written = [r for r in summary.results if r.status == "written"]
-    scene_s = sum(r.scene_seconds for r in written)
-    work_s = sum(r.seconds for r in written)
-    report["seconds_per_scene_second"] = work_s / scene_s if scene_s else None
     if as_json:
         typer.echo(json.dumps(report, indent=2))
     else:
@@ -222,24 +218,6 @@ def regen_flow_cmd(
     )
 
 
-def _demo_store(tmp: Path) -> Path:
-    """A small store from a synthetic world (small filter preset) for the loader benchmark."""
-    from dogm_pipeline.filter import FilterConfig
-    from dogm_pipeline.preprocess import PreprocessConfig, preprocess
-    from dogm_pipeline.synthetic import SynthConfig, write_world
-
-    world = tmp / "world"
-    write_world(world, SynthConfig(num_scenes=1, duration_s=8.0, seed=1, camera_scale=0.05))
-    out = tmp / "store.zarr"
-    preprocess(
-        world,
-        "v1.0-synthetic",
-        out,
-        PreprocessConfig(filter=FilterConfig.small(), lidar_rate="keyframes"),
-    )
-    return out
-
-
 @handle_errors
 def bench_loader_cmd(
     store: Path | None = typer.Option(
@@ -253,10 +231,11 @@ def bench_loader_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Windows per second read from a store on disk through a DataLoader."""
+    from dogm_pipeline.benchmarks.stores import benchmark_store
     from predictor.data.bench import bench_loader
 
     with tempfile.TemporaryDirectory() as tmp:
-        path = store if store is not None else _demo_store(Path(tmp))
+        path = store if store is not None else benchmark_store(Path(tmp))
         report = bench_loader(path, batch_size=batch_size, num_workers=workers, epochs=epochs)
     if as_json:
         typer.echo(json.dumps(report, indent=2))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -25,24 +27,22 @@ def _config(
     scenes: int,
     seconds: float,
     seed: int,
-    camera_scale: float,
+    camera_scale: float | None,
     cameras: bool,
     instance_masks: bool = False,
 ) -> SynthConfig:
-    from dogm_pipeline.errors import ConfigError
     from dogm_pipeline.synthetic import SynthConfig
 
-    try:
-        return SynthConfig(
-            num_scenes=scenes,
-            duration_s=seconds,
-            seed=seed,
-            camera_scale=camera_scale,
-            cameras=cameras,
-            instance_masks=instance_masks,
-        )
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+    config = SynthConfig(
+        num_scenes=scenes,
+        duration_s=seconds,
+        seed=seed,
+        cameras=cameras,
+        instance_masks=instance_masks,
+    )
+    return (
+        config if camera_scale is None else dataclasses.replace(config, camera_scale=camera_scale)
+    )
 
 
 @handle_errors
@@ -51,8 +51,10 @@ def synth(
     scenes: int = typer.Option(1, "--scenes", help="Number of scenes."),
     seconds: float = typer.Option(20.0, "--seconds", help="Length of each scene, seconds."),
     seed: int = typer.Option(0, "--seed", help="Seed of every random choice."),
-    camera_scale: float = typer.Option(
-        0.25, "--camera-scale", help="Image size factor (1.0 gives 1600 x 900)."
+    camera_scale: float | None = typer.Option(
+        None,
+        "--camera-scale",
+        help="Image size factor (1.0 gives 1600 x 900; default: SynthConfig's).",
     ),
     cameras: bool = typer.Option(True, "--cameras/--no-cameras", help="Write the 6 cameras."),
     instance_masks: bool = typer.Option(
@@ -84,46 +86,35 @@ def synth(
 @handle_errors
 def bench_synth(
     seconds: float = typer.Option(20.0, "--seconds", help="Length of the scene, seconds."),
-    camera_scale: float = typer.Option(0.25, "--camera-scale", help="Image size factor."),
+    camera_scale: float | None = typer.Option(
+        None, "--camera-scale", help="Image size factor (default: SynthConfig's)."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the world."),
     cameras: bool = typer.Option(True, "--cameras/--no-cameras", help="Render the cameras."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
     """Time the generation of one scene (in a temporary folder) and print its statistics."""
-    import json
-    import tempfile
+    from dogm_pipeline.benchmarks.synth import bench_synth as run_bench
 
-    import numpy as np
-
-    from dogm_pipeline.synthetic import TRUTH_DIR, VERSION, write_world
-
-    cfg = _config(1, seconds, seed, camera_scale, cameras)
-    with tempfile.TemporaryDirectory(prefix="dogm-bench-synth-") as tmp:
-        out = Path(tmp)
-        wall0, cpu0 = time.perf_counter(), time.process_time()
-        names = write_world(out, cfg)
-        wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
-        with np.load(out / TRUTH_DIR / f"{names[0]}.npz") as truth:
-            points = truth["lidar_points_per_sweep"]
-            num_objects = len(truth["object_category"])
-        records = json.loads((out / VERSION / "sample_data.json").read_text())
-        num_images = sum(1 for r in records if r["fileformat"] == "jpg")
-        num_anns = len(json.loads((out / VERSION / "sample_annotation.json").read_text()))
-        size_mb = sum(p.stat().st_size for p in out.rglob("*") if p.is_file()) / 1e6
+    r = run_bench(_config(1, seconds, seed, camera_scale, cameras))
+    if as_json:
+        typer.echo(json.dumps(r))
+        return
     cams = f"camera scale {camera_scale:g}" if cameras else "no cameras"
     table = Table(title=f"dogm bench synth: one {seconds:g} s scene, {cams}")
     table.add_column("quantity")
     table.add_column("value", justify="right")
     for key, value in (
-        ("wall time (s)", f"{wall:.1f}"),
-        ("CPU time of this process (s)", f"{cpu:.1f}"),
-        ("LiDAR sweeps", str(len(points))),
+        ("wall time (s)", f"{r['wall_s']:.1f}"),
+        ("CPU time of this process (s)", f"{r['cpu_s']:.1f}"),
+        ("LiDAR sweeps", str(r["sweeps"])),
         (
             "points per sweep min / mean / max",
-            f"{points.min()} / {points.mean():.0f} / {points.max()}",
+            f"{r['points_min']} / {r['points_mean']:.0f} / {r['points_max']}",
         ),
-        ("camera images", str(num_images)),
-        ("objects / annotations", f"{num_objects} / {num_anns}"),
-        ("written (MB)", f"{size_mb:.0f}"),
+        ("camera images", str(r["images"])),
+        ("objects / annotations", f"{r['objects']} / {r['annotations']}"),
+        ("written (MB)", f"{r['written_mb']:.0f}"),
     ):
         table.add_row(key, value)
     console.print(table)

@@ -20,11 +20,16 @@ from typing import Any, Literal
 from predictor.baselines.copy_present import COPY_PRESENT
 from predictor.checkpoint import atomic_write_text, checkpoint_path
 from predictor.config import TABLE_I_ROWS, preset
+from predictor.errors import ConfigError
 from predictor.evaluate import EvalConfig, evaluate_on_store
 from predictor.metrics import comparison_markdown
 from predictor.train import TrainConfig, train_on_store
 
 _OUTPUT_LABELS = {"semantics": "Semantics only", "flow": "Flow only", "both": "Semantics + Flow"}
+
+
+#: Steps of every ablation run that names neither steps nor epochs (a CPU-sized default).
+ABLATION_STEPS = 300
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,7 +46,7 @@ class AblationConfig:
     """
 
     size: Literal["tiny", "paper"] = "tiny"
-    train: TrainConfig = field(default_factory=lambda: TrainConfig(steps=300))
+    train: TrainConfig = field(default_factory=lambda: TrainConfig(steps=ABLATION_STEPS))
     eval: EvalConfig = field(default_factory=EvalConfig)
     batch_size: int | None = None
     train_split: str | None = "train"
@@ -50,9 +55,9 @@ class AblationConfig:
 
     def __post_init__(self) -> None:
         if self.size not in ("tiny", "paper"):
-            raise ValueError(f"size must be 'tiny' or 'paper', got {self.size!r}")
+            raise ConfigError(f"size must be 'tiny' or 'paper', got {self.size!r}")
         if self.batch_size is not None and self.batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1 or None, got {self.batch_size}")
+            raise ConfigError(f"batch_size must be >= 1 or None, got {self.batch_size}")
 
 
 def ablation_presets(size: str, baselines: bool = True) -> list[str]:

@@ -20,6 +20,7 @@ import torch
 from data_schemas import v1
 from predictor.config import RunConfig
 from predictor.data.batch import INPUT_CHANNELS, WindowBatch
+from predictor.errors import ConfigError
 from predictor.losses import compute_losses
 from predictor.model import build_model
 
@@ -46,11 +47,20 @@ class BenchTrainConfig:
 
     def __post_init__(self) -> None:
         if self.steps < 1:
-            raise ValueError(f"steps must be >= 1, got {self.steps}")
+            raise ConfigError(f"steps must be >= 1, got {self.steps}")
         if self.warmup_steps < 0:
-            raise ValueError(f"warmup_steps must be >= 0, got {self.warmup_steps}")
+            raise ConfigError(f"warmup_steps must be >= 0, got {self.warmup_steps}")
         if self.grid_cells < 16:
-            raise ValueError(f"grid_cells must be >= 16, got {self.grid_cells}")
+            raise ConfigError(f"grid_cells must be >= 16, got {self.grid_cells}")
+
+
+def default_batch_size(run: RunConfig, device: str) -> int:
+    """The batch of a benchmark that names none: the preset's, except 2 for a paper-size
+    preset on a CPU (a step of 18 paper-size windows takes minutes on a laptop CPU)."""
+    on_gpu = device.startswith("cuda") or (device == "auto" and torch.cuda.is_available())
+    if on_gpu or run.preset.startswith(("tiny", "predrnn-tiny")):
+        return run.optim.batch_size
+    return 2
 
 
 def random_batch(

@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 from data_schemas import v1
 from predictor.data.batch import INPUT_CHANNELS
-from predictor.errors import PredictorError
+from predictor.errors import ConfigError, PredictorError
 
 OutputMode = Literal["semantics", "flow", "both"]
 OUTPUT_MODES: tuple[str, ...] = ("semantics", "flow", "both")
@@ -40,12 +40,12 @@ class UnknownPresetError(PredictorError):
 
 def _check_channels(name: str, channels: tuple[str, ...]) -> None:
     if not channels:
-        raise ValueError(f"{name} is empty; name at least one of {INPUT_CHANNELS}")
+        raise ConfigError(f"{name} is empty; name at least one of {INPUT_CHANNELS}")
     bad = [c for c in channels if c not in INPUT_CHANNELS]
     if bad:
-        raise ValueError(f"{name} has unknown channels {bad}; choose from {INPUT_CHANNELS}")
+        raise ConfigError(f"{name} has unknown channels {bad}; choose from {INPUT_CHANNELS}")
     if len(set(channels)) != len(channels):
-        raise ValueError(f"{name} repeats a channel: {channels}")
+        raise ConfigError(f"{name} repeats a channel: {channels}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,27 +94,29 @@ class FlowGuidedConfig:
         _check_channels("input_channels", self.input_channels)
         for name in ("num_past", "horizon", "convlstm_layers", "convlstm_hidden"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         for name in ("latent_dim", "distribution_channels", "gru_units_per_step"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not self.encoder_channels or min(self.encoder_channels) < 1:
-            raise ValueError(
+            raise ConfigError(
                 f"encoder_channels must name >= 1 positive widths, got {self.encoder_channels}"
             )
         if self.output_mode not in OUTPUT_MODES:
-            raise ValueError(f"output_mode must be one of {OUTPUT_MODES}, got {self.output_mode!r}")
+            raise ConfigError(
+                f"output_mode must be one of {OUTPUT_MODES}, got {self.output_mode!r}"
+            )
         if self.kernel_size < 1 or self.kernel_size % 2 == 0:
-            raise ValueError(f"kernel_size must be odd and >= 1, got {self.kernel_size}")
+            raise ConfigError(f"kernel_size must be odd and >= 1, got {self.kernel_size}")
         if not self.min_log_sigma < self.max_log_sigma:
-            raise ValueError(
+            raise ConfigError(
                 f"min_log_sigma ({self.min_log_sigma}) must be < max_log_sigma "
                 f"({self.max_log_sigma})"
             )
         if self.groupnorm_groups < 1:
-            raise ValueError(f"groupnorm_groups must be >= 1, got {self.groupnorm_groups}")
+            raise ConfigError(f"groupnorm_groups must be >= 1, got {self.groupnorm_groups}")
         if self.input_downsample < 1:
-            raise ValueError(f"input_downsample must be >= 1, got {self.input_downsample}")
+            raise ConfigError(f"input_downsample must be >= 1, got {self.input_downsample}")
 
     @property
     def downsample(self) -> int:
@@ -163,14 +165,14 @@ class PredRNNConfig:
     def __post_init__(self) -> None:
         _check_channels("input_channels", self.input_channels)
         if self.input_channels[-1] != "semantics":
-            raise ValueError(
+            raise ConfigError(
                 f"input_channels must end with 'semantics' (fed back), got {self.input_channels}"
             )
         for name in ("num_past", "horizon", "num_layers", "num_hidden", "patch_size"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.kernel_size < 1 or self.kernel_size % 2 == 0:
-            raise ValueError(f"kernel_size must be odd and >= 1, got {self.kernel_size}")
+            raise ConfigError(f"kernel_size must be odd and >= 1, got {self.kernel_size}")
 
 
 ModelConfig = FlowGuidedConfig | PredRNNConfig
@@ -202,13 +204,13 @@ class LossConfig:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
             if value < 0:
-                raise ValueError(f"{f.name} must be >= 0, got {value}")
+                raise ConfigError(f"{f.name} must be >= 0, got {value}")
         if self.pos_weight <= 0:
-            raise ValueError(f"pos_weight must be > 0, got {self.pos_weight}")
+            raise ConfigError(f"pos_weight must be > 0, got {self.pos_weight}")
         if not 0.0 < self.target_threshold <= 1.0:
-            raise ValueError(f"target_threshold must be in (0, 1], got {self.target_threshold}")
+            raise ConfigError(f"target_threshold must be in (0, 1], got {self.target_threshold}")
         if not 0.0 < self.warped_eps < 0.5:
-            raise ValueError(f"warped_eps must be in (0, 0.5), got {self.warped_eps}")
+            raise ConfigError(f"warped_eps must be in (0, 0.5), got {self.warped_eps}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -222,13 +224,13 @@ class OptimConfig:
 
     def __post_init__(self) -> None:
         if self.learning_rate <= 0:
-            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
+            raise ConfigError(f"learning_rate must be > 0, got {self.learning_rate}")
         if self.weight_decay < 0:
-            raise ValueError(f"weight_decay must be >= 0, got {self.weight_decay}")
+            raise ConfigError(f"weight_decay must be >= 0, got {self.weight_decay}")
         if self.batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
+            raise ConfigError(f"batch_size must be >= 1, got {self.batch_size}")
         if self.grad_clip_norm is not None and self.grad_clip_norm <= 0:
-            raise ValueError(f"grad_clip_norm must be > 0 or None, got {self.grad_clip_norm}")
+            raise ConfigError(f"grad_clip_norm must be > 0 or None, got {self.grad_clip_norm}")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -242,7 +244,7 @@ class RunConfig:
 
     def __post_init__(self) -> None:
         if not self.preset:
-            raise ValueError("preset must be a non-empty name")
+            raise ConfigError("preset must be a non-empty name")
 
     def with_batch_size(self, batch_size: int) -> RunConfig:
         """The same run with another batch size."""
@@ -269,7 +271,7 @@ class RunConfig:
         elif kind == "predrnn":
             model_cls = PredRNNConfig
         else:
-            raise ValueError(f"model.kind must be 'flow_guided' or 'predrnn', got {kind!r}")
+            raise ConfigError(f"model.kind must be 'flow_guided' or 'predrnn', got {kind!r}")
         model = model_cls(**_tuplify(model_data))
         return RunConfig(
             preset=str(data["preset"]),

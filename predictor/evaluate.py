@@ -24,7 +24,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from predictor.baselines.copy_present import COPY_PRESENT, CopyPresent
 from predictor.data.batch import WindowBatch
-from predictor.errors import PredictorError
+from predictor.errors import ConfigError, PredictorError
 from predictor.metrics import (
     DiversityAccumulator,
     MetricSuite,
@@ -69,15 +69,15 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         if self.samples < 0:
-            raise ValueError(f"samples must be >= 0, got {self.samples}")
+            raise ConfigError(f"samples must be >= 0, got {self.samples}")
         if self.batch_size < 1:
-            raise ValueError(f"batch_size must be >= 1, got {self.batch_size}")
+            raise ConfigError(f"batch_size must be >= 1, got {self.batch_size}")
         if self.workers < 0:
-            raise ValueError(f"workers must be >= 0, got {self.workers}")
+            raise ConfigError(f"workers must be >= 0, got {self.workers}")
         if self.max_windows is not None and self.max_windows < 1:
-            raise ValueError(f"max_windows must be >= 1 or None, got {self.max_windows}")
+            raise ConfigError(f"max_windows must be >= 1 or None, got {self.max_windows}")
         if not (self.device in ("auto", "cpu") or self.device.startswith("cuda")):
-            raise ValueError(f"device must be auto, cpu or cuda[:i], got {self.device!r}")
+            raise ConfigError(f"device must be auto, cpu or cuda[:i], got {self.device!r}")
 
 
 def _update_suite(suite: MetricSuite, batch: WindowBatch, pred: Prediction) -> None:

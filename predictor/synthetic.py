@@ -21,6 +21,7 @@ from torch.utils.data import Dataset
 
 from data_schemas import v1
 from predictor.data.batch import WindowBatch
+from predictor.errors import ConfigError
 
 #: Keyframe spacing, in seconds, and cell size of the output grid (CONVENTIONS.md §1-2).
 STEP_S = v1.KEYFRAME_PERIOD_US * 1e-6
@@ -54,22 +55,22 @@ class SyntheticWindowConfig:
 
     def __post_init__(self) -> None:
         if self.grid_cells < 16:
-            raise ValueError(f"grid_cells must be >= 16, got {self.grid_cells}")
+            raise ConfigError(f"grid_cells must be >= 16, got {self.grid_cells}")
         lo, hi = self.num_vehicles
         if not 1 <= lo <= hi:
-            raise ValueError(f"num_vehicles must be (min, max) with 1 <= min <= max, got {lo, hi}")
+            raise ConfigError(f"num_vehicles must be (min, max) with 1 <= min <= max, got {lo, hi}")
         for name in ("vehicle_length_cells", "vehicle_width_cells"):
             a, b = getattr(self, name)
             if not 0 < a <= b:
-                raise ValueError(f"{name} must be (min, max) with 0 < min <= max, got {a, b}")
+                raise ConfigError(f"{name} must be (min, max) with 0 < min <= max, got {a, b}")
         if self.max_speed_cells_per_step < 0:
-            raise ValueError("max_speed_cells_per_step must be >= 0")
+            raise ConfigError("max_speed_cells_per_step must be >= 0")
         if not 0.0 <= self.parked_fraction <= 1.0:
-            raise ValueError(f"parked_fraction must be in [0, 1], got {self.parked_fraction}")
+            raise ConfigError(f"parked_fraction must be in [0, 1], got {self.parked_fraction}")
         if self.num_obstacles < 0:
-            raise ValueError(f"num_obstacles must be >= 0, got {self.num_obstacles}")
+            raise ConfigError(f"num_obstacles must be >= 0, got {self.num_obstacles}")
         if not 0.0 <= self.unknown_level < 1.0 or not 0.0 <= self.noise < 0.5:
-            raise ValueError("unknown_level must be in [0, 1) and noise in [0, 0.5)")
+            raise ConfigError("unknown_level must be in [0, 1) and noise in [0, 0.5)")
 
 
 def box_coverage(grid_cells: int, row0: float, row1: float, col0: float, col1: float) -> np.ndarray:
@@ -189,7 +190,7 @@ class SyntheticWindows(Dataset):
         self, length: int, seed: int = 0, config: SyntheticWindowConfig | None = None
     ) -> None:
         if length < 1:
-            raise ValueError(f"length must be >= 1, got {length}")
+            raise ConfigError(f"length must be >= 1, got {length}")
         self.length = length
         self.seed = seed
         self.config = config or SyntheticWindowConfig()

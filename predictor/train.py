@@ -36,12 +36,16 @@ from predictor.checkpoint import (
 )
 from predictor.config import FlowGuidedConfig, RunConfig
 from predictor.data.batch import WindowBatch
-from predictor.errors import CheckpointError, PredictorError, TrainingDivergedError
+from predictor.errors import CheckpointError, ConfigError, PredictorError, TrainingDivergedError
 from predictor.losses import LossTerms, compute_losses
 from predictor.model import ModelOutput, build_model, future_gt_tensor
 from predictor.synthetic import collate_windows
 
 CollateFn = Callable[[Sequence[Any]], WindowBatch]
+
+
+#: Optimiser steps of a run that names neither steps nor epochs.
+DEFAULT_TRAIN_STEPS = 1000
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -73,22 +77,24 @@ class TrainConfig:
     resume: bool = False
 
     def __post_init__(self) -> None:
-        if (self.steps is None) == (self.epochs is None):
-            raise ValueError("give exactly one of steps and epochs")
+        if self.steps is None and self.epochs is None:
+            object.__setattr__(self, "steps", DEFAULT_TRAIN_STEPS)
+        if self.steps is not None and self.epochs is not None:
+            raise ConfigError("give one of steps and epochs, not both")
         if self.steps is not None and self.steps < 1:
-            raise ValueError(f"steps must be >= 1, got {self.steps}")
+            raise ConfigError(f"steps must be >= 1, got {self.steps}")
         if self.epochs is not None and self.epochs < 1:
-            raise ValueError(f"epochs must be >= 1, got {self.epochs}")
+            raise ConfigError(f"epochs must be >= 1, got {self.epochs}")
         if self.checkpoint_every < 1:
-            raise ValueError(f"checkpoint_every must be >= 1, got {self.checkpoint_every}")
+            raise ConfigError(f"checkpoint_every must be >= 1, got {self.checkpoint_every}")
         if self.log_every < 1:
-            raise ValueError(f"log_every must be >= 1, got {self.log_every}")
+            raise ConfigError(f"log_every must be >= 1, got {self.log_every}")
         if self.image_every < 0:
-            raise ValueError(f"image_every must be >= 0, got {self.image_every}")
+            raise ConfigError(f"image_every must be >= 0, got {self.image_every}")
         if self.workers < 0:
-            raise ValueError(f"workers must be >= 0, got {self.workers}")
+            raise ConfigError(f"workers must be >= 0, got {self.workers}")
         if not (self.device in ("auto", "cpu") or self.device.startswith("cuda")):
-            raise ValueError(f"device must be auto, cpu or cuda[:i], got {self.device!r}")
+            raise ConfigError(f"device must be auto, cpu or cuda[:i], got {self.device!r}")
 
 
 @dataclass

@@ -9,8 +9,10 @@ and the free-space discount are given per ``RATE_REFERENCE_S`` (0.1 s) and raise
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from dogm_pipeline.errors import ConfigError
@@ -333,4 +335,33 @@ class FilterConfig:
                 if sunknown:
                     raise ConfigError(f"unknown sensor keys {sorted(sunknown)}")
                 kwargs["sensor"] = SensorModelConfig(**sensor)
-        return FilterConfig(**kwargs)
+        try:
+            return FilterConfig(**kwargs)
+        except TypeError as exc:  # a field of the wrong type, e.g. a string particle count
+            raise ConfigError(f"bad FilterConfig: {exc}") from None
+
+    @staticmethod
+    def load(path: Path | None = None, *, small: bool = False) -> FilterConfig:
+        """The defaults (or :meth:`small` with ``small``) updated with the fields of the JSON
+        file ``path``; its ``sensor`` section updates the sensor fields one by one.
+
+        Raises:
+            ConfigError: the file is missing, not a JSON object, or holds a bad field.
+        """
+        base: dict[str, Any] = FilterConfig.small().to_dict() if small else {}
+        if path is not None:
+            if not Path(path).is_file():
+                raise ConfigError(f"filter config {path} does not exist")
+            try:
+                data = json.loads(Path(path).read_text())
+            except json.JSONDecodeError as exc:
+                raise ConfigError(f"filter config {path} is not valid JSON: {exc}") from None
+            if not isinstance(data, dict):
+                raise ConfigError(
+                    f"filter config {path} must hold a JSON object of FilterConfig fields"
+                )
+            sensor = {**base.get("sensor", {}), **data.pop("sensor", {})}
+            base.update(data)
+            if sensor:
+                base["sensor"] = sensor
+        return FilterConfig.from_dict(base)

@@ -45,10 +45,18 @@ class PreprocessSummary:
     def failed(self) -> tuple[SceneResult, ...]:
         return tuple(r for r in self.results if r.status == "failed")
 
+    @property
+    def seconds_per_scene_second(self) -> float | None:
+        """Processing seconds (summed over the written scenes) per second of scene."""
+        written = [r for r in self.results if r.status == "written"]
+        scene_s = sum(r.scene_seconds for r in written)
+        return sum(r.seconds for r in written) / scene_s if scene_s else None
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "store": self.store,
             "seconds": self.seconds,
+            "seconds_per_scene_second": self.seconds_per_scene_second,
             "written": [r.name for r in self.results if r.status == "written"],
             "skipped": {r.name: r.reason for r in self.results if r.status == "skipped"},
             "failed": {r.name: r.reason for r in self.results if r.status == "failed"},

@@ -6,6 +6,8 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from dogm_pipeline.errors import ConfigError
+
 
 @dataclass(frozen=True, kw_only=True)
 class SynthConfig:
@@ -133,4 +135,4 @@ class SynthConfig:
 
 def _require(ok: bool, name: str, value: object, what: str) -> None:
     if not ok:
-        raise ValueError(f"SynthConfig.{name} must be {what}, got {value!r}")
+        raise ConfigError(f"SynthConfig.{name} must be {what}, got {value!r}")

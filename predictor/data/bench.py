@@ -9,6 +9,7 @@ from typing import Any
 import torch
 
 from predictor.data.dataset import WindowDataset, collate_windows
+from predictor.errors import StoreError
 
 
 def bench_loader(
@@ -25,7 +26,7 @@ def bench_loader(
     """
     ds = WindowDataset(store, channels=channels)
     if len(ds) == 0:
-        raise ValueError(f"store {store} has no complete window to read")
+        raise StoreError(f"store {store} has no complete window to read; run dogm validate {store}")
     loader = torch.utils.data.DataLoader(
         ds,
         batch_size=batch_size,

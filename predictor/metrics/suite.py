@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from data_schemas import v1
+from predictor.errors import ConfigError
 from predictor.metrics.accumulators import (
     EPEAccumulator,
     FlowGroundedAccumulator,
@@ -78,26 +79,26 @@ class MetricSuiteConfig:
 
     def __post_init__(self) -> None:
         if self.num_future_steps < 1:
-            raise ValueError(f"num_future_steps must be >= 1, got {self.num_future_steps}")
+            raise ConfigError(f"num_future_steps must be >= 1, got {self.num_future_steps}")
         if not self.step_s > 0:
-            raise ValueError(f"step_s must be > 0, got {self.step_s}")
+            raise ConfigError(f"step_s must be > 0, got {self.step_s}")
         if not 0.0 <= self.iou_threshold <= 1.0:
-            raise ValueError(f"iou_threshold must be in [0, 1], got {self.iou_threshold}")
+            raise ConfigError(f"iou_threshold must be in [0, 1], got {self.iou_threshold}")
         if self.num_thresholds < 3:
-            raise ValueError(f"num_thresholds must be >= 3, got {self.num_thresholds}")
+            raise ConfigError(f"num_thresholds must be >= 3, got {self.num_thresholds}")
         if self.soft_iou_target_threshold is not None and not (
             0.0 < self.soft_iou_target_threshold <= 1.0
         ):
-            raise ValueError(
+            raise ConfigError(
                 "soft_iou_target_threshold must be in (0, 1] or None, got "
                 f"{self.soft_iou_target_threshold}"
             )
         if not self.resolution_m > 0:
-            raise ValueError(f"resolution_m must be > 0, got {self.resolution_m}")
+            raise ConfigError(f"resolution_m must be > 0, got {self.resolution_m}")
         if self.retention_min_cells < 1:
-            raise ValueError(f"retention_min_cells must be >= 1, got {self.retention_min_cells}")
+            raise ConfigError(f"retention_min_cells must be >= 1, got {self.retention_min_cells}")
         if not 0.0 <= self.retention_prob_threshold < 1.0:
-            raise ValueError(
+            raise ConfigError(
                 f"retention_prob_threshold must be in [0, 1), got {self.retention_prob_threshold}"
             )
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -10,7 +9,6 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.app import app
 from dogm_pipeline.errors import DataRootError, SensorDataError
 from dogm_pipeline.sensors import (
     NuScenesReader,
@@ -148,28 +146,6 @@ def test_bad_point_files(tmp_path: Path, content: bytes, message: str) -> None:
 def test_missing_point_file(tmp_path: Path) -> None:
     with pytest.raises(SensorDataError, match=r"missing.pcd.bin \(sample_data tok\) is missing"):
         read_lidar_file(tmp_path / "missing.pcd.bin", token="tok")
-
-
-def test_info_cli_real(real_dataroot: Path) -> None:
-    result = runner.invoke(app, ["info", str(real_dataroot), "--version", REAL_VERSION, "--json"])
-    assert result.exit_code == 0, result.output
-    report = json.loads(result.stdout)
-    assert report["keyframes"] == 41
-    assert report["scenes"][0]["lidar_files_missing"] == report["lidar_records"] - 41
-    assert report["annotations"]["vehicle.car"] > 100
-
-
-def test_info_cli_bad_version_one_line(real_dataroot: Path) -> None:
-    result = runner.invoke(app, ["info", str(real_dataroot), "--version", "v1.0-nope"])
-    assert result.exit_code == 1
-    assert "version 'v1.0-nope' not found" in result.output
-    assert "Traceback" not in result.output
-
-
-def test_info_cli_verbose_shows_traceback(tmp_path: Path) -> None:
-    result = runner.invoke(app, ["--verbose", "info", str(tmp_path / "nope")])
-    assert result.exit_code == 1
-    assert "Traceback" in result.output
 
 
 def test_synthetic_scenes_get_the_hashed_split(synth_dataroot: Path) -> None:

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-from store_factory import ATTRS, make_scene, make_window, plans
 
 from dogm_pipeline.errors import StoreError
 from dogm_pipeline.storage import (
@@ -32,6 +31,7 @@ from dogm_pipeline.storage.regen import (
     finish_interrupted_swap,
     write_staged,
 )
+from tests.fixtures.stores import ATTRS, make_scene, make_window, plans
 
 
 def _write_scene(path: Path, plan, seed0: int = 0) -> None:

@@ -11,9 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from pyquaternion import Quaternion
-from typer.testing import CliRunner
 
-from cli.app import app
 from dogm_pipeline.synthetic import TRUTH_DIR, VERSION, SynthConfig, write_world
 from dogm_pipeline.synthetic.tables import quaternion_wxyz
 from dogm_pipeline.synthetic.truth import REQUIRED_ARRAYS
@@ -80,34 +78,6 @@ def test_truth_has_the_required_arrays(tmp_path: Path) -> None:
         assert f["object_instance_token"].dtype.kind == "U"
         assert f["object_pose"].dtype == np.float64
     assert not list(tmp_path.glob("samples/CAM_*"))
-
-
-def test_cli_synth_end_to_end(tmp_path: Path) -> None:
-    out = tmp_path / "world"
-    result = CliRunner().invoke(
-        app, ["synth", str(out), "--scenes", "1", "--seconds", "1", "--seed", "4",
-              "--camera-scale", "0.05"],
-    )  # fmt: skip
-    assert result.exit_code == 0, result.output
-    assert "synth-0001" in result.output
-    assert (out / VERSION / "scene.json").is_file()
-    assert (out / TRUTH_DIR / "synth-0001.npz").is_file()
-    assert len(list((out / "samples" / "CAM_FRONT").glob("*.jpg"))) == 3
-
-
-def test_cli_synth_bad_option_is_one_line(tmp_path: Path) -> None:
-    result = CliRunner().invoke(app, ["synth", str(tmp_path), "--camera-scale", "5"])
-    assert result.exit_code == 1
-    assert "camera_scale" in result.output
-    assert "Traceback" not in result.output
-
-
-def test_cli_synth_out_is_a_file_is_one_line(tmp_path: Path) -> None:
-    target = tmp_path / "file.txt"
-    target.write_text("not a folder")
-    result = CliRunner().invoke(app, ["synth", str(target), "--seconds", "1", "--no-cameras"])
-    assert result.exit_code == 1
-    assert "not a folder" in result.output and "Traceback" not in result.output
 
 
 def test_world_records_its_config(tmp_path: Path) -> None:

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 import zarr
-from store_factory import ATTRS, make_scene, make_window, plans
 from zarr.codecs import ZstdCodec
 
 from data_schemas import v1
@@ -20,6 +19,7 @@ from dogm_pipeline.storage import (
     write_window,
 )
 from predictor.data.chunks import WindowChunkReader
+from tests.fixtures.stores import ATTRS, make_scene, make_window, plans
 
 
 def test_direct_reads_equal_zarr_reads(tmp_path: Path) -> None:

@@ -7,11 +7,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from preprocess_helpers import keyframe_lidar_file, run_cli, shadow_dataroot
 
 from dogm_pipeline.errors import PreprocessError, SensorDataError
 from dogm_pipeline.preprocess import PreprocessConfig, preprocess
 from dogm_pipeline.sensors import NuScenesReader, load_lidar_points
+from tests.fixtures.cli import run_cli
+from tests.fixtures.dataroots import keyframe_lidar_file, shadow_dataroot
 from tests.fixtures.worlds import SMALL_FILTER, SMALL_LIDAR_RATE, SYNTH_VERSION, small_config_file
 
 

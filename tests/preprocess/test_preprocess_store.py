@@ -12,12 +12,14 @@ import pytest
 import torch
 import xarray as xr
 import zarr
-from preprocess_helpers import keyframe_lidar_file, run_cli, shadow_dataroot, store_arrays
 
 from data_schemas import v1
 from data_schemas.errors import ConfigError
 from predictor.data.batch import WindowBatch
 from predictor.data.dataset import WindowDataset, collate_windows
+from tests.fixtures.cli import run_cli
+from tests.fixtures.dataroots import keyframe_lidar_file, shadow_dataroot
+from tests.fixtures.stores import store_arrays
 from tests.fixtures.worlds import SYNTH_VERSION
 
 
@@ -183,21 +185,6 @@ def test_regen_flow_recomputes_ground_truth_atomically(
         == 0
     )
     np.testing.assert_array_equal(store_arrays(copy)["windows/flow"], a["windows/flow"])
-
-
-def test_bench_loader_and_store_summary(reference: Path) -> None:
-    from cli.store_cmd import print_store_summary
-
-    result = run_cli(
-        "bench", "loader", "--store", reference, "--json", "--epochs", "1", "--batch-size", "1"
-    )
-    assert result.exit_code == 0, result.output
-    report = json.loads(result.stdout)
-    assert report["windows_in_store"] == 6 and report["windows_read"] == 5  # first batch untimed
-    assert report["windows_per_s"] > 0
-    summary = print_store_summary(reference)
-    assert summary["windows_complete"] == 6 and summary["bytes_per_window"] > 0
-    assert summary["semantics"] == "gt" and summary["flow_mode"] == "centroid"
 
 
 def test_regen_flow_keeps_the_stored_filter_config(

@@ -6,8 +6,8 @@ import json
 from pathlib import Path
 
 import pytest
-from preprocess_helpers import run_cli
 
+from tests.fixtures.cli import run_cli
 from tests.fixtures.worlds import REAL_VERSION, small_config_file
 
 

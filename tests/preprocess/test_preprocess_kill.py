@@ -11,8 +11,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from preprocess_helpers import assert_same_arrays, run_cli
 
+from tests.fixtures.cli import run_cli
+from tests.fixtures.stores import assert_same_arrays
 from tests.fixtures.worlds import SYNTH_VERSION
 
 

@@ -1,0 +1,67 @@
+"""``dogm preprocess``, ``validate``, ``regen-flow`` and ``bench loader`` end to end (the
+behaviours of preprocessing itself are tested in tests/preprocess/)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+from data_schemas import v1
+from tests.fixtures.cli import run_cli
+from tests.fixtures.worlds import SYNTH_VERSION
+
+
+def test_preprocess_json_summary(world: Path, config: Path, tmp_path: Path) -> None:
+    out = tmp_path / "one.zarr"
+    args = ["preprocess", world, "--version", SYNTH_VERSION, "--out", out, "--config", config]
+    result = run_cli(*args, "--scenes", "synth-0002", "--json")
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["store"] == str(out) and report["written"] == ["synth-0002"]
+    assert report["failed"] == {} and report["seconds_per_scene_second"] > 0
+    again = json.loads(run_cli(*args, "--scenes", "synth-0002", "--json").stdout)
+    assert again["written"] == [] and list(again["skipped"]) == ["synth-0002"]
+
+
+def test_validate_json_lists_every_problem(reference: Path, tmp_path: Path) -> None:
+    ok = run_cli("validate", reference, "--json")
+    assert ok.exit_code == 0 and json.loads(ok.stdout) == []
+    copy = tmp_path / "copy.zarr"
+    shutil.copytree(reference, copy)
+    meta = copy / v1.WINDOWS_GROUP / "vehicle" / "zarr.json"
+    doc = json.loads(meta.read_text())
+    doc["attributes"]["units"] = "furlongs"
+    meta.write_text(json.dumps(doc))
+    bad = run_cli("validate", copy, "--json")
+    assert bad.exit_code == 1
+    problems = json.loads(bad.stdout)
+    assert [p["location"] for p in problems] == ["windows/vehicle"]
+    assert "furlongs" in problems[0]["message"]
+
+
+def test_regen_flow_reports_what_it_did(reference: Path, world: Path, tmp_path: Path) -> None:
+    copy = tmp_path / "copy.zarr"
+    shutil.copytree(reference, copy)
+    result = run_cli("regen-flow", copy, "--dataroot", world, "--version", SYNTH_VERSION)
+    assert result.exit_code == 0, result.output
+    assert "regenerated 6 windows of 2 scenes (centroid flow)" in " ".join(result.output.split())
+    bad = run_cli(
+        "regen-flow", copy, "--dataroot", world, "--version", SYNTH_VERSION, "--flow", "x"
+    )
+    assert bad.exit_code == 1 and "--flow must be centroid or rigid" in bad.output
+
+
+def test_bench_loader_and_store_summary(reference: Path) -> None:
+    from cli.store_cmd import print_store_summary
+
+    result = run_cli(
+        "bench", "loader", "--store", reference, "--json", "--epochs", "1", "--batch-size", "1"
+    )
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.stdout)
+    assert report["windows_in_store"] == 6 and report["windows_read"] == 5  # first batch untimed
+    assert report["windows_per_s"] > 0
+    summary = print_store_summary(reference)
+    assert summary["windows_complete"] == 6 and summary["bytes_per_window"] > 0
+    assert summary["semantics"] == "gt" and summary["flow_mode"] == "centroid"

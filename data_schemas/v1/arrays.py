@@ -263,8 +263,7 @@ WINDOW_ARRAYS: tuple[ArraySpec, ...] = (
         chunks=(1, None, None),
         fill_value=0.0,
         sentinel="0 = unwritten window",
-        description="flat world pose of the ego at t-2..t+4; frame PRESENT_INDEX (t) is the "
-        "window's frame",
+        description="flat world pose of the ego at t-2..t+4; frame 2 (t) is the window's frame",
         attributes=(("frame_offsets", FRAME_OFFSETS),),
     ),
     ArraySpec(

@@ -2,6 +2,8 @@
 the chunk codecs, the typed root attributes, :func:`open_store` and the validators."""
 
 from data_schemas.v1.arrays import (
+    CHECKSUM_ATTRIBUTE,
+    OPTIONAL_SCENE_ATTRIBUTES,
     PARTIAL_SUFFIX,
     SCENE_ARRAYS,
     SCENE_ATTRIBUTES,
@@ -40,6 +42,16 @@ from data_schemas.v1.codecs import (
     codec_problems,
     serializer_name,
 )
+from data_schemas.v1.integrity import (
+    CHECKSUMMED_WINDOW_ARRAYS,
+    chunk_indices,
+    chunk_problems,
+    file_crc32,
+    record_problem,
+    scene_integrity_problems,
+    scene_record,
+    window_chunk_key,
+)
 from data_schemas.v1.layout import (
     COVARIANCE_FIELDS,
     DYNAMIC_SPEED_MPS,
@@ -76,6 +88,8 @@ from data_schemas.v1.store import (
     schema_version_problem,
 )
 from data_schemas.v1.validate import (
+    ERROR,
+    NOTE,
     Problem,
     check_window_completion,
     check_window_values,
@@ -86,9 +100,12 @@ from data_schemas.v1.validate import (
 __all__ = [
     "BLOSC_LZ4",
     "BLOSC_ZSTD3",
+    "CHECKSUMMED_WINDOW_ARRAYS",
+    "CHECKSUM_ATTRIBUTE",
     "CHUNK_KEY_SEPARATOR",
     "COVARIANCE_FIELDS",
     "DYNAMIC_SPEED_MPS",
+    "ERROR",
     "FLOW_TIME_OFFSETS",
     "FRAME_OFFSETS",
     "FUTURE_FRAMES",
@@ -103,7 +120,9 @@ __all__ = [
     "INPUT_TIME_OFFSETS",
     "KEYFRAME_PERIOD_US",
     "MAX_INSTANCES",
+    "NOTE",
     "OPTIONAL_ROOT_ATTRIBUTES",
+    "OPTIONAL_SCENE_ATTRIBUTES",
     "PARTIAL_SUFFIX",
     "POSE_FIELDS",
     "POSITIVE_COVERAGE",
@@ -137,20 +156,27 @@ __all__ = [
     "check_schema_version",
     "check_window_completion",
     "check_window_values",
+    "chunk_indices",
     "chunk_key",
+    "chunk_problems",
     "codec_problems",
+    "file_crc32",
     "open_store",
     "parse_root_attributes",
     "present_keyframe",
     "read_local_metadata",
     "read_root_metadata",
+    "record_problem",
     "root_attribute_problems",
     "scene_array",
+    "scene_integrity_problems",
+    "scene_record",
     "schema_version_problem",
     "schema_as_dict",
     "serializer_name",
     "validate_metadata",
     "window_array",
+    "window_chunk_key",
     "window_count",
     "window_keyframes",
 ]

@@ -447,6 +447,14 @@ SCENE_ATTRIBUTES: dict[str, str] = {
     "lidar_rate": "'sweeps' or 'keyframes'",
     "num_lidar_sweeps": "LiDAR records filtered",
 }
+#: The optional attribute of a committed scene group with the CRC32 of its chunks.
+CHECKSUM_ATTRIBUTE = "chunk_crc32"
+#: Optional attributes of a committed scene group (absent from stores written before them).
+OPTIONAL_SCENE_ATTRIBUTES: dict[str, str] = {
+    CHECKSUM_ATTRIBUTE: "CRC32 (zlib) of every chunk file of the scene's windows and of its "
+    "group when it committed: {'windows': {array: [crc per window]}, 'scene': {array: [crc per "
+    "chunk, C order]}} (data_schemas/v1/integrity.py); absent: no checksums recorded",
+}
 
 #: Suffix of a scene group being written; never complete, removed on resume.
 PARTIAL_SUFFIX = ".partial"
@@ -522,5 +530,6 @@ def schema_as_dict() -> dict[str, Any]:
         "optional_root_attributes": dict(OPTIONAL_ROOT_ATTRIBUTES),
         "ground_truth_keys": list(GROUND_TRUTH_KEYS),
         "scene_attributes": dict(SCENE_ATTRIBUTES),
+        "optional_scene_attributes": dict(OPTIONAL_SCENE_ATTRIBUTES),
         "partial_suffix": PARTIAL_SUFFIX,
     }

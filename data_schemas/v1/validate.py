@@ -41,12 +41,28 @@ from data_schemas.v1.store import schema_version_problem
 PROBABILITY_TOLERANCE = 2e-3
 
 
+#: Severity of a problem that makes a store invalid.
+ERROR = "error"
+#: Severity of a remark that does not (e.g. an old store without chunk checksums).
+NOTE = "note"
+
+
 @dataclass(frozen=True, kw_only=True)
 class Problem:
-    """One thing wrong with a store: where (node path, index) and what."""
+    """One thing wrong with a store: where (node path, index), what, and whether it makes
+    the store invalid (``error``) or is a remark (``note``)."""
 
     location: str
     message: str
+    severity: str = ERROR
+
+    def __post_init__(self) -> None:
+        if self.severity not in (ERROR, NOTE):
+            raise ValueError(f"severity must be {ERROR!r} or {NOTE!r}, got {self.severity!r}")
+
+    @property
+    def is_error(self) -> bool:
+        return self.severity == ERROR
 
     def __str__(self) -> str:
         return f"{self.location}: {self.message}"
@@ -169,8 +185,25 @@ def validate_metadata(nodes: Mapping[str, Mapping[str, Any]]) -> list[Problem]:
     """Every metadata problem of a store given its nodes (see :func:`read_local_metadata`)."""
     problems: list[Problem] = []
     root = nodes.get("")
-    if root is None or root.get("node_type") != "group":
-        return [Problem(location="/", message="no root group")]
+    if root is None:
+        return [Problem(location="zarr.json", message="missing: not a zarr v3 store")]
+    if "_unreadable" in root:
+        return [
+            Problem(
+                location="zarr.json",
+                message=f"unreadable ({root['_unreadable']}): not a dogm-flow store, or a "
+                "damaged one (preprocess it again)",
+            )
+        ]
+    if root.get("node_type") != "group" or root.get("zarr_format") != 3:
+        return [
+            Problem(
+                location="zarr.json",
+                message=f"node_type {root.get('node_type')!r}, zarr_format "
+                f"{root.get('zarr_format')!r}: the root of a dogm-flow store is a zarr v3 "
+                "group; check the path",
+            )
+        ]
     attrs = root.get("attributes") or {}
     version = attrs.get("schema_version")
     version_problem = schema_version_problem(version) if version is not None else None

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
+import types
+import typing
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -16,6 +20,72 @@ from dogm_pipeline.semantics import semantics_source_names
 LidarRate = Literal["auto", "sweeps", "keyframes"]
 LIDAR_RATES: tuple[str, ...] = ("auto", "sweeps", "keyframes")
 _SECTIONS = ("filter", "ground_truth", "allocentric", "semantics", "lidar_rate")
+_SECTION_CLASSES: dict[str, type] = {
+    "filter": FilterConfig,
+    "ground_truth": GroundTruthConfig,
+    "allocentric": AllocentricConfig,
+}
+
+
+def _type_name(hint: Any) -> str:
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(hint))
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in typing.get_args(hint))
+    if origin is tuple:
+        plural = {int: "integers", float: "numbers", bool: "booleans", str: "strings"}
+        inner = typing.get_args(hint)[0]
+        return f"a list of {plural.get(inner, _type_name(inner))}"
+    names = {int: "an integer", float: "a number", bool: "true or false", str: "a string"}
+    return names.get(hint, "null" if hint is type(None) else getattr(hint, "__name__", str(hint)))
+
+
+def _fits(value: Any, hint: Any) -> bool:
+    """Whether a JSON value has the type ``hint`` (values are checked by the config itself)."""
+    origin = typing.get_origin(hint)
+    if origin is Literal:
+        return isinstance(value, str) or value in typing.get_args(hint)
+    if origin in (typing.Union, types.UnionType):
+        return any(_fits(value, a) for a in typing.get_args(hint))
+    if origin is tuple:
+        inner = typing.get_args(hint)[0]
+        return isinstance(value, (list, tuple)) and all(_fits(v, inner) for v in value)
+    if hint is type(None):
+        return value is None
+    if hint is bool:
+        return isinstance(value, bool)
+    if hint is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if hint is float:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if hint is str:
+        return isinstance(value, str)
+    return True  # a type JSON cannot hold: left to the config class
+
+
+def check_section_types(cls: type, data: Mapping[str, Any], section: str) -> None:
+    """Check the JSON types of a config section against the fields of its dataclass, so that a
+    wrong type is named before anything runs (a float particle count would otherwise pass the
+    range checks and fail deep in the filter).
+
+    Raises:
+        ConfigError: naming the first field of the wrong type, e.g. ``filter.num_persistent``.
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"config section {section!r} must be a JSON object, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    for key, value in data.items():
+        hint = hints.get(key)
+        if hint is None:
+            continue  # unknown keys are named by the section's own from_dict
+        if isinstance(hint, type) and dataclasses.is_dataclass(hint):
+            check_section_types(hint, value, f"{section}.{key}")
+        elif not _fits(value, hint):
+            raise ConfigError(
+                f"config field {section}.{key} must be {_type_name(hint)}, got {value!r} "
+                f"({type(value).__name__}); fix it in the --config file"
+            )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -61,6 +131,12 @@ class PreprocessConfig:
         unknown = sorted(set(data) - set(_SECTIONS))
         if unknown:
             raise ConfigError(f"unknown preprocess config keys {unknown}")
+        for name, cls in _SECTION_CLASSES.items():
+            if name in data:
+                check_section_types(cls, data[name], name)
+        for name in ("semantics", "lidar_rate"):
+            if name in data and not isinstance(data[name], str):
+                raise ConfigError(f"config field {name} must be a string, got {data[name]!r}")
         try:
             return PreprocessConfig(
                 filter=FilterConfig.from_dict(data["filter"])

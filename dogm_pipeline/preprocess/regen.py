@@ -3,24 +3,57 @@ and swap the new arrays in atomically (the staging protocol of :mod:`dogm_pipeli
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from dogm_pipeline.errors import PreprocessError
+from data_schemas import v1
+from dogm_pipeline.errors import PreprocessError, StoreError
 from dogm_pipeline.ground_truth import GroundTruthConfig
 from dogm_pipeline.preprocess.assembly import scene_truth_arrays, window_truth, window_truth_arrays
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.preprocess.scene_task import cached_reader
 from dogm_pipeline.storage import (
+    integrity_problems,
     read_root_attributes,
     read_scene_grids,
     scene_is_committed,
-    update_root_attributes,
     window_flags,
 )
-from dogm_pipeline.storage.regen import begin_staging, commit_staging, stage_scene, write_staged
+from dogm_pipeline.storage.regen import (
+    begin_staging,
+    commit_staging,
+    finish_interrupted_swap,
+    stage_scene,
+    staged_checksums,
+    write_staged,
+)
+
+#: Problems listed in the error of a store that regen-flow refuses.
+_LISTED_PROBLEMS = 3
+
+
+def check_store_readable(store: Path) -> None:
+    """Read every chunk of every committed scene before regenerating: regen-flow keeps the
+    DOGMs and rewrites the ground truth, and must not carry a damaged chunk along unseen.
+
+    Raises:
+        StoreError: naming the first damaged chunks and how to see them all.
+    """
+    errors = [p for p in integrity_problems(store, read=True) if p.is_error]
+    if errors:
+        listed = "; ".join(str(p) for p in errors[:_LISTED_PROBLEMS])
+        more = (
+            f" (and {len(errors) - _LISTED_PROBLEMS} more)"
+            if len(errors) > _LISTED_PROBLEMS
+            else ""
+        )
+        raise StoreError(
+            f"store {store} has damaged chunks, regen-flow refused: {listed}{more}; see "
+            f"dogm validate --deep {store}"
+        )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,6 +83,9 @@ def regen_flow(
     """
     t0 = time.perf_counter()
     store = Path(store)
+    read_root_attributes(store)  # a store of this schema version, before touching it
+    finish_interrupted_swap(store)  # an interrupted run's swap first, then the check
+    check_store_readable(store)
     attrs = read_root_attributes(store)
     gt_cfg = PreprocessConfig.from_dict(attrs.config).ground_truth
     if flow_mode is not None:
@@ -58,6 +94,7 @@ def regen_flow(
     flags = window_flags(store)
     staging = begin_staging(store, int(flags.size))
     done, total = 0, int(flags.sum())
+    checksums: dict[str, dict[str, dict[str, list[int]]]] = {}
     for p in attrs.scenes:
         committed = scene_is_committed(store, p)
         if not committed and not flags[p.window_start : p.window_stop].any():
@@ -80,13 +117,14 @@ def regen_flow(
             done += 1
             if on_window:
                 on_window(done, total)
-    commit_staging(store)
+        if committed and _has_checksums(store, p.name):
+            checksums[p.name] = staged_checksums(store, p)
     # only the ground-truth section changes; the other sections stay as the store recorded
     # them (a round trip through the config classes would fill in the defaults of fields
     # added since, e.g. a filter setting the stored DOGMs were not made with)
     stored = dict(attrs.config)
     stored["ground_truth"] = gt_cfg.to_dict()
-    update_root_attributes(store, {"config": stored})
+    commit_staging(store, checksums=checksums, root_attributes={"config": stored})
     return RegenSummary(
         store=str(store),
         windows=done,
@@ -94,3 +132,8 @@ def regen_flow(
         flow_mode=gt_cfg.flow_mode,
         seconds=time.perf_counter() - t0,
     )
+
+
+def _has_checksums(store: Path, scene: str) -> bool:
+    meta = store / v1.SCENES_GROUP / scene / "zarr.json"
+    return v1.CHECKSUM_ATTRIBUTE in (json.loads(meta.read_text()).get("attributes") or {})

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from data_schemas import v1
-from dogm_pipeline.errors import ConfigError, PreprocessError
+from dogm_pipeline.errors import ConfigError, PreprocessError, StoreError
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.preprocess.provenance import code_version
 from dogm_pipeline.preprocess.scene_task import (
@@ -24,7 +24,11 @@ from dogm_pipeline.preprocess.scene_task import (
 from dogm_pipeline.sensors import NuScenesReader
 from dogm_pipeline.storage import (
     check_compatible,
+    check_out_path,
+    check_overwrite,
     create_store,
+    is_empty_folder,
+    not_a_store,
     remove_stale_partials,
     scene_is_committed,
     scene_is_finished,
@@ -61,6 +65,36 @@ class PreprocessSummary:
             "skipped": {r.name: r.reason for r in self.results if r.status == "skipped"},
             "failed": {r.name: r.reason for r in self.results if r.status == "failed"},
         }
+
+
+def prepare_store(
+    out: Path,
+    dataroot: Path,
+    attributes: dict[str, Any],
+    plans: Sequence[v1.SceneEntry],
+    *,
+    overwrite: bool,
+) -> None:
+    """Create the store ``out``, replace it (``overwrite``) or check that it can be resumed,
+    before any scene runs.
+
+    Raises:
+        StoreError: ``out`` is, contains or lies inside the dataroot; ``overwrite`` of
+            anything but a dogm-flow store; resuming what is not a store or another store.
+    """
+    check_out_path(out, dataroot)
+    if not out.exists() or is_empty_folder(out):
+        create_store(out, plans, attributes)
+    elif overwrite:
+        check_overwrite(out, dataroot)
+        create_store(out, plans, attributes)
+    else:
+        problem = not_a_store(out)
+        if problem is not None:
+            raise StoreError(
+                f"--out {out} is not a dogm-flow store ({problem}); choose another --out"
+            )
+        check_compatible(out, attributes, plans)
 
 
 def plan_scenes(reader: NuScenesReader, names: Sequence[str]) -> list[v1.SceneEntry]:
@@ -147,10 +181,7 @@ def preprocess(
         "code_version": code_version(),
     }
     out = Path(out)
-    if out.exists() and not overwrite:
-        check_compatible(out, attrs, plans)
-    else:
-        create_store(out, plans, attrs)
+    prepare_store(out, reader.dataroot, attrs, plans, overwrite=overwrite)
     remove_stale_partials(out)
     flags = window_flags(out)
     results: list[SceneResult] = []

@@ -20,7 +20,13 @@ from dogm_pipeline.preprocess.assembly import build_scene_arrays, build_window
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.semantics import SemanticsContext, make_semantics_source
 from dogm_pipeline.sensors import NuScenesReader
-from dogm_pipeline.storage import begin_scene, commit_scene, open_windows, write_window
+from dogm_pipeline.storage import (
+    begin_scene,
+    commit_scene,
+    open_windows,
+    os_error_text,
+    write_window,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,6 +70,32 @@ def cached_reader(dataroot: str, version: str) -> NuScenesReader:
 def _emit(task: SceneTask, *event: Any) -> None:
     if task.progress is not None:
         task.progress.put(event)
+
+
+def too_short_reason(keyframes: int) -> str:
+    """The summary's note for a scene with fewer keyframes than one window, else ''."""
+    if v1.window_count(keyframes):
+        return ""
+    return (
+        f"too short for one window: {keyframes} keyframes, a window needs {v1.WINDOW_FRAMES}; "
+        "its DOGMs are stored, it adds no training windows"
+    )
+
+
+def failure_reason(exc: Exception, store: str) -> str:
+    """One line saying why a scene failed: the error's own message, or for an OS error on
+    the store what happened to which file."""
+    if isinstance(exc, DogmFlowError):
+        return str(exc)
+    if isinstance(exc, OSError):
+        in_store = exc.filename is None or str(exc.filename).startswith(str(store))
+        if in_store:
+            return (
+                f"writing the store {store} failed: {os_error_text(exc)}; free space or fix "
+                "the folder's permissions, then rerun to resume"
+            )
+        return f"reading failed: {os_error_text(exc)}"
+    return f"{type(exc).__name__}: {exc}"
 
 
 def process_scene(task: SceneTask) -> SceneResult:
@@ -110,9 +142,10 @@ def process_scene(task: SceneTask) -> SceneResult:
             sweeps=len(scene.lidar),
             seconds=time.perf_counter() - t0,
             scene_seconds=duration,
+            reason=too_short_reason(task.plan.keyframes),
         )
     except Exception as exc:  # reported per scene; --keep-going decides whether to go on
-        reason = str(exc) if isinstance(exc, DogmFlowError) else f"{type(exc).__name__}: {exc}"
+        reason = failure_reason(exc, task.store)
         return SceneResult(
             name=name,
             status="failed",

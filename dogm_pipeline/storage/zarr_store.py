@@ -12,6 +12,11 @@ parallel processes):
     5. set ``window_complete`` of its windows.
 A scene is finished when its group exists and all its windows are complete; anything else is
 redone on resume. Readers use only windows with ``window_complete``.
+
+Every chunk of a scene is written, also one that holds only the fill value (zarr would skip
+it), and the commit records the CRC32 of each chunk file in the scene group
+(:mod:`data_schemas.v1.integrity`): a missing or damaged chunk is then an error a reader can
+tell, never a silent fill value.
 """
 
 from __future__ import annotations
@@ -39,6 +44,9 @@ CREATING_SUFFIX = ".creating"
 _WINDOW_SHAPES: dict[str, tuple[int, ...]] = {
     d.name: (d.size,) for d in v1.WINDOW_DIMENSIONS if d.size is not None
 }
+#: zarr's runtime config of the arrays a scene writes: all-fill chunks are written too, so
+#: that an absent chunk of a committed scene means a lost one
+_WRITE_EVERY_CHUNK = {"array.write_empty_chunks": True}
 
 
 def _jsonable(value: Any) -> Any:
@@ -48,18 +56,28 @@ def _jsonable(value: Any) -> Any:
 def create_array(group: zarr.Group, spec: v1.ArraySpec, shape: tuple[int, ...]) -> zarr.Array:
     """Create (or replace) the array of ``spec`` in ``group`` as the schema declares it."""
     dtype: Any = str if spec.dtype == "string" else spec.dtype
-    return group.create_array(
-        spec.name,
-        shape=shape,
-        chunks=spec.chunk_shape(shape),
-        dtype=dtype,
-        compressors=[compressor(spec)],
-        fill_value=spec.fill_value,
-        dimension_names=spec.dims,
-        attributes=v1.array_attributes(spec),
-        chunk_key_encoding={"name": "default", "separator": v1.CHUNK_KEY_SEPARATOR},
-        overwrite=True,
-    )
+    with zarr.config.set(_WRITE_EVERY_CHUNK):
+        return group.create_array(
+            spec.name,
+            shape=shape,
+            chunks=spec.chunk_shape(shape),
+            dtype=dtype,
+            compressors=[compressor(spec)],
+            fill_value=spec.fill_value,
+            dimension_names=spec.dims,
+            attributes=v1.array_attributes(spec),
+            chunk_key_encoding={"name": "default", "separator": v1.CHUNK_KEY_SEPARATOR},
+            overwrite=True,
+        )
+
+
+def writable_array(group: zarr.Group, name: str) -> zarr.Array:
+    """The array ``name`` of ``group``, opened to write every chunk (all-fill ones too)."""
+    with zarr.config.set(_WRITE_EVERY_CHUNK):
+        arr = group[name]
+    if not isinstance(arr, zarr.Array):
+        raise StoreError(f"{group.store_path}/{name} is a group, expected an array")
+    return arr
 
 
 def as_stored(spec: v1.ArraySpec, value: Any) -> NDArray[Any]:
@@ -84,7 +102,29 @@ def create_store(
 
     ``attributes`` holds the root attributes except ``schema_version``, ``counts`` and
     ``scenes``, which follow from the plan.
+
+    Raises:
+        StoreError: the store cannot be written there (read-only, no space, a file in the
+            way), naming the path and the reason.
     """
+    try:
+        _create_store(path, plans, attributes)
+    except OSError as exc:
+        raise StoreError(
+            f"cannot create the store {path}: {os_error_text(exc)}; check that "
+            f"{path.parent} is a writable folder with free space, or choose another --out"
+        ) from None
+
+
+def os_error_text(exc: OSError) -> str:
+    """``strerror (file)`` of an OS error, e.g. ``No space left on device (/s/x/c/0)``."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    return f"{reason} ({exc.filename})" if exc.filename else reason
+
+
+def _create_store(
+    path: Path, plans: Sequence[v1.SceneEntry], attributes: Mapping[str, Any]
+) -> None:
     # built beside its place and renamed in: a run killed while creating leaves no store
     # that looks usable, only ``<name>.creating``, which the next creation removes
     final = path
@@ -246,8 +286,7 @@ def write_window(
     """Step 2: write window ``index`` (every array, or only ``fields``)."""
     values = window.fields()
     for name in fields if fields is not None else values:
-        arr = group[name]
-        assert isinstance(arr, zarr.Array)
+        arr = writable_array(group, name)
         arr[index : index + 1] = as_stored(v1.window_array(name), values[name])[None]
 
 
@@ -263,6 +302,10 @@ def commit_scene(path: Path, plan: v1.SceneEntry, scene: SceneArrays) -> None:
         arr = create_array(group, spec, tuple(data.shape))
         if data.size:
             arr[...] = data
+    try:
+        checksums = v1.scene_record(path, plan, staging)
+    except FileNotFoundError as exc:
+        raise StoreError(f"{exc}; the store {path} is damaged, write it again") from None
     group.attrs.update(
         _jsonable(
             {
@@ -270,6 +313,7 @@ def commit_scene(path: Path, plan: v1.SceneEntry, scene: SceneArrays) -> None:
                 "complete": True,
                 "window_start": plan.window_start,
                 "window_stop": plan.window_stop,
+                v1.CHECKSUM_ATTRIBUTE: checksums,
             }
         )
     )

@@ -10,6 +10,7 @@ from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from data_schemas.errors import DogmFlowError
 
@@ -36,8 +37,25 @@ def setup_logging(verbose: bool) -> None:
     root.setLevel(logging.INFO if verbose else logging.WARNING)
 
 
-#: Errors that mean bad input or bad state: reported in one line, exit code 1.
-USER_ERRORS: tuple[type[BaseException], ...] = (DogmFlowError, FileNotFoundError)
+#: Errors that mean bad input or bad state: reported in one line, exit code 1. OSError
+#: covers a full disk, a read-only folder or a file in the way wherever a library call
+#: did not name it itself.
+USER_ERRORS: tuple[type[BaseException], ...] = (DogmFlowError, OSError)
+#: torch re-raises an error of a DataLoader worker with the worker's traceback in its message
+_WORKER_TRACEBACK = "\nOriginal Traceback"
+
+
+def one_line(exc: BaseException) -> str:
+    """The message of a user error on one line: a DataLoader worker's traceback is cut to the
+    original error's message, and an OS error says what happened to which file."""
+    text = str(exc)
+    if _WORKER_TRACEBACK in text:
+        last = text.rstrip().splitlines()[-1]
+        text = last.split(": ", 1)[1] if ": " in last else last
+    elif isinstance(exc, OSError) and not isinstance(exc, DogmFlowError):
+        reason = exc.strerror or text or type(exc).__name__
+        text = f"{reason}: {exc.filename}" if exc.filename else reason
+    return " ".join(text.split()) if "\n" in text else text
 
 
 def handle_errors(fn: F) -> F:
@@ -50,7 +68,9 @@ def handle_errors(fn: F) -> F:
         except USER_ERRORS as exc:
             if state.verbose:
                 err_console.print(traceback.format_exc(), markup=False, highlight=False)
-            err_console.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+            err_console.print(
+                f"[bold red]error:[/] {escape(one_line(exc))}", highlight=False, soft_wrap=True
+            )
             raise typer.Exit(code=1) from None
 
     return wrapper  # type: ignore[return-value]

@@ -150,6 +150,11 @@ def preprocess_cmd(
                 r.reason,
             )
         console.print(table)
+        for r in summary.results:
+            if r.status == "written" and not r.windows:
+                err_console.print(
+                    f"[yellow]warning:[/] scene {r.name}: {r.reason}", highlight=False
+                )
         if report["seconds_per_scene_second"] is not None:
             console.print(
                 f"{report['seconds_per_scene_second']:.2f} s of processing per second of scene"
@@ -165,24 +170,40 @@ def validate_cmd(
     max_windows: int | None = typer.Option(
         None, "--max-windows", help="Check values of at most N windows."
     ),
+    deep: bool = typer.Option(
+        False,
+        "--deep",
+        help="Read every chunk of every committed scene and compare its CRC32 with the one "
+        "recorded when the scene committed (run it after a crash or a copy).",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the problems as JSON."),
 ) -> None:
     """List every problem of a store (schema v1); exit code 1 when there is one."""
     from dogm_pipeline.storage import validate_store
 
-    problems = validate_store(store, max_windows=max_windows)
+    problems = validate_store(store, max_windows=max_windows, deep=deep)
+    errors = [p for p in problems if p.is_error]
     if as_json:
         typer.echo(
-            json.dumps([{"location": p.location, "message": p.message} for p in problems], indent=2)
+            json.dumps(
+                [
+                    {"location": p.location, "message": p.message, "severity": p.severity}
+                    for p in problems
+                ],
+                indent=2,
+            )
         )
     else:
         for p in problems:
-            console.print(f"[red]{p.location}[/]: {p.message}", highlight=False)
-        if not problems:
-            console.print(f"[green]{store}: valid (schema v1)[/]")
+            style = "red" if p.is_error else "yellow"
+            console.print(f"[{style}]{p.location}[/]: {p.message}", highlight=False)
+        notes = f" ({len(problems) - len(errors)} note(s))" if len(errors) < len(problems) else ""
+        if not errors:
+            checked = "every chunk read" if deep else "chunks present"
+            console.print(f"[green]{store}: valid (schema v1, {checked}){notes}[/]")
         else:
-            err_console.print(f"[bold red]{len(problems)} problem(s)[/] in {store}")
-    if problems:
+            err_console.print(f"[bold red]{len(errors)} problem(s)[/] in {store}{notes}")
+    if errors:
         raise typer.Exit(code=1)
 
 

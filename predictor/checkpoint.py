@@ -92,10 +92,19 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise CheckpointError(
             f"no checkpoint at {path}; train first (dogm train STORE --out {path.parent})"
         )
+    if path.stat().st_size == 0:
+        raise CheckpointError(
+            f"checkpoint {path} is empty (0 bytes): it was truncated or never written; "
+            "retrain into a new --out, or restore the file"
+        )
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for corrupt files
-        raise CheckpointError(f"cannot read checkpoint {path}: {exc}") from exc
+        reason = " ".join(str(exc).split())[:300] or type(exc).__name__
+        raise CheckpointError(
+            f"cannot read checkpoint {path} ({reason}): the file is truncated or not a "
+            "checkpoint; retrain into a new --out, or restore the file"
+        ) from exc
     if not isinstance(state, dict):
         raise CheckpointError(f"{path} is not a dogm-flow checkpoint (not a dict)")
     missing = [k for k in REQUIRED_KEYS if k not in state]

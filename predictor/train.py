@@ -267,8 +267,6 @@ def train(
             f"{out_dir} already holds a run ({ckpt_file}); pass --resume to continue it or "
             "choose another --out"
         )
-    if dist_info.is_main:
-        atomic_write_text(run.to_json() + "\n", out_dir / RUN_CONFIG_NAME)
 
     steps_per_epoch = len(
         epoch_batches(num_windows, batch_size, config.seed, 0, dist_info.rank, dist_info.world_size)
@@ -307,6 +305,9 @@ def train(
                 "rng_cuda": list(rng_cuda),
             },
         )
+        # written with the checkpoint it describes: a run that fails before its first
+        # checkpoint (an unreadable chunk, a NaN) leaves no run.json that looks like a run
+        atomic_write_text(run.to_json() + "\n", out_dir / RUN_CONFIG_NAME)
 
     use_amp = device.type == "cuda"
     result = TrainResult(run_dir=out_dir, steps=step)

@@ -33,6 +33,16 @@ class Store:
         """Folder of the committed group ``scenes/<name>``."""
         return self.path / SCENES_GROUP / name
 
+    def scene_attributes(self, name: str) -> dict[str, Any]:
+        """Attributes of the group ``scenes/<name>`` ({} when it is absent or unreadable:
+        the scene is then not committed)."""
+        try:
+            doc = json.loads((self.scene_dir(name) / METADATA_FILE).read_text())
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            return {}
+        attrs = doc.get("attributes") if isinstance(doc, dict) else None
+        return attrs if isinstance(attrs, dict) else {}
+
 
 def read_root_metadata(path: Path | str) -> dict[str, Any]:
     """The root ``zarr.json`` document of a store.

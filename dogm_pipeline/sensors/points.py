@@ -15,7 +15,9 @@ LIDAR_DIMS = 5
 _BYTES_PER_POINT = LIDAR_DIMS * 4
 
 
-def read_lidar_file(path: Path, *, token: str = "") -> NDArray[np.float32]:
+def read_lidar_file(
+    path: Path, *, token: str = "", is_key_frame: bool | None = None
+) -> NDArray[np.float32]:
     """(N, 5) float32 points (x, y, z in the sensor frame in metres, intensity, ring).
 
     The byte layout is the one ``LidarPointCloud.from_file`` of the devkit reads; this keeps
@@ -26,10 +28,16 @@ def read_lidar_file(path: Path, *, token: str = "") -> NDArray[np.float32]:
     """
     where = f"{path}" + (f" (sample_data {token})" if token else "")
     if not path.is_file():
-        raise SensorDataError(
-            f"LiDAR file {where} is missing; restore it, or run with lidar_rate='keyframes' "
-            "if only sweep files are absent"
-        )
+        if is_key_frame:
+            hint = "restore it: every LiDAR rate reads the keyframes' files"
+        elif is_key_frame is None:
+            hint = (
+                "restore it, or run with --lidar-rate keyframes if only sweep files "
+                "(non-keyframes) are absent"
+            )
+        else:
+            hint = "restore sweeps/, or run with --lidar-rate keyframes (keyframes only, 2 Hz)"
+        raise SensorDataError(f"LiDAR file {where} is missing; {hint}")
     size = path.stat().st_size
     if size == 0:
         raise SensorDataError(f"LiDAR file {where} is empty (0 points); re-extract it")
@@ -50,4 +58,4 @@ def read_lidar_file(path: Path, *, token: str = "") -> NDArray[np.float32]:
 
 def load_lidar_points(sweep: LidarSweep) -> NDArray[np.float32]:
     """(N, 5) float32 points of one sweep in its sensor frame; see :func:`read_lidar_file`."""
-    return read_lidar_file(sweep.path, token=sweep.token)
+    return read_lidar_file(sweep.path, token=sweep.token, is_key_frame=sweep.is_key_frame)

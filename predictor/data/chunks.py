@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from data_schemas import v1
+from predictor.errors import StoreError
 
 
 def _decoder(codec: v1.CodecSpec) -> Any:
@@ -64,9 +65,37 @@ class WindowChunkReader:
         """True when chunks are decoded without zarr."""
         return self._decoder is not None
 
-    def read(self, index: int, out: NDArray[Any] | None = None) -> NDArray[Any]:
+    def _error(self, index: int, problem: str, context: str) -> StoreError:
+        key = v1.window_chunk_key(index, len(self.shape))
+        where = f"window {index}" + (f" of {context}" if context else "")
+        store = self.array_dir.parent.parent
+        return StoreError(
+            f"chunk {v1.WINDOWS_GROUP}/{self.array_dir.name}/{key} ({where}) {problem}; run "
+            f"dogm validate --deep {store}"
+        )
+
+    def read(
+        self,
+        index: int,
+        out: NDArray[Any] | None = None,
+        *,
+        required: bool = False,
+        context: str = "",
+    ) -> NDArray[Any]:
         """(shape[1:]) array of window ``index``, decoded into ``out`` when given (its dtype
-        and shape must be the array's; reusing one buffer saves an allocation per read)."""
+        and shape must be the array's; reusing one buffer saves an allocation per read).
+
+        Args:
+            index: the window.
+            out: the buffer to decode into.
+            required: the chunk must exist (its scene recorded it when it committed); else a
+                missing chunk reads as the fill value (stores written before every chunk was).
+            context: what to name with the window in an error, e.g. ``scene scene-0061``.
+
+        Raises:
+            StoreError: the chunk is unreadable, or missing while ``required``, naming the
+                array, the window and its chunk.
+        """
         inner = self.shape[1:]
         dtype = np.dtype(self.dtype).newbyteorder("<") if self.dtype != "bool" else np.dtype(bool)
         if out is None:
@@ -75,18 +104,28 @@ class WindowChunkReader:
             raise ValueError(
                 f"out must be a C-contiguous {inner} {dtype} array, got {out.shape} {out.dtype}"
             )
-        if self._decoder is None:
-            if self._zarr is None:
-                import zarr
-
-                self._zarr = zarr.open_array(str(self.array_dir), mode="r")
-            out[...] = np.asarray(self._zarr[index])
-            return out
-        path = self.array_dir / v1.chunk_key((index, *(0 for _ in inner)))
+        path = self.array_dir / v1.window_chunk_key(index, len(self.shape))
+        if required and not path.is_file():
+            raise self._error(index, "is missing", context)
         try:
-            raw = path.read_bytes()
-        except FileNotFoundError:
-            out[...] = self.fill_value
-            return out
-        self._decoder.decode(raw, out=out.view(np.uint8))
+            if self._decoder is None:
+                if self._zarr is None:
+                    import zarr
+
+                    self._zarr = zarr.open_array(str(self.array_dir), mode="r")
+                out[...] = np.asarray(self._zarr[index])
+                return out
+            try:
+                raw = path.read_bytes()
+            except FileNotFoundError:
+                out[...] = self.fill_value
+                return out
+            decoded = self._decoder.decode(raw, out=out.view(np.uint8))
+        except StoreError:
+            raise
+        except Exception as exc:  # numcodecs and zarr raise several types on bad bytes
+            reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            raise self._error(index, f"is unreadable ({reason})", context) from exc
+        if np.asarray(decoded).nbytes != out.nbytes:
+            raise self._error(index, "decodes to the wrong size", context)
         return out

@@ -73,6 +73,7 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
                 )
             keep &= np.isin(split, list(splits))
         self.indices = np.flatnonzero(keep).astype(np.int64)
+        self._scene_of, self._required = _window_scenes(opened, int(complete.size))
         self._arrays: dict[str, Any] | None = None
         self._decode_buffers: dict[str, np.ndarray] | None = None
 
@@ -123,14 +124,25 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
         for j, item in enumerate(items):
             index = int(self.indices[item])
             out.index[j] = index
-            inputs = torch.from_numpy(arrays["inputs"].read(index, buffers["inputs"]))
+            inputs = self._read(arrays, buffers, "inputs", index)
             # float16 -> float32 inside copy_: ~5x faster than numpy's astype
             out.inputs[j].copy_(inputs if self._all_channels else inputs[:, self._channel_index])
             for name in ("vehicle", "flow", "flow_valid", "instance", "instance_dynamic"):
-                getattr(out, name)[j].copy_(
-                    torch.from_numpy(arrays[name].read(index, buffers[name]))
-                )
+                getattr(out, name)[j].copy_(self._read(arrays, buffers, name, index))
         return out
+
+    def _read(
+        self, arrays: dict[str, Any], buffers: dict[str, np.ndarray], name: str, index: int
+    ) -> torch.Tensor:
+        """``windows/<name>[index]`` into its reused buffer; an unreadable chunk, or a missing
+        one of a scene that recorded its chunks, raises StoreError naming it."""
+        chunk = arrays[name].read(
+            index,
+            buffers[name],
+            required=bool(self._required[index]),
+            context=f"scene {self._scene_of.get(index, '?')} in store {self.store}",
+        )
+        return torch.from_numpy(chunk)
 
     def _buffers(self) -> dict[str, np.ndarray]:
         if self._decode_buffers is None:
@@ -139,6 +151,19 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
                 n: np.empty(r.shape[1:], dtype=np.dtype(r.dtype)) for n, r in arrays.items()
             }
         return self._decode_buffers
+
+
+def _window_scenes(store: v1.Store, num_windows: int) -> tuple[dict[int, str], np.ndarray]:
+    """The scene of each window, and (N,) bool: the window's scene recorded its chunks when
+    it committed, so each of them must exist (stores written before read absent chunks as
+    their fill value)."""
+    scene_of: dict[int, str] = {}
+    required = np.zeros(num_windows, dtype=bool)
+    for entry in store.attributes.scenes:
+        scene_of.update((w, entry.name) for w in range(entry.window_start, entry.window_stop))
+        if v1.CHECKSUM_ATTRIBUTE in store.scene_attributes(entry.name):
+            required[entry.window_start : entry.window_stop] = True
+    return scene_of, required
 
 
 def collate_windows(samples: WindowBatch | Sequence[dict[str, torch.Tensor]]) -> WindowBatch:

@@ -13,13 +13,12 @@ from zarr.codecs import ZstdCodec
 from data_schemas import v1
 from dogm_pipeline.storage import (
     begin_scene,
-    commit_scene,
     create_store,
     open_windows,
     write_window,
 )
 from predictor.data.chunks import WindowChunkReader
-from tests.fixtures.stores import ATTRS, make_scene, make_window, plans
+from tests.fixtures.stores import ATTRS, make_window, plans
 
 
 def test_direct_reads_equal_zarr_reads(tmp_path: Path) -> None:
@@ -28,9 +27,8 @@ def test_direct_reads_equal_zarr_reads(tmp_path: Path) -> None:
     create_store(path, ps, ATTRS)
     begin_scene(path, ps[0])
     group = open_windows(path)
-    for w in range(2):  # window 2 never written: reads as the fill value
+    for w in range(2):  # window 2 never written (scene not committed): reads as the fill value
         write_window(group, w, make_window(w))
-    commit_scene(path, ps[0], make_scene(9))
     for name in ("inputs", "vehicle", "flow", "flow_valid", "instance", "instance_dynamic"):
         reader = WindowChunkReader(path / v1.WINDOWS_GROUP / name)
         assert reader.direct, name

@@ -140,7 +140,7 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
             index,
             buffers[name],
             required=bool(self._required[index]),
-            context=f"scene {self._scene_of.get(index, '?')} in store {self.store}",
+            context=f"scene {self._scene_of.get(index, '?')}",
         )
         return torch.from_numpy(chunk)
 

@@ -20,7 +20,7 @@ import itertools
 import json
 import math
 import zlib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Collection, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -139,13 +139,19 @@ def record_problem(record: Any, entry: SceneEntry) -> str | None:
 
 
 def chunk_problems(
-    store: Path, entry: SceneEntry, record: Mapping[str, Any], *, read: bool
+    store: Path,
+    entry: SceneEntry,
+    record: Mapping[str, Any],
+    *,
+    read: bool,
+    skip: Collection[str] = (),
 ) -> list[tuple[str, str]]:
     """Missing (and with ``read``, corrupt) chunks of a committed scene with a well-formed
     record, as (location, message) pairs; location ``windows/<array>[<window>]`` or
     ``scenes/<scene>/<array>[<keyframe>]``.
 
     Without ``read`` only the presence of each chunk file is checked (a stat per chunk).
+    Arrays in ``skip`` (``windows/<array>`` or ``scenes/*/<array>``) are not checked.
     """
     problems: list[tuple[str, str]] = []
 
@@ -165,6 +171,8 @@ def chunk_problems(
                 )
 
     for name, crcs in record["windows"].items():
+        if f"{WINDOWS_GROUP}/{name}" in skip:
+            continue
         ndim = len(next(s for s in WINDOW_ARRAYS if s.name == name).dims)
         for i, crc in enumerate(crcs):
             w = entry.window_start + i
@@ -177,6 +185,8 @@ def chunk_problems(
             )
     group = store / SCENES_GROUP / entry.name
     for name, crcs in record["scene"].items():
+        if f"{SCENES_GROUP}/*/{name}" in skip:
+            continue
         where = f"{SCENES_GROUP}/{entry.name}/{name}"
         try:
             shape, chunks = _array_grid(group / name)
@@ -201,7 +211,12 @@ def chunk_problems(
 
 
 def scene_integrity_problems(
-    store: Path, entry: SceneEntry, group_attributes: Mapping[str, Any], *, read: bool
+    store: Path,
+    entry: SceneEntry,
+    group_attributes: Mapping[str, Any],
+    *,
+    read: bool,
+    skip: Collection[str] = (),
 ) -> list[Problem]:
     """Every chunk problem of one committed scene, or a note when it has no record.
 
@@ -210,6 +225,7 @@ def scene_integrity_problems(
         entry: the scene's entry in the root attributes.
         group_attributes: the attributes of its committed group.
         read: read every chunk and compare its CRC32 (else only check that each exists).
+        skip: arrays not to check (see :func:`chunk_problems`).
     """
     where = f"{SCENES_GROUP}/{entry.name}"
     record = group_attributes.get(CHECKSUM_ATTRIBUTE)
@@ -225,7 +241,7 @@ def scene_integrity_problems(
     malformed = record_problem(record, entry)
     if malformed is not None:
         return [Problem(location=f"{where}/attributes/{CHECKSUM_ATTRIBUTE}", message=malformed)]
-    found = chunk_problems(store, entry, record, read=read)
+    found = chunk_problems(store, entry, record, read=read, skip=skip)
     problems = [Problem(location=loc, message=msg) for loc, msg in found]
     if problems:
         problems.append(

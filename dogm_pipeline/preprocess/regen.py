@@ -23,6 +23,8 @@ from dogm_pipeline.storage import (
     window_flags,
 )
 from dogm_pipeline.storage.regen import (
+    GROUND_TRUTH_ARRAYS,
+    SCENE_GROUND_TRUTH_ARRAYS,
     begin_staging,
     commit_staging,
     finish_interrupted_swap,
@@ -36,13 +38,16 @@ _LISTED_PROBLEMS = 3
 
 
 def check_store_readable(store: Path) -> None:
-    """Read every chunk of every committed scene before regenerating: regen-flow keeps the
-    DOGMs and rewrites the ground truth, and must not carry a damaged chunk along unseen.
+    """Read every chunk that regen-flow keeps (the DOGMs, poses, tokens...) of every
+    committed scene before regenerating: a damaged one must not be carried along unseen.
+    Chunks of the arrays it rewrites may be damaged: they are replaced whole.
 
     Raises:
         StoreError: naming the first damaged chunks and how to see them all.
     """
-    errors = [p for p in integrity_problems(store, read=True) if p.is_error]
+    rewritten = [f"{v1.WINDOWS_GROUP}/{n}" for n in GROUND_TRUTH_ARRAYS]
+    rewritten += [f"{v1.SCENES_GROUP}/*/{n}" for n in SCENE_GROUND_TRUTH_ARRAYS]
+    errors = [p for p in integrity_problems(store, read=True, skip=rewritten) if p.is_error]
     if errors:
         listed = "; ".join(str(p) for p in errors[:_LISTED_PROBLEMS])
         more = (

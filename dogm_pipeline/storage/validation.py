@@ -8,6 +8,7 @@ values of the complete windows.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -91,11 +92,13 @@ def _entries(attrs: dict[str, Any]) -> list[v1.SceneEntry]:
     return entries
 
 
-def _decode_problems(path: Path, entry: v1.SceneEntry) -> list[v1.Problem]:
+def _decode_problems(path: Path, entry: v1.SceneEntry, skip: Collection[str]) -> list[v1.Problem]:
     """Chunks of a scene without a checksum record that zarr cannot decode."""
     problems = []
     root = zarr.open_group(str(path), mode="r")
     for name in v1.CHECKSUMMED_WINDOW_ARRAYS:
+        if f"{v1.WINDOWS_GROUP}/{name}" in skip:
+            continue
         arr = root[f"{v1.WINDOWS_GROUP}/{name}"]
         for w in range(entry.window_start, entry.window_stop):
             try:
@@ -103,6 +106,8 @@ def _decode_problems(path: Path, entry: v1.SceneEntry) -> list[v1.Problem]:
             except Exception as exc:  # any decode failure is the finding
                 problems.append(_unreadable(f"{v1.WINDOWS_GROUP}/{name}[{w}]", entry, exc))
     for spec in v1.SCENE_ARRAYS:
+        if f"{v1.SCENES_GROUP}/*/{spec.name}" in skip:
+            continue
         arr = root[f"{v1.SCENES_GROUP}/{entry.name}/{spec.name}"]
         assert isinstance(arr, zarr.Array)
         chunks = arr.chunks
@@ -122,7 +127,11 @@ def _unreadable(where: str, entry: v1.SceneEntry, exc: Exception) -> v1.Problem:
 
 
 def integrity_problems(
-    path: Path, *, read: bool = True, nodes: dict[str, dict[str, Any]] | None = None
+    path: Path,
+    *,
+    read: bool = True,
+    nodes: dict[str, dict[str, Any]] | None = None,
+    skip: Collection[str] = (),
 ) -> list[v1.Problem]:
     """Chunk problems of every committed scene (and notes for scenes without checksums).
 
@@ -131,6 +140,7 @@ def integrity_problems(
         read: read every chunk (CRC32 compared; scenes without a record are decoded);
             else check only that every recorded chunk exists.
         nodes: the store's metadata (:func:`data_schemas.v1.read_local_metadata`), when read.
+        skip: arrays not to check, ``windows/<array>`` or ``scenes/*/<array>``.
     """
     nodes = nodes if nodes is not None else v1.read_local_metadata(path)
     entries = _entries(nodes[""].get("attributes") or {})
@@ -140,9 +150,9 @@ def integrity_problems(
         if entry.name not in committed:
             continue
         attrs = committed[entry.name]
-        problems += v1.scene_integrity_problems(path, entry, attrs, read=read)
+        problems += v1.scene_integrity_problems(path, entry, attrs, read=read, skip=skip)
         if read and v1.CHECKSUM_ATTRIBUTE not in attrs:
-            problems += _decode_problems(path, entry)
+            problems += _decode_problems(path, entry, skip)
     return problems
 
 

@@ -63,6 +63,10 @@ def test_bad_point_cloud_is_named(
     assert len(lines) == 1, result.output
     text = " ".join(result.output.split())
     assert Path(bad_file).name in text and message in text, result.output
+    assert "Traceback" not in result.output
+    if case == "missing":  # a keyframe's file: no rate does without it, none is suggested
+        assert "every LiDAR rate reads the keyframes' files" in text
+        assert "--lidar-rate keyframes" not in text and "lidar_rate=" not in text
     # nothing looks complete after the failure
     assert run_cli("validate", out).exit_code == 1
 

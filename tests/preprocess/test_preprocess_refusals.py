@@ -110,6 +110,27 @@ def test_overwrite_refuses_a_store_holding_other_files(
     assert tree_state(store) == before
 
 
+def test_overwrite_replaces_a_store_of_another_schema_version(
+    world: Path, config: Path, tmp_path: Path
+) -> None:
+    """A dogm-flow store of any version is replaced; the scene then fails (here: a NaN
+    translation, before any filtering) and the new store holds nothing complete."""
+
+    def nan_translation(tables) -> None:  # type: ignore[no-untyped-def]
+        tables["ego_pose"][0]["translation"] = [float("nan"), 0.0, 0.0]
+
+    root = edited_dataroot(world, tmp_path / "root", SYNTH_VERSION, nan_translation)
+    out = tmp_path / "old.zarr"
+    (out / "scenes").mkdir(parents=True)
+    (out / "zarr.json").write_text(
+        '{"zarr_format": 3, "node_type": "group", "attributes": {"schema_version": "0"}}'
+    )
+    result = _preprocess(root, out, config, "--overwrite", "--scenes", "synth-0001")
+    assert result.exit_code == 1
+    assert "translation [nan, 0.0, 0.0] is not 3 finite numbers" in _error_line(result)
+    assert v1.open_store(out).attributes.schema_version == v1.SCHEMA_VERSION
+
+
 def test_an_empty_folder_is_a_fine_out(world: Path, config: Path, tmp_path: Path) -> None:
     """An existing empty folder is created in (no --overwrite needed); a too-short scene is
     said so (exit 0: its DOGMs are stored, it just adds no window)."""

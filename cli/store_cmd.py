@@ -153,7 +153,9 @@ def preprocess_cmd(
         for r in summary.results:
             if r.status == "written" and not r.windows:
                 err_console.print(
-                    f"[yellow]warning:[/] scene {r.name}: {r.reason}", highlight=False
+                    f"[yellow]warning:[/] scene {r.name}: {r.reason}",
+                    highlight=False,
+                    soft_wrap=True,
                 )
         if report["seconds_per_scene_second"] is not None:
             console.print(

@@ -100,7 +100,8 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for corrupt files
-        reason = " ".join(str(exc).split())[:300] or type(exc).__name__
+        # torch's messages run to paragraphs: the first sentence names the failure
+        reason = " ".join(str(exc).split()).split(". ")[0][:200] or type(exc).__name__
         raise CheckpointError(
             f"cannot read checkpoint {path} ({reason}): the file is truncated or not a "
             "checkpoint; retrain into a new --out, or restore the file"

@@ -116,7 +116,15 @@ def _check_array(
                 location=path, message=f"dimension_names {list(names)}, expected {list(spec.dims)}"
             )
         )
-    shape = tuple(meta.get("shape") or ())
+    raw_shape = meta.get("shape") or ()
+    if not isinstance(raw_shape, list) or not all(
+        isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in raw_shape
+    ):
+        problems.append(
+            Problem(location=path, message=f"shape {raw_shape!r} is not a list of lengths >= 0")
+        )
+        return problems
+    shape = tuple(raw_shape)
     if len(shape) != len(spec.dims):
         problems.append(
             Problem(

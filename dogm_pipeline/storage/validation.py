@@ -45,6 +45,13 @@ def _missing_store(path: Path, exc: Exception) -> list[v1.Problem]:
         ]
     if path.is_file():
         return [v1.Problem(location=str(path), message="is a file, not a store folder")]
+    if not path.exists():
+        return [
+            v1.Problem(
+                location=str(path),
+                message="does not exist; check the path, or make it with dogm preprocess",
+            )
+        ]
     return [v1.Problem(location=str(path), message=str(exc))]
 
 

@@ -121,7 +121,8 @@ def test_a_bad_checkpoint_is_named(case: str, store: Path, tmp_path: Path) -> No
         assert run_cli("train", store, "--out", run, *TRAIN).exit_code == 0
         data = (run / "checkpoint.pt").read_bytes()
         (run / "checkpoint.pt").write_bytes(data[: len(data) // 2])
-        message = "the file is truncated or not a checkpoint"
+        message = "(PytorchStreamReader failed reading zip archive: failed finding central "
+        message += "directory): the file is truncated or not a checkpoint"
     line = _error_line(run_cli("evaluate", run, store, "--split", "all"))
     assert f"{run / 'checkpoint.pt'}" in line and message in line
 

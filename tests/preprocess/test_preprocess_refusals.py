@@ -146,10 +146,8 @@ def test_an_empty_folder_is_a_fine_out(world: Path, config: Path, tmp_path: Path
     out.mkdir()
     result = _preprocess(root, out, config, "--scenes", "synth-0002")
     assert result.exit_code == 0, result.output
-    text = " ".join(result.output.split())
-    assert (
-        "warning: scene synth-0002: too short for one window: 5 keyframes, a window needs 7" in text
-    )
+    warning = "warning: scene synth-0002: too short for one window: 5 keyframes, a window needs 7"
+    assert any(warning in line for line in result.output.splitlines()), result.output
     assert run_cli("validate", out).exit_code == 0
     assert v1.open_store(out).attributes.counts.windows == 0
 

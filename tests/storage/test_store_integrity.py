@@ -114,7 +114,7 @@ CASES: dict[str, tuple[Callable[[Path], None], bool, str, str]] = {
         _edit_json("windows/inputs/zarr.json", lambda d: d.update(shape="abc")),
         False,
         "windows/inputs",
-        "shape",
+        "shape 'abc' is not a list of lengths >= 0",
     ),
     "a root that is an array": (
         _edit_json("zarr.json", lambda d: d.update(node_type="array")),

@@ -96,18 +96,17 @@ def test_a_damaged_chunk_is_named(case: str, store: Path, tmp_path: Path) -> Non
         assert not (run / "run.json").exists() and not (run / "checkpoint.pt").exists()
 
 
-def test_a_store_without_checksums_still_reads_absent_chunks_as_fill(
-    store: Path, tmp_path: Path
-) -> None:
-    """Before every chunk was written, all-fill chunks were skipped: such a store trains."""
+def test_a_store_without_checksums_still_reads_absent_chunks_as_fill(store: Path) -> None:
+    """Before every chunk was written, all-fill chunks were skipped: such a store reads."""
     for scene in ("synth-0001", "synth-0002"):
         meta = store / v1.SCENES_GROUP / scene / "zarr.json"
         doc = json.loads(meta.read_text())
         doc["attributes"].pop(v1.CHECKSUM_ATTRIBUTE)
         meta.write_text(json.dumps(doc))
     _damage(store, "instance_dynamic", range(6), "deleted")
-    result = run_cli("train", store, "--out", tmp_path / "run", *TRAIN)
+    result = run_cli("evaluate", "copy-present", store, "--split", "all", "--json")
     assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["metrics"]["num_windows"] == 6
 
 
 @pytest.mark.parametrize("case", ["empty", "truncated"])

@@ -313,7 +313,13 @@ class NuScenesReader:
                 f"{table} {token}: size {ann['size']!r} must be 3 positive lengths in metres "
                 f"(w, l, h); fix the record in {table}.json"
             )
-        velocity = np.asarray(self.nusc.box_velocity(token), dtype=np.float64)[:2]
+        try:  # the devkit follows the prev / next links of the annotation
+            velocity = np.asarray(self.nusc.box_velocity(token), dtype=np.float64)[:2]
+        except KeyError as exc:
+            missing = str(exc.args[0]) if exc.args else ""
+            raise DataRootError(
+                dangling_reference_message(self._table_root, missing, table)
+            ) from None
         return BoxAnnotation(
             token=token,
             sample_token=ann["sample_token"],

@@ -152,6 +152,12 @@ def box_nan_rotation(t: Tables) -> list[str]:
     return [f"sample_annotation {ann['token']}: rotation", "not 4 finite numbers"]
 
 
+def dangling_annotation_link(t: Tables) -> list[str]:
+    ann = _annotation(t, 3)
+    ann["prev"] = DEAD
+    return [f"sample_annotation '{DEAD}' is not in", f"sample_annotation {ann['token']} field prev"]
+
+
 #: case -> (edit, the store is not even created: the failure comes while planning)
 CASES: dict[str, tuple[Edit, bool]] = {
     "zero ego-pose quaternion": (zero_ego_quaternion, False),
@@ -170,6 +176,7 @@ CASES: dict[str, tuple[Edit, bool]] = {
     "sample next links in a loop": (samples_in_a_loop, True),
     "box of zero size": (box_of_zero_size, False),
     "box with a NaN rotation": (box_nan_rotation, False),
+    "box whose prev link leads nowhere": (dangling_annotation_link, False),
 }
 
 

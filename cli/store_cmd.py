@@ -1,4 +1,5 @@
-"""Store commands: ``dogm preprocess``, ``dogm validate``, ``dogm regen-flow``, ``dogm bench loader``.
+"""Store commands: ``dogm preprocess``, ``dogm validate``, ``dogm regen-flow``, ``dogm bench
+preprocess`` and ``dogm bench loader``.
 
 Exit codes: 0 success; 1 an error (bad input, refused store, a failed scene without
 --keep-going); 2 with --keep-going when some scenes failed and were skipped (the others are
@@ -269,9 +270,71 @@ def bench_loader_cmd(
         )
 
 
+@handle_errors
+def bench_preprocess_cmd(
+    dataroot: Path | None = typer.Option(
+        None, "--dataroot", help="nuScenes dataroot (default: a synthetic 8 s scene)."
+    ),
+    version: str | None = typer.Option(None, "--version", help="Table folder of --dataroot."),
+    scene: str | None = typer.Option(None, "--scene", help="Scene name (default: the first)."),
+    config_file: Path | None = typer.Option(
+        None, "--config", help="JSON preprocess config (default: PreprocessConfig())."
+    ),
+    lidar_rate: str | None = typer.Option(None, "--lidar-rate", help="auto, sweeps or keyframes."),
+    semantics: str | None = typer.Option(None, "--semantics", help="Semantics source."),
+    repeats: int = typer.Option(
+        2, "--repeats", help="Runs of the scene in this process; the last one is reported."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Seconds of processing per second of scene, stage by stage, for one scene."""
+    from dogm_pipeline.benchmarks.preprocess import bench_preprocess
+    from dogm_pipeline.preprocess import PreprocessConfig
+
+    config = PreprocessConfig.load(config_file, semantics=semantics, lidar_rate=lidar_rate)
+    if as_json:
+        report = bench_preprocess(dataroot, version, scene, config, repeats=repeats)
+        typer.echo(json.dumps(report, indent=2))
+        return
+    with err_console.status(f"preprocessing one scene {repeats} time(s)"):
+        report = bench_preprocess(dataroot, version, scene, config, repeats=repeats)
+    table = Table(
+        title=f"preprocess {report['scene']}: {report['scene_seconds']:.1f} s of scene, "
+        f"{report['sweeps']} LiDAR records ({report['lidar_rate']}), {report['windows']} windows, "
+        f"{report['particles']:,} particles"
+    )
+    for col in ("stage", "wall s", "wall s / scene s", "CPU s / scene s", "share"):
+        table.add_column(col, justify="left" if col == "stage" else "right")
+    for name, st in report["stages"].items():
+        table.add_row(
+            name,
+            f"{st['wall_s']:.2f}",
+            f"{st['wall_s_per_scene_s']:.3f}",
+            f"{st['cpu_s_per_scene_s']:.3f}",
+            f"{100 * st['wall_share']:.1f} %",
+        )
+    tot = report["total"]
+    table.add_row(
+        "[bold]total[/]",
+        f"[bold]{tot['wall_s']:.2f}[/]",
+        f"[bold]{tot['wall_s_per_scene_s']:.3f}[/]",
+        f"{tot['cpu_s_per_scene_s']:.3f}",
+        "100 %",
+    )
+    console.print(table)
+    first = report["first_run"]
+    load = report["load_average"]["before"]
+    console.print(
+        f"first run in this process: {first['wall_s_per_scene_s']:.3f} s / scene s "
+        f"({first['wall_s'] - tot['wall_s']:+.2f} s against the last); load average before "
+        f"{load[0]:.1f} on {report['cpu_count']} CPUs"
+    )
+
+
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the app."""
     app.command("preprocess")(preprocess_cmd)
     app.command("validate")(validate_cmd)
     app.command("regen-flow")(regen_flow_cmd)
+    bench_app.command("preprocess")(bench_preprocess_cmd)
     bench_app.command("loader")(bench_loader_cmd)

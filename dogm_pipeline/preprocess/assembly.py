@@ -21,6 +21,7 @@ from dogm_pipeline.ground_truth import (
     vehicle_boxes,
     window_ground_truth,
 )
+from dogm_pipeline.preprocess.clock import stage
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.semantics import SemanticsSource
 from dogm_pipeline.sensors.records import SceneRecord
@@ -69,11 +70,15 @@ def build_window(
     kf = [scene.keyframes[i] for i in indices]
     present = ego_flat_pose(kf[v1.PRESENT_INDEX])
     inputs_at = indices[: v1.INPUT_FRAMES]
-    sem = [semantics(scene, i, OUTPUT_GRID, present) for i in inputs_at]
-    inputs = window_inputs([frames[i] for i in inputs_at], present, sem, config.allocentric)
+    with stage("semantics"):
+        sem = [semantics(scene, i, OUTPUT_GRID, present) for i in inputs_at]
+    with stage("allocentric"):
+        inputs = window_inputs([frames[i] for i in inputs_at], present, sem, config.allocentric)
+    with stage("ground_truth"):
+        truth = window_ground_truth(kf, OUTPUT_GRID, config.ground_truth)
     return WindowArrays(
         inputs=inputs,
-        **window_truth_arrays(window_ground_truth(kf, OUTPUT_GRID, config.ground_truth)),
+        **window_truth_arrays(truth),
         sample_token=_object([k.sample_token for k in kf]),
         timestamp_us=np.array([k.timestamp_us for k in kf], np.int64),
         frame_pose=np.array([_pose_array(ego_flat_pose(k)) for k in kf], np.float64),
@@ -119,7 +124,9 @@ def build_scene_arrays(
     scene: SceneRecord, frames: Sequence[Any], config: PreprocessConfig
 ) -> SceneArrays:
     """Full-resolution per-keyframe arrays of a scene in the filter's frame."""
-    truth = scene_truth_arrays(scene, [(f.grid, f.grid_pose) for f in frames], config.ground_truth)
+    with stage("ground_truth"):
+        grids = [(f.grid, f.grid_pose) for f in frames]
+        truth = scene_truth_arrays(scene, grids, config.ground_truth)
     grid = frames[0].grid if frames else config.filter.grid
     return SceneArrays(
         states=np.stack([f.states for f in frames]).astype(np.float16),

@@ -17,9 +17,10 @@ from data_schemas import v1
 from dogm_pipeline.errors import DogmFlowError, PreprocessError
 from dogm_pipeline.filter import run_scene
 from dogm_pipeline.preprocess.assembly import build_scene_arrays, build_window
+from dogm_pipeline.preprocess.clock import stage, timed
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.semantics import SemanticsContext, make_semantics_source
-from dogm_pipeline.sensors import NuScenesReader
+from dogm_pipeline.sensors import NuScenesReader, load_lidar_points
 from dogm_pipeline.storage import (
     begin_scene,
     commit_scene,
@@ -100,21 +101,31 @@ def failure_reason(exc: Exception, store: str) -> str:
 
 def process_scene(task: SceneTask) -> SceneResult:
     """Filter one scene, make its windows and commit it to the store (see storage)."""
+    with stage("other"):  # its time outside the named stages (clock.py)
+        return _process_scene(task)
+
+
+def _process_scene(task: SceneTask) -> SceneResult:
     t0 = time.perf_counter()
     name = task.plan.name
     config = task.config
     try:
-        reader = cached_reader(task.dataroot, task.version)
-        scene = reader.scene(name, lidar_rate=config.lidar_rate)
+        with stage("read"):
+            reader = cached_reader(task.dataroot, task.version)
+            scene = reader.scene(name, lidar_rate=config.lidar_rate)
         if len(scene.keyframes) != task.plan.keyframes:
             raise PreprocessError(
                 f"scene {name} has {len(scene.keyframes)} keyframes, the store planned {task.plan.keyframes}; "
                 "the tables changed since the store was made: pass --overwrite"
             )
         _emit(task, "start", name, len(scene.lidar))
-        frames = run_scene(
-            scene, config.filter, on_sweep=lambda i, n: _emit(task, "sweep", name, i + 1, n)
-        )
+        with stage("filter_cycle"):
+            frames = run_scene(
+                scene,
+                config.filter,
+                load_points=timed("read", load_lidar_points),
+                on_sweep=lambda i, n: _emit(task, "sweep", name, i + 1, n),
+            )
         semantics = make_semantics_source(
             config.semantics,
             SemanticsContext(
@@ -122,14 +133,16 @@ def process_scene(task: SceneTask) -> SceneResult:
             ),
         )
         store = Path(task.store)
-        begin_scene(store, task.plan)
-        group = open_windows(store)
+        with stage("write"):
+            begin_scene(store, task.plan)
+            group = open_windows(store)
         for w in range(task.plan.num_windows):
-            write_window(
-                group, task.plan.window_start + w, build_window(scene, frames, w, config, semantics)
-            )
+            window = build_window(scene, frames, w, config, semantics)
+            with stage("write"):
+                write_window(group, task.plan.window_start + w, window)
             _emit(task, "window", name, w + 1, task.plan.num_windows)
-        commit_scene(store, task.plan, build_scene_arrays(scene, frames, config))
+        with stage("write"):
+            commit_scene(store, task.plan, build_scene_arrays(scene, frames, config))
         duration = (
             (scene.keyframes[-1].timestamp_us - scene.keyframes[0].timestamp_us) * 1e-6
             if scene.keyframes

@@ -69,7 +69,7 @@ def train_cmd(
 
     result = train_on_store(store, run, out, config, split=_split(split), on_step=on_step)
     console.print(
-        f"trained {run.preset} to step {result.steps} at {result.windows_per_s:.2f} windows/s; "
+        f"trained {run.preset} to step {result.steps} at {result.samples_per_s:.2f} windows/s; "
         f"checkpoint {result.checkpoint}",
         highlight=False,
     )

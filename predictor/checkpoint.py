@@ -1,112 +1,49 @@
-"""Run directories and checkpoints: atomic writes, ``torch.load(weights_only=True)`` reads.
-
-A run directory holds:
-
-- ``run.json``: the :class:`~predictor.config.RunConfig` (JSON, human-readable);
-- ``checkpoint.pt``: the latest checkpoint, replaced atomically (tmp file + ``os.replace``);
-- ``tensorboard/``: event files.
-
-A checkpoint is a dict of tensors and plain Python values only (so that it loads with
-``weights_only=True``): ``format_version``, ``config`` (JSON), ``model`` (state dict),
-``optimizer`` (state dict), ``step``, ``epoch``, ``batch_in_epoch``, ``dataset_len``,
-``seed``, ``rng_cpu`` (ByteTensor) and ``rng_cuda`` (list of ByteTensors, may be empty).
+"""The predictor's run directories: the engine's checkpoints (:mod:`training.checkpoint`)
+holding a :class:`~predictor.config.RunConfig`, and :func:`load_run` that rebuilds the network.
 """
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
-import torch
 from torch import nn
 
 from predictor.config import RunConfig
 from predictor.errors import CheckpointError
-
-CHECKPOINT_FORMAT_VERSION = 1
-CHECKPOINT_NAME = "checkpoint.pt"
-RUN_CONFIG_NAME = "run.json"
-REQUIRED_KEYS = (
-    "format_version",
-    "config",
-    "model",
-    "optimizer",
-    "step",
-    "epoch",
-    "batch_in_epoch",
-    "dataset_len",
-    "seed",
-    "rng_cpu",
-    "rng_cuda",
+from training.checkpoint import (
+    CHECKPOINT_FORMAT_VERSION,
+    CHECKPOINT_NAME,
+    REQUIRED_KEYS,
+    RUN_CONFIG_NAME,
+    atomic_torch_save,
+    atomic_write_text,
+    checkpoint_path,
+    save_checkpoint,
 )
+from training.checkpoint import load_checkpoint as _load_checkpoint
 
+__all__ = [
+    "CHECKPOINT_FORMAT_VERSION",
+    "CHECKPOINT_NAME",
+    "REQUIRED_KEYS",
+    "RUN_CONFIG_NAME",
+    "TRAIN_HINT",
+    "atomic_torch_save",
+    "atomic_write_text",
+    "checkpoint_path",
+    "load_checkpoint",
+    "load_run",
+    "save_checkpoint",
+]
 
-def checkpoint_path(run_dir: Path) -> Path:
-    """The latest checkpoint of a run directory."""
-    return Path(run_dir) / CHECKPOINT_NAME
-
-
-def atomic_torch_save(obj: Any, path: Path) -> None:
-    """``torch.save`` to ``path`` through a temporary file and ``os.replace``, so that a
-    crash leaves either the old or the new file, never a truncated one."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
-        with open(tmp, "wb") as fh:
-            torch.save(obj, fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
-def atomic_write_text(text: str, path: Path) -> None:
-    """Write a text file atomically (tmp file + ``os.replace``)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-def save_checkpoint(path: Path, state: dict[str, Any]) -> None:
-    """Validate the keys of ``state`` and write it atomically."""
-    missing = [k for k in REQUIRED_KEYS if k not in state]
-    if missing:
-        raise ValueError(f"checkpoint state lacks {missing}")
-    atomic_torch_save(state, path)
+#: What a missing predictor checkpoint tells the user to do.
+TRAIN_HINT = "train first (dogm train STORE --out RUN)"
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
-    """Read a checkpoint with ``weights_only=True`` and check its format.
-
-    Raises:
-        CheckpointError: the file is missing, unreadable, or of another format version.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise CheckpointError(
-            f"no checkpoint at {path}; train first (dogm train STORE --out {path.parent})"
-        )
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several types for corrupt files
-        raise CheckpointError(f"cannot read checkpoint {path}: {exc}") from exc
-    if not isinstance(state, dict):
-        raise CheckpointError(f"{path} is not a dogm-flow checkpoint (not a dict)")
-    missing = [k for k in REQUIRED_KEYS if k not in state]
-    if missing:
-        raise CheckpointError(f"{path} is not a dogm-flow checkpoint: it lacks {missing}")
-    if state["format_version"] != CHECKPOINT_FORMAT_VERSION:
-        raise CheckpointError(
-            f"{path} has checkpoint format {state['format_version']}, this code reads "
-            f"{CHECKPOINT_FORMAT_VERSION}; retrain or use a matching version of dogm-flow"
-        )
-    return state
+    """:func:`training.checkpoint.load_checkpoint` with the predictor's hint."""
+    return _load_checkpoint(path, train_hint=TRAIN_HINT)
 
 
 def load_run(run_dir: Path) -> tuple[RunConfig, nn.Module, dict[str, Any]]:

@@ -1,10 +1,12 @@
 """Errors of the predictor package; messages name the file or parameter and what to do.
 
 :class:`ConfigError` and :class:`StoreError` are the classes every package shares (defined in
-:mod:`data_schemas.errors`).
+:mod:`data_schemas.errors`); :class:`CheckpointError` and :class:`TrainingDivergedError` are
+the training engine's (:mod:`training.errors`), raised by the loop the predictor trains with.
 """
 
 from data_schemas.errors import ConfigError, DogmFlowError, StoreError
+from training.errors import CheckpointError, TrainingDivergedError
 
 __all__ = [
     "CheckpointError",
@@ -17,11 +19,3 @@ __all__ = [
 
 class PredictorError(DogmFlowError):
     """Base class of the predictor's own errors on bad input or bad state."""
-
-
-class CheckpointError(PredictorError):
-    """A checkpoint or run directory is missing, incompatible or corrupt."""
-
-
-class TrainingDivergedError(PredictorError):
-    """The loss became NaN or infinite."""

@@ -1,14 +1,13 @@
-"""TensorBoard logging of a training run: loss terms, KL per latent dim, sigma, grids."""
+"""What the predictor adds to a run's TensorBoard events: KL per latent dim, sigma, grids."""
 
 from __future__ import annotations
-
-from pathlib import Path
 
 import torch
 
 from predictor.data.batch import WindowBatch
 from predictor.losses import LossTerms
 from predictor.model.outputs import ModelOutput
+from training.tensorboard import RunWriter
 
 
 def grid_panel(batch: WindowBatch, output: ModelOutput, sample: int = 0) -> torch.Tensor:
@@ -30,48 +29,24 @@ def grid_panel(batch: WindowBatch, output: ModelOutput, sample: int = 0) -> torc
     return torch.cat(rows, dim=0).clamp(0.0, 1.0)
 
 
-class RunLogger:
-    """A SummaryWriter under ``run_dir/tensorboard`` (only on the process that logs).
+def log_scalars(writer: RunWriter, step: int, terms: LossTerms, output: ModelOutput) -> None:
+    """KL per latent dim and present/future sigma (the loop writes the loss terms)."""
+    if terms.kl_per_dim is not None:
+        for i, v in enumerate(terms.kl_per_dim.detach().cpu().tolist()):
+            writer.scalar(f"kl_per_dim/{i:02d}", v, step)
+    for name, log_sigma in (
+        ("present", output.present_log_sigma),
+        ("future", output.future_log_sigma),
+    ):
+        if log_sigma is not None:
+            sigma = torch.exp(log_sigma.detach().float())
+            writer.scalar(f"sigma/{name}_mean", float(sigma.mean()), step)
+            writer.histogram(f"sigma/{name}", sigma.cpu(), step)
 
-    Args:
-        run_dir: the run directory.
-        purge_step: on resume, events at or after this step are dropped.
-    """
 
-    def __init__(self, run_dir: Path, purge_step: int | None = None):
-        from torch.utils.tensorboard import SummaryWriter
-
-        self.writer = SummaryWriter(
-            log_dir=str(Path(run_dir) / "tensorboard"), purge_step=purge_step
-        )
-
-    def scalars(
-        self, step: int, terms: LossTerms, output: ModelOutput, windows_per_s: float
-    ) -> None:
-        """Each loss term, KL per latent dim, present/future sigma, throughput."""
-        for name, value in terms.scalars().items():
-            self.writer.add_scalar(f"loss/{name}", value, step)
-        if terms.kl_per_dim is not None:
-            for i, v in enumerate(terms.kl_per_dim.detach().cpu().tolist()):
-                self.writer.add_scalar(f"kl_per_dim/{i:02d}", v, step)
-        for name, log_sigma in (
-            ("present", output.present_log_sigma),
-            ("future", output.future_log_sigma),
-        ):
-            if log_sigma is not None:
-                sigma = torch.exp(log_sigma.detach().float())
-                self.writer.add_scalar(f"sigma/{name}_mean", float(sigma.mean()), step)
-                self.writer.add_histogram(f"sigma/{name}", sigma.cpu(), step)
-        self.writer.add_scalar("speed/windows_per_s", windows_per_s, step)
-
-    def images(self, step: int, batch: WindowBatch, output: ModelOutput, count: int = 2) -> None:
-        """A few windows as GT / predicted / warped panels."""
-        for i in range(min(count, batch.vehicle.shape[0])):
-            self.writer.add_image(
-                f"grids/{i}", grid_panel(batch, output, i), step, dataformats="HW"
-            )
-
-    def close(self) -> None:
-        """Flush and close the event file."""
-        self.writer.flush()
-        self.writer.close()
+def log_images(
+    writer: RunWriter, step: int, batch: WindowBatch, output: ModelOutput, count: int = 2
+) -> None:
+    """A few windows as GT / predicted / warped panels."""
+    for i in range(min(count, batch.vehicle.shape[0])):
+        writer.image(f"grids/{i}", grid_panel(batch, output, i), step)

@@ -11,7 +11,7 @@ from predictor.checkpoint import checkpoint_path, load_checkpoint, load_run
 from predictor.config import preset
 from predictor.errors import CheckpointError, TrainingDivergedError
 from predictor.synthetic import SyntheticWindowConfig, SyntheticWindows
-from predictor.train import TrainConfig, epoch_batches, train
+from predictor.train import DEFAULT_TRAIN_STEPS, TrainConfig, epoch_batches, train
 
 torch.set_num_threads(1)
 
@@ -145,8 +145,7 @@ def test_epoch_batches_cover_every_window_once_per_epoch():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({}, "exactly one"),
-        ({"steps": 1, "epochs": 1}, "exactly one"),
+        ({"steps": 1, "epochs": 1}, "one of steps and epochs"),
         ({"steps": 0}, "steps"),
         ({"steps": 1, "checkpoint_every": 0}, "checkpoint_every"),
         ({"steps": 1, "device": "tpu"}, "device"),
@@ -155,6 +154,11 @@ def test_epoch_batches_cover_every_window_once_per_epoch():
 def test_train_config_validation(kwargs, match):
     with pytest.raises(ValueError, match=match):
         TrainConfig(**kwargs)
+
+
+def test_train_config_defaults_to_a_step_count():
+    assert TrainConfig().steps == DEFAULT_TRAIN_STEPS and TrainConfig().epochs is None
+    assert TrainConfig(epochs=2).steps is None
 
 
 def test_predrnn_trains(tmp_path, dataset):

@@ -27,9 +27,17 @@ def _root(
 
 def _register_all() -> None:
     # Imported here so that each module stays independent; every module exposes register().
-    from cli import demo_cmd, filter_cmd, info_cmd, predictor_cmd, store_cmd, synth_cmd
+    from cli import (
+        demo_cmd,
+        filter_cmd,
+        info_cmd,
+        lss_cmd,
+        predictor_cmd,
+        store_cmd,
+        synth_cmd,
+    )
 
-    for module in (synth_cmd, info_cmd, filter_cmd, store_cmd, predictor_cmd, demo_cmd):
+    for module in (synth_cmd, info_cmd, filter_cmd, store_cmd, lss_cmd, predictor_cmd, demo_cmd):
         module.register(app, bench_app)
 
 

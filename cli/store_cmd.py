@@ -23,6 +23,19 @@ from dogm_pipeline.errors import ConfigError
 EXIT_SCENES_FAILED = 2
 
 
+def _model_line(record: dict[str, Any] | None) -> str:
+    if not record:
+        return "-"
+    iou = record.get("val_iou")
+    iou_text = (
+        f"val IoU {iou:.3f} ({record.get('val_split')})" if iou is not None else "not validated"
+    )
+    return (
+        f"{record['preset']}, {record['steps']} steps, {iou_text}, sha256 "
+        f"{record['checkpoint_sha256'][:12]}, {record['run_dir']}"
+    )
+
+
 def print_store_summary(path: Path) -> dict[str, Any]:
     """Print a table of :func:`dogm_pipeline.storage.summarize_store` and return it (for demo)."""
     from dogm_pipeline.storage import summarize_store
@@ -39,7 +52,9 @@ def print_store_summary(path: Path) -> dict[str, Any]:
         ("scenes committed", f"{s['scenes_committed']} / {s['scenes']}"),
         ("windows complete", f"{s['windows_complete']} / {s['windows']}"),
         ("per split", ", ".join(f"{k}: {v}" for k, v in s["windows_complete_per_split"].items())),
-        ("semantics / flow", f"{s['semantics']} / {s['flow_mode']}"),
+        ("semantics", s["semantics_label"]),
+        ("semantics model", _model_line(s["semantics_model"])),
+        ("flow", s["flow_mode"]),
         ("size on disk", f"{s['bytes_total'] / 1e6:.1f} MB"),
         (
             "bytes per window",
@@ -65,7 +80,16 @@ def preprocess_cmd(
         None, "--scenes", help="Scene names (repeat or comma-separate); default all."
     ),
     semantics: str | None = typer.Option(
-        None, "--semantics", help="Semantics source: gt (oracle) or none."
+        None,
+        "--semantics",
+        help="Semantics source: lss (the cameras, the default; needs --semantics-model), "
+        "gt (the oracle upper bound: annotations) or none.",
+    ),
+    semantics_model: Path | None = typer.Option(
+        None, "--semantics-model", help="Camera run directory of dogm lss train (for lss)."
+    ),
+    device: str = typer.Option(
+        "cpu", "--device", help="Where the camera model runs: cpu or cuda[:i]."
     ),
     config_file: Path | None = typer.Option(
         None, "--config", help="JSON preprocess config (see PreprocessConfig)."
@@ -86,8 +110,17 @@ def preprocess_cmd(
     """Filter every scene, make ground truth and windows, write a resumable store."""
     from dogm_pipeline.preprocess import PreprocessConfig, ProgressHooks, preprocess
 
+    record = None
+    if semantics_model is not None:
+        from dogm_pipeline.semantics.camera import model_record
+
+        record = model_record(semantics_model)
     config = PreprocessConfig.load(
-        config_file, semantics=semantics, flow_mode=flow, lidar_rate=lidar_rate
+        config_file,
+        semantics=semantics,
+        semantics_model=record,
+        flow_mode=flow,
+        lidar_rate=lidar_rate,
     )
     names = [n for s in scenes or [] for n in s.split(",") if n] or None
     progress = Progress(
@@ -131,6 +164,7 @@ def preprocess_cmd(
             overwrite=overwrite,
             workers=workers,
             hooks=hooks,
+            semantics_device=device,
         )
     report = summary.to_dict()
     if as_json:
@@ -168,6 +202,7 @@ def validate_cmd(
     as_json: bool = typer.Option(False, "--json", help="Print the problems as JSON."),
 ) -> None:
     """List every problem of a store (schema v1); exit code 1 when there is one."""
+    from data_schemas import v1
     from dogm_pipeline.storage import validate_store
 
     problems = validate_store(store, max_windows=max_windows)
@@ -179,7 +214,8 @@ def validate_cmd(
         for p in problems:
             console.print(f"[red]{p.location}[/]: {p.message}", highlight=False)
         if not problems:
-            console.print(f"[green]{store}: valid (schema v1)[/]")
+            label = v1.semantics_label(v1.open_store(store).attributes.semantics)
+            console.print(f"[green]{store}: valid (schema v1)[/]; semantics: {label}")
         else:
             err_console.print(f"[bold red]{len(problems)} problem(s)[/] in {store}")
     if problems:

@@ -21,7 +21,9 @@ from data_schemas.v1.arrays import (
 )
 from data_schemas.v1.attributes import (
     GROUND_TRUTH_KEYS,
+    NO_SEMANTICS,
     OPTIONAL_ROOT_ATTRIBUTES,
+    ORACLE_SEMANTICS,
     ROOT_ATTRIBUTES,
     Counts,
     GroundTruthSettings,
@@ -30,6 +32,7 @@ from data_schemas.v1.attributes import (
     Source,
     parse_root_attributes,
     root_attribute_problems,
+    semantics_label,
 )
 from data_schemas.v1.codecs import (
     BLOSC_LZ4,
@@ -84,6 +87,9 @@ from data_schemas.v1.validate import (
 )
 
 __all__ = [
+    "NO_SEMANTICS",
+    "ORACLE_SEMANTICS",
+    "semantics_label",
     "BLOSC_LZ4",
     "BLOSC_ZSTD3",
     "CHUNK_KEY_SEPARATOR",

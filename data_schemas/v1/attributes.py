@@ -27,6 +27,22 @@ ROOT_ATTRIBUTES: dict[str, str] = {
 OPTIONAL_ROOT_ATTRIBUTES: dict[str, str] = {
     "last_run": "summary of the last preprocessing run (written, skipped, failed scenes)",
 }
+#: The semantics source whose inputs hold the annotations: results made with it are the
+#: oracle upper bound, and every report must say so.
+ORACLE_SEMANTICS = "gt"
+#: The semantics source of zeros (DOGM only).
+NO_SEMANTICS = "none"
+
+
+def semantics_label(name: str) -> str:
+    """How summaries and reports name a store's semantics source."""
+    if name == ORACLE_SEMANTICS:
+        return f"{name} (oracle upper bound: the inputs hold the annotations)"
+    if name == NO_SEMANTICS:
+        return f"{name} (zeros: DOGM only)"
+    return f"{name} (camera model)" if name == "lss" else name
+
+
 #: The keys of the config's ``ground_truth`` section that readers use.
 GROUND_TRUTH_KEYS: tuple[str, ...] = (
     "include_two_wheelers",
@@ -150,6 +166,13 @@ class RootAttributes:
     def semantics(self) -> str:
         """Name of the semantics source of the inputs' last channel (``gt`` is the oracle)."""
         return str(self.config.get("semantics", ""))
+
+    @property
+    def semantics_model(self) -> dict[str, Any] | None:
+        """The trained model of a learned semantics source (run_dir, checkpoint_sha256,
+        preset, steps, val_iou, val_split), or None."""
+        record = self.config.get("semantics_model")
+        return dict(record) if isinstance(record, dict) else None
 
     def scene(self, name: str) -> SceneEntry:
         """The entry of scene ``name``.

@@ -2,6 +2,7 @@
 
 from dogm_pipeline.allocentric.resample import (
     resample_dogm,
+    resample_probability,
     source_pixel_from_target_pixel,
     vector_rotation,
 )
@@ -17,6 +18,7 @@ __all__ = [
     "DogmGrid",
     "input_frame",
     "resample_dogm",
+    "resample_probability",
     "source_pixel_from_target_pixel",
     "vector_rotation",
     "window_inputs",

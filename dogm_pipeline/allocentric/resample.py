@@ -1,4 +1,5 @@
-"""Move a DOGM grid into another frame and resolution (CONVENTIONS.md §2).
+"""Move a DOGM grid (or any probability grid) into another frame and resolution
+(CONVENTIONS.md §2).
 
 Each target cell is supersampled with a fixed ``S`` x ``S`` lattice of points; every point
 takes the source cell it falls in (outside the source grid: unknown = 1). Probabilities are
@@ -200,3 +201,93 @@ def resample_dogm(
     rot = vector_rotation(world_from_source, world_from_target)
     out_v = np.einsum("ij,jhw->ihw", rot, out_v).astype(np.float32)
     return out_s, out_v
+
+
+@numba.njit(cache=True, parallel=True, fastmath=False)
+def _resample_scalar_kernel(
+    values: np.ndarray, m: np.ndarray, samples: int, outside: float, out: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    hs, ws = values.shape
+    h, w = out.shape
+    inv_n = 1.0 / (samples * samples)
+    for r in numba.prange(h):
+        for c in range(w):
+            acc = 0.0
+            for i in range(samples):
+                tr = r + (i + 0.5) / samples
+                for j in range(samples):
+                    tc = c + (j + 0.5) / samples
+                    sr = m[0, 0] * tr + m[0, 1] * tc + m[0, 2]
+                    sc = m[1, 0] * tr + m[1, 1] * tc + m[1, 2]
+                    ir = int(math.floor(sr))
+                    ic = int(math.floor(sc))
+                    if ir < 0 or ir >= hs or ic < 0 or ic >= ws:
+                        acc += outside
+                    else:
+                        acc += values[ir, ic]
+            out[r, c] = acc * inv_n
+
+
+def _resample_scalar_numpy(
+    values: NDArray[np.float32],
+    m: NDArray[np.float64],
+    samples: int,
+    outside: float,
+    out_shape: tuple[int, int],
+) -> NDArray[np.float32]:
+    """Plain-numpy twin of :func:`_resample_scalar_kernel` (same sampling, same sums)."""
+    h, w = out_shape
+    hs, ws = values.shape
+    offs = (np.arange(samples) + 0.5) / samples
+    tr = (np.arange(h)[:, None] + offs[None, :]).reshape(h, 1, samples, 1)
+    tc = (np.arange(w)[:, None] + offs[None, :]).reshape(1, w, 1, samples)
+    ir = np.floor(m[0, 0] * tr + m[0, 1] * tc + m[0, 2]).astype(np.int64)
+    ic = np.floor(m[1, 0] * tr + m[1, 1] * tc + m[1, 2]).astype(np.int64)
+    inside = (ir >= 0) & (ir < hs) & (ic >= 0) & (ic < ws)
+    v = values[np.clip(ir, 0, hs - 1), np.clip(ic, 0, ws - 1)].astype(np.float64)
+    v = np.where(inside, v, outside)
+    return (v.sum(axis=(2, 3)) / (samples * samples)).astype(np.float32)
+
+
+def resample_probability(
+    values: NDArray[np.float32],
+    source: GridSpec,
+    world_from_source: FlatPose,
+    target: GridSpec,
+    world_from_target: FlatPose,
+    *,
+    samples_per_side: int = 3,
+    outside: float = 0.0,
+    use_numba: bool = True,
+) -> NDArray[np.float32]:
+    """Move one probability grid (e.g. a keyframe's camera semantics) onto a target grid by
+    the area average of :func:`resample_dogm`.
+
+    Args:
+        values: (Hs, Ws) float32 probabilities on ``source``.
+        source, world_from_source: the source grid and its centre's world pose.
+        target, world_from_target: the target grid and its centre's world pose.
+        samples_per_side: lattice points per target cell side.
+        outside: the value of lattice points outside the source grid.
+
+    Returns:
+        (H, W) float32 on the target grid.
+    """
+    if values.shape != source.shape:
+        raise ValueError(f"values must match the source grid {source.shape}, got {values.shape}")
+    if samples_per_side < 1:
+        raise ValueError(f"samples_per_side must be >= 1, got {samples_per_side}")
+    m = source_pixel_from_target_pixel(source, world_from_source, target, world_from_target)
+    if not use_numba:
+        return _resample_scalar_numpy(
+            np.asarray(values, np.float32), m, samples_per_side, outside, target.shape
+        )
+    out = np.empty(target.shape, np.float32)
+    _resample_scalar_kernel(
+        np.ascontiguousarray(values, np.float32),
+        np.ascontiguousarray(m, np.float64),
+        int(samples_per_side),
+        float(outside),
+        out,
+    )
+    return out

@@ -11,11 +11,18 @@ from dogm_pipeline.allocentric import AllocentricConfig
 from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.filter import FilterConfig
 from dogm_pipeline.ground_truth import GroundTruthConfig
-from dogm_pipeline.semantics import semantics_source_names
+from dogm_pipeline.semantics import (
+    SemanticsModelRecord,
+    semantics_source_names,
+    source_needs_model,
+)
 
 LidarRate = Literal["auto", "sweeps", "keyframes"]
 LIDAR_RATES: tuple[str, ...] = ("auto", "sweeps", "keyframes")
-_SECTIONS = ("filter", "ground_truth", "allocentric", "semantics", "lidar_rate")
+_SECTIONS = ("filter", "ground_truth", "allocentric", "semantics", "semantics_model", "lidar_rate")
+#: The semantics of a config that names none: the cameras' (``lss``), as a pipeline that
+#: claims camera semantics should; ``gt`` (the oracle) and ``none`` are asked for by name.
+DEFAULT_SEMANTICS = "lss"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -26,20 +33,29 @@ class PreprocessConfig:
         filter: the DOGM filter.
         ground_truth: vehicle classes, flow mode, coverage sampling, dynamic threshold.
         allocentric: resampling of the DOGMs into the window frame.
-        semantics: name of the semantics source (``gt``, ``none``, or any registered one).
+        semantics: name of the semantics source (``lss``, ``gt``, ``none``, or any registered
+            one); ``lss`` by default.
+        semantics_model: the trained model of a source that needs one (``lss``): its run,
+            checkpoint hash, preset and validation IoU.
         lidar_rate: ``auto`` (sweeps where present), ``sweeps`` or ``keyframes``.
     """
 
     filter: FilterConfig = field(default_factory=FilterConfig)
     ground_truth: GroundTruthConfig = field(default_factory=GroundTruthConfig)
     allocentric: AllocentricConfig = field(default_factory=AllocentricConfig)
-    semantics: str = "gt"
+    semantics: str = DEFAULT_SEMANTICS
+    semantics_model: SemanticsModelRecord | None = None
     lidar_rate: LidarRate = "auto"
 
     def __post_init__(self) -> None:
         if self.semantics not in semantics_source_names():
             raise ConfigError(
                 f"semantics must be one of {list(semantics_source_names())}, got {self.semantics!r}"
+            )
+        if self.semantics_model is not None and not source_needs_model(self.semantics):
+            raise ConfigError(
+                f"--semantics-model is for a learned source (lss); semantics {self.semantics!r} "
+                "runs no model: drop --semantics-model or pass --semantics lss"
             )
         if self.lidar_rate not in LIDAR_RATES:
             raise ConfigError(
@@ -52,8 +68,20 @@ class PreprocessConfig:
             "ground_truth": self.ground_truth.to_dict(),
             "allocentric": {"samples_per_side": self.allocentric.samples_per_side},
             "semantics": self.semantics,
+            "semantics_model": None
+            if self.semantics_model is None
+            else self.semantics_model.to_dict(),
             "lidar_rate": self.lidar_rate,
         }
+
+    def check_runnable(self) -> None:
+        """Raise ConfigError when the semantics source needs a model and none is recorded."""
+        if source_needs_model(self.semantics) and self.semantics_model is None:
+            raise ConfigError(
+                f"semantics {self.semantics!r} (the default) needs a trained camera model: pass "
+                "--semantics-model RUN (made by dogm lss train), or --semantics gt (the oracle "
+                "upper bound) or --semantics none"
+            )
 
     @staticmethod
     def from_dict(data: dict[str, Any]) -> PreprocessConfig:
@@ -68,7 +96,10 @@ class PreprocessConfig:
                 else FilterConfig(),
                 ground_truth=GroundTruthConfig.from_dict(data.get("ground_truth", {})),
                 allocentric=AllocentricConfig(**data.get("allocentric", {})),
-                semantics=data.get("semantics", "gt"),
+                semantics=data.get("semantics", DEFAULT_SEMANTICS),
+                semantics_model=None
+                if data.get("semantics_model") is None
+                else SemanticsModelRecord.from_dict(data["semantics_model"]),
                 lidar_rate=data.get("lidar_rate", "auto"),
             )
         except ConfigError:
@@ -94,6 +125,7 @@ class PreprocessConfig:
         path: Path | None = None,
         *,
         semantics: str | None = None,
+        semantics_model: SemanticsModelRecord | None = None,
         flow_mode: str | None = None,
         lidar_rate: str | None = None,
     ) -> PreprocessConfig:
@@ -101,6 +133,10 @@ class PreprocessConfig:
         data = (PreprocessConfig.from_file(path) if path else PreprocessConfig()).to_dict()
         if semantics is not None:
             data["semantics"] = semantics
+            if semantics_model is None and not source_needs_model(semantics):
+                data["semantics_model"] = None
+        if semantics_model is not None:
+            data["semantics_model"] = semantics_model.to_dict()
         if flow_mode is not None:
             data["ground_truth"]["flow_mode"] = flow_mode
         if lidar_rate is not None:

@@ -121,8 +121,14 @@ def preprocess(
     overwrite: bool = False,
     workers: int = 1,
     hooks: ProgressHooks | None = None,
+    semantics_device: str = "cpu",
+    semantics_batch_size: int = 4,
 ) -> PreprocessSummary:
     """Preprocess scenes of a dataroot into the store ``out``; resumes an existing store.
+
+    ``semantics_device`` and ``semantics_batch_size``: where and how a learned semantics
+    source (``lss``) runs its model (they do not change the store's content beyond
+    floating-point noise, so the config does not record them).
 
     Raises:
         DataRootError: bad dataroot or version.
@@ -135,6 +141,9 @@ def preprocess(
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     hooks = hooks or ProgressHooks()
     reader = cached_reader(str(Path(dataroot).expanduser().resolve()), version)
+    config.check_runnable()
+    if semantics_batch_size < 1:
+        raise ConfigError(f"the semantics batch size must be >= 1, got {semantics_batch_size}")
     known = reader.scene_names()
     names = list(scenes) if scenes else known
     missing = [n for n in names if n not in known]
@@ -177,6 +186,8 @@ def preprocess(
             store=str(out),
             plan=p,
             config=config,
+            semantics_device=semantics_device,
+            semantics_batch_size=semantics_batch_size,
             progress=progress,
         )
 

@@ -32,6 +32,9 @@ class SceneTask:
     store: str
     plan: v1.SceneEntry
     config: PreprocessConfig
+    #: where a learned semantics source runs (cpu, cuda[:i]) and its keyframes per batch
+    semantics_device: str = "cpu"
+    semantics_batch_size: int = 4
     #: a queue-like object with put() for progress events, or None
     progress: Any = None
 
@@ -86,7 +89,12 @@ def process_scene(task: SceneTask) -> SceneResult:
         semantics = make_semantics_source(
             config.semantics,
             SemanticsContext(
-                dataroot=Path(task.dataroot), version=task.version, ground_truth=config.ground_truth
+                dataroot=Path(task.dataroot),
+                version=task.version,
+                ground_truth=config.ground_truth,
+                model=config.semantics_model,
+                device=task.semantics_device,
+                batch_size=task.semantics_batch_size,
             ),
         )
         store = Path(task.store)

@@ -51,6 +51,8 @@ def summarize_store(path: Path) -> dict[str, Any]:
         "windows_complete": n_complete,
         "windows_complete_per_split": complete_per_split,
         "semantics": attrs.semantics,
+        "semantics_label": v1.semantics_label(attrs.semantics),
+        "semantics_model": attrs.semantics_model,
         "flow_mode": attrs.ground_truth.flow_mode,
         "bytes_total": _dir_bytes(path),
         "bytes_windows": windows_bytes,

@@ -1,0 +1,51 @@
+"""The named camera models.
+
+- ``lss``: the paper's network (EfficientNet-B0 trunk, built with random weights unless a
+  local weights file is given; 128 x 352 input; 41 depth bins 4-45 m; C = 64; BEV 100 m x
+  100 m at 0.5 m; ResNet-18 BEV encoder from scratch).
+- ``tiny``: the same lift, splat and depth bins with a stride-8 CNN trunk on 64 x 176 images,
+  C = 16, and a two-stage BEV encoder on a 100 m x 100 m grid of 1 m cells: trains on two
+  CPU cores.
+"""
+
+from __future__ import annotations
+
+from dogm_pipeline.errors import ConfigError
+from dogm_pipeline.semantics.camera.config import (
+    BevConfig,
+    CameraModelConfig,
+    CameraOptimConfig,
+    CameraRunConfig,
+    LiftConfig,
+)
+
+PRESETS: dict[str, CameraRunConfig] = {
+    "lss": CameraRunConfig(preset="lss"),
+    "tiny": CameraRunConfig(
+        preset="tiny",
+        model=CameraModelConfig(
+            lift=LiftConfig(
+                trunk="tiny",
+                image_height_px=64,
+                image_width_px=176,
+                feature_stride=8,
+                context_channels=16,
+                trunk_channels=(16, 32, 64),
+            ),
+            bev=BevConfig(cells=100, resolution_m=1.0, encoder="tiny", encoder_channels=(24, 48)),
+        ),
+        optim=CameraOptimConfig(learning_rate=3e-3, batch_size=4),
+    ),
+}
+
+
+def camera_preset(name: str) -> CameraRunConfig:
+    """The named preset.
+
+    Raises:
+        ConfigError: unknown name (the message lists the presets).
+    """
+    key = name.strip().lower()
+    if key not in PRESETS:
+        raise ConfigError(f"unknown camera preset {name!r}; choose one of {sorted(PRESETS)}")
+    return PRESETS[key]

@@ -1,0 +1,31 @@
+"""Targets: a box at a known ego position lands in the BEV cells CONVENTIONS.md §2 gives
+(rows back, columns right), in the keyframe's flat ego frame."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dogm_pipeline.geometry import FlatPose
+from dogm_pipeline.semantics.camera.data import keyframe_target
+from dogm_pipeline.semantics.camera.presets import camera_preset
+from tests.fixtures.toy import ToyBox, toy_keyframe
+
+
+def test_a_box_lands_in_the_cells_the_conventions_give() -> None:
+    run = camera_preset("tiny")  # 100 cells of 1 m
+    ego = FlatPose(x_m=200.0, y_m=-40.0, yaw_rad=math.pi / 2)  # facing world +y
+    # 12 m ahead and 6 m to the right of the ego: world (200 + 6, -40 + 12); a 4 x 2 m box
+    # along the ego's heading; a truck is counted, a pedestrian is not
+    boxes = [
+        ToyBox(instance="car", x_m=206.0, y_m=-28.0, yaw_rad=math.pi / 2, length_m=4.0),
+        ToyBox(instance="walker", x_m=190.0, y_m=-40.0, category="human.pedestrian.adult"),
+    ]
+    target = keyframe_target(toy_keyframe("s", 0, ego, boxes), run)
+    assert target.shape == (100, 100) and set(np.unique(target)) <= {0.0, 1.0}
+    rows, cols = np.nonzero(target)
+    # x = 50 - (r + 0.5) in [10, 14] -> r in 36..39; y = 50 - (c + 0.5) in [-7, -5] -> c 55..56
+    assert sorted(set(rows.tolist())) == [36, 37, 38, 39]
+    assert sorted(set(cols.tolist())) == [55, 56]
+    assert target.sum() == 8

@@ -11,6 +11,8 @@ from cli.common import console, handle_errors
 from dogm_pipeline.errors import DogmError
 
 SYNTH_VERSION = "v1.0-synthetic"
+#: Training steps of the demo's camera model (a few minutes on two CPU cores).
+DEMO_CAMERA_STEPS = 150
 
 
 class DemoStepError(DogmError):
@@ -42,14 +44,19 @@ def demo(
     scenes: int = typer.Option(2, "--scenes", help="Synthetic scenes."),
     seconds: float = typer.Option(8.0, "--seconds", help="Length of each scene in seconds."),
     steps: int = typer.Option(300, "--steps", help="Training steps of the tiny predictor."),
+    camera_steps: int = typer.Option(
+        DEMO_CAMERA_STEPS, "--camera-steps", help="Training steps of the tiny camera model."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the world and of training."),
 ) -> None:
-    """Synthetic world -> DOGM pictures -> zarr store -> tiny predictor -> evaluation table."""
+    """Synthetic world -> DOGM pictures -> tiny camera model -> zarr store with its semantics
+    -> tiny predictor -> evaluation table."""
     from cli.app import app
 
     out = out.expanduser().resolve()
     world, dogm_dir, store = out / "world", out / "dogm", out / "store.zarr"
     run_dir, report = out / "run-tiny", out / "evaluation.json"
+    camera_run = out / "run-lss"
     timings: dict[str, float] = {}
     timings["synth"] = _run_step(
         app,
@@ -82,9 +89,36 @@ def demo(
             str(dogm_dir),
         ],
     )
+    timings["camera"] = _run_step(
+        app,
+        "train the tiny camera model (in-sample: the demo world is small)",
+        [
+            "lss",
+            "train",
+            str(world),
+            "--version",
+            SYNTH_VERSION,
+            "--out",
+            str(camera_run),
+            "--preset",
+            "tiny",
+            "--steps",
+            str(camera_steps),
+            "--split",
+            "all",
+            "--val-split",
+            "all",
+            "--seed",
+            str(seed),
+            "--checkpoint-every",
+            str(max(camera_steps // 2, 1)),
+            "--device",
+            "cpu",
+        ],
+    )
     timings["preprocess"] = _run_step(
         app,
-        "preprocess into a store",
+        "preprocess into a store, semantics from the camera model",
         [
             "preprocess",
             str(world),
@@ -93,7 +127,9 @@ def demo(
             "--out",
             str(store),
             "--semantics",
-            "gt",
+            "lss",
+            "--semantics-model",
+            str(camera_run),
         ],
     )
     timings["validate"] = _run_step(app, "validate the store", ["validate", str(store)])
@@ -133,6 +169,7 @@ def demo(
     for label, path in (
         ("synthetic world", world),
         ("DOGM grids and pictures", dogm_dir),
+        ("camera model", camera_run),
         ("store", store),
         ("training run", run_dir),
         ("evaluation (JSON)", report),

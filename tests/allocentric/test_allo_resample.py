@@ -159,3 +159,24 @@ def test_static_world_object_stays_on_its_cell_while_the_ego_drives_and_turns() 
     np.testing.assert_allclose(centroids[2], expected, atol=0.5)
     inputs = window_inputs(frames[:3], target, [zeros] * 3, AllocentricConfig())
     assert inputs.shape == (3, 6, 240, 240) and inputs.dtype == np.float32
+
+
+def test_probability_resample_numba_equals_numpy_and_moves_a_blob() -> None:
+    from dogm_pipeline.allocentric import resample_probability
+    from dogm_pipeline.geometry import FlatPose, GridSpec
+
+    source = GridSpec(size_cells=40, resolution_m=1.0)
+    target = GridSpec(size_cells=48, resolution_m=0.5)
+    values = np.zeros(source.shape, np.float32)
+    values[10, 25] = 1.0  # x = 20 - 10.5 = 9.5 m, y = 20 - 25.5 = -5.5 m in the source frame
+    src, tgt = FlatPose(x_m=3.0, y_m=1.0, yaw_rad=0.3), FlatPose(x_m=5.0, y_m=2.0, yaw_rad=0.5)
+    a = resample_probability(values, source, src, target, tgt, samples_per_side=3)
+    b = resample_probability(values, source, src, target, tgt, samples_per_side=3, use_numba=False)
+    np.testing.assert_allclose(a, b, atol=1e-6)
+    # the blob's mass (1 m^2) is where the poses put it, in 0.25 m^2 cells
+    assert a.sum() * 0.25 == pytest.approx(1.0, abs=0.15)
+    rr, cc = np.nonzero(a)
+    local = target.pixel_to_local(np.stack([rr + 0.5, cc + 0.5], axis=-1))
+    world = (tgt.matrix() @ np.c_[local, np.ones(len(local))].T).T[:, :2]
+    want = (src.matrix() @ np.array([9.5, -5.5, 1.0]))[:2]
+    np.testing.assert_allclose((world * a[rr, cc, None]).sum(0) / a[rr, cc].sum(), want, atol=0.3)

@@ -31,7 +31,8 @@ def test_the_commands_of_the_readme_are_registered() -> None:
     names = {" ".join(p) for p in _commands()}
     expected = {"synth", "info", "filter", "eval-filter", "preprocess", "validate", "regen-flow"}
     expected |= {"train", "evaluate", "ablation", "demo"}
-    expected |= {"bench synth", "bench filter", "bench loader", "bench train"}
+    expected |= {"bench synth", "bench filter", "bench loader", "bench train", "bench lss"}
+    expected |= {"lss train", "lss evaluate"}
     assert expected <= names, expected - names
 
 
@@ -54,8 +55,9 @@ def test_a_user_error_is_one_line_without_traceback(tmp_path: Path) -> None:
 def test_demo_runs_every_stage(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     args = ["demo", "--out", str(out), "--scenes", "1", "--seconds", "4", "--steps", "2"]
+    args += ["--camera-steps", "2"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
-    for path in ("world", "dogm", "store.zarr", "run-tiny", "evaluation.json"):
+    for path in ("world", "dogm", "run-lss", "store.zarr", "run-tiny", "evaluation.json"):
         assert (out / path).exists(), path
     assert "demo done" in result.output

@@ -22,6 +22,7 @@ OTHER_QUANTITIES = {
     "dogm_pipeline/synthetic": "world geometry (road widths, poles, box records of 7 values)",
     "dogm_pipeline/filter/config.py": "filter settings (azimuth step, obstacle height, ages)",
     "predictor/baselines/predrnn.py": "the 7 gates of an ST-LSTM cell",
+    "dogm_pipeline/semantics/camera/bev_encoder.py": "the 7 x 7 stem convolution of ResNet-18",
     "predictor/synthetic.py": "box sizes of the synthetic windows, in cells",
 }
 

@@ -91,6 +91,9 @@ def preprocess_cmd(
     device: str = typer.Option(
         "cpu", "--device", help="Where the camera model runs: cpu or cuda[:i]."
     ),
+    semantics_batch_size: int = typer.Option(
+        4, "--semantics-batch-size", help="Keyframes per camera-model inference batch."
+    ),
     config_file: Path | None = typer.Option(
         None, "--config", help="JSON preprocess config (see PreprocessConfig)."
     ),
@@ -165,6 +168,7 @@ def preprocess_cmd(
             workers=workers,
             hooks=hooks,
             semantics_device=device,
+            semantics_batch_size=semantics_batch_size,
         )
     report = summary.to_dict()
     if as_json:

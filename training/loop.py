@@ -56,12 +56,20 @@ L = TypeVar("L", bound=Losses)
 class TrainTask(Protocol[B, O, L]):
     """One stage's model, loss and logging, as the loop needs them."""
 
-    #: what a sample is called in logs and throughput (``windows``, ``keyframes``)
-    sample_name: str
-    #: samples per optimiser step and process
-    batch_size: int
-    #: gradient norm clip (None: no clipping)
-    grad_clip_norm: float | None
+    @property
+    def sample_name(self) -> str:
+        """What a sample is called in logs and throughput (``windows``, ``keyframes``)."""
+        ...
+
+    @property
+    def batch_size(self) -> int:
+        """Samples per optimiser step and process."""
+        ...
+
+    @property
+    def grad_clip_norm(self) -> float | None:
+        """Gradient norm clip (None: no clipping)."""
+        ...
 
     def config_json(self) -> str:
         """The run's config as JSON (run.json and the checkpoint's ``config``)."""
@@ -156,7 +164,7 @@ def _restore(
 
 
 def fit(
-    task: TrainTask[B, O, L],
+    task: TrainTask[B, Any, L],
     dataset: Dataset,
     out_dir: Path,
     config: TrainConfig,

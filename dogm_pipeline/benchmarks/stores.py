@@ -22,6 +22,6 @@ def benchmark_store(tmp: Path) -> Path:
         world,
         VERSION,
         out,
-        PreprocessConfig(filter=FilterConfig.small(), lidar_rate="keyframes"),
+        PreprocessConfig(filter=FilterConfig.small(), lidar_rate="keyframes", semantics="gt"),
     )
     return out

@@ -116,7 +116,7 @@ def test_store_of_another_schema_version_is_refused(synth_dataroot: Path, tmp_pa
 def test_bad_options_are_named(synth_dataroot: Path, tmp_path: Path) -> None:
     args = ("preprocess", synth_dataroot, "--version", SYNTH_VERSION, "--out", tmp_path / "s.zarr")
     for extra, message in (
-        (("--semantics", "lss"), "semantics must be one of ['gt', 'none']"),
+        (("--semantics", "radar"), "semantics must be one of ['gt', 'lss', 'none']"),
         (("--flow", "optical"), "flow_mode must be 'centroid' or 'rigid'"),
         (("--scenes", "scene-9999"), "scenes ['scene-9999'] are not in"),
         (("--config", tmp_path / "nope.json"), "does not exist"),

@@ -50,9 +50,9 @@ def test_gt_source_is_the_vehicle_grid_of_its_keyframe() -> None:
 
 def test_unknown_source_is_named() -> None:
     with pytest.raises(
-        ConfigError, match=r"semantics source 'lss' is unknown; choose one of \['gt', 'none'"
+        ConfigError, match=r"semantics source 'radar' is unknown; choose one of \['gt', 'lss'"
     ):
-        make_semantics_source("lss", SemanticsContext())
+        make_semantics_source("radar", SemanticsContext())
 
 
 @dataclass(frozen=True)

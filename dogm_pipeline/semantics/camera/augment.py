@@ -69,9 +69,10 @@ class ImageTransform:
         # OpenCV puts pixel centres at integers: p' = A p + (A 0.5 + b - 0.5)
         a, b = m[:2, :2], m[:2, 2]
         cv = np.concatenate([a, (a @ [0.5, 0.5] + b - 0.5)[:, None]], axis=1)
-        return cv2.warpAffine(
+        out = cv2.warpAffine(
             resized, cv, self.input_wh_px, flags=cv2.INTER_LINEAR, borderValue=(0, 0, 0)
         )
+        return np.asarray(out, dtype=np.uint8)
 
 
 def _base_scale(image_wh_px: tuple[int, int], lift: LiftConfig) -> float:

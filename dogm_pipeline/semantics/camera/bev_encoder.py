@@ -8,6 +8,8 @@ two stride-2 stages and one skip.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 
@@ -86,7 +88,18 @@ class TinyBevEncoder(nn.Module):
         return self.head(self.up(self.stage2(x1), x1))
 
 
+#: Initial vehicle probability of every cell: the logit's bias starts at its log-odds, so
+#: that training does not spend its first steps learning that most cells are empty.
+PRIOR_PROBABILITY = 0.01
+
+
 def build_bev_encoder(bev: BevConfig, cin: int) -> nn.Module:
-    if bev.encoder == "resnet18":
-        return ResNetBevEncoder(cin)
-    return TinyBevEncoder(cin, bev.encoder_channels)
+    encoder: nn.Module = (
+        ResNetBevEncoder(cin)
+        if bev.encoder == "resnet18"
+        else TinyBevEncoder(cin, bev.encoder_channels)
+    )
+    head = [m for m in encoder.modules() if isinstance(m, nn.Conv2d)][-1]
+    assert head.out_channels == 1 and head.bias is not None
+    nn.init.constant_(head.bias, math.log(PRIOR_PROBABILITY / (1.0 - PRIOR_PROBABILITY)))
+    return encoder

@@ -71,7 +71,9 @@ def _bev_rgb(prob: NDArray[np.float32], size_px: int) -> NDArray[np.uint8]:
     rgb = np.repeat(grey[..., None], 3, axis=-1)
     c = rgb.shape[0] // 2
     rgb[c - 1 : c + 1, c - 1 : c + 1] = (255, 0, 0)  # the ego, facing up
-    return cv2.resize(rgb, (size_px, size_px), interpolation=cv2.INTER_NEAREST)
+    return np.asarray(
+        cv2.resize(rgb, (size_px, size_px), interpolation=cv2.INTER_NEAREST), dtype=np.uint8
+    )
 
 
 def keyframe_picture(

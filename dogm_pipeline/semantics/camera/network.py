@@ -20,6 +20,9 @@ class LiftSplatShoot(nn.Module):
         backbone_weights: local weights file of the EfficientNet trunk ('' for none).
     """
 
+    #: (D, fH, fW, 3) the frustum of :func:`frustum` (a buffer: it follows the device)
+    frustum: torch.Tensor
+
     def __init__(self, config: CameraModelConfig, backbone_weights: str = ""):
         super().__init__()
         self.config = config

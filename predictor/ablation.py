@@ -125,6 +125,9 @@ def run_ablation(
         {k: v["metrics"] for k, v in reports.items()},
         columns={"Velocity in": velocity, "Output": output},
     )
+    labels = {r["semantics"] for r in reports.values() if r.get("semantics")}
+    if labels:
+        markdown = f"Semantics input: {', '.join(sorted(labels))}\n\n" + markdown
     atomic_write_text(
         json.dumps(reports, indent=2, allow_nan=False) + "\n", out_dir / "ablation.json"
     )

@@ -22,6 +22,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
+from data_schemas import v1
 from predictor.baselines.copy_present import COPY_PRESENT, CopyPresent
 from predictor.data.batch import WindowBatch
 from predictor.errors import ConfigError, PredictorError
@@ -223,6 +224,8 @@ def report_markdown(report: dict[str, Any]) -> str:
     multimodal metrics and diversity when present."""
     title = f"{report.get('run', 'model')} on {report.get('store', '?')} ({report.get('split')})"
     text = results_markdown(report["metrics"], title=title)
+    if report.get("semantics"):
+        text = f"Semantics input: {report['semantics']}\n\n" + text
     mm = report.get("multimodal")
     if mm:
         div = ", ".join(f"{k} {v:.4f}" for k, v in mm["diversity"].items() if v is not None)
@@ -251,7 +254,8 @@ def evaluate_on_store(
     """Evaluate a run directory (or ``copy-present``) on one split of a store.
 
     Returns:
-        The dict of :func:`evaluate` plus ``run``, ``store``, ``split``, ``eval_config``.
+        The dict of :func:`evaluate` plus ``run``, ``store``, ``split``, ``eval_config`` and
+        ``semantics`` (the store's semantics source; the oracle is named the upper bound).
     """
     from dataclasses import replace
 
@@ -266,6 +270,7 @@ def evaluate_on_store(
         "run": label,
         "store": str(store),
         "split": split,
+        "semantics": v1.semantics_label(v1.open_store(store).attributes.semantics),
         "eval_config": asdict(config),
         **results,
     }

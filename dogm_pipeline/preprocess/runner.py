@@ -140,15 +140,15 @@ def preprocess(
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     hooks = hooks or ProgressHooks()
-    reader = cached_reader(str(Path(dataroot).expanduser().resolve()), version)
-    config.check_runnable()
     if semantics_batch_size < 1:
         raise ConfigError(f"the semantics batch size must be >= 1, got {semantics_batch_size}")
+    reader = cached_reader(str(Path(dataroot).expanduser().resolve()), version)
     known = reader.scene_names()
     names = list(scenes) if scenes else known
     missing = [n for n in names if n not in known]
     if missing:
         raise ConfigError(f"scenes {missing} are not in {version} at {dataroot}; see `dogm info`")
+    config.check_runnable()
     plans = plan_scenes(reader, names)
     attrs = {
         "config": config.to_dict(),

@@ -71,7 +71,7 @@ def test_library_raises_sensor_data_error(
     synth_dataroot: Path, bad_file: str, tmp_path: Path
 ) -> None:
     root = shadow_dataroot(synth_dataroot, tmp_path / "root", replace={bad_file: b"\x00" * 22})
-    cfg = PreprocessConfig(filter=SMALL_FILTER, lidar_rate=SMALL_LIDAR_RATE)
+    cfg = PreprocessConfig(filter=SMALL_FILTER, lidar_rate=SMALL_LIDAR_RATE, semantics="gt")
     with pytest.raises(PreprocessError, match=r"scene \S+ failed: LiDAR file .* is truncated"):
         preprocess(root, SYNTH_VERSION, tmp_path / "s.zarr", cfg)
     # the reader's own error type, for library users
@@ -116,7 +116,7 @@ def test_store_of_another_schema_version_is_refused(synth_dataroot: Path, tmp_pa
 def test_bad_options_are_named(synth_dataroot: Path, tmp_path: Path) -> None:
     args = ("preprocess", synth_dataroot, "--version", SYNTH_VERSION, "--out", tmp_path / "s.zarr")
     for extra, message in (
-        (("--semantics", "radar"), "semantics must be one of ['gt', 'lss', 'none']"),
+        (("--semantics", "radar"), "'lss', 'none'], got 'radar'"),
         (("--flow", "optical"), "flow_mode must be 'centroid' or 'rigid'"),
         (("--scenes", "scene-9999"), "scenes ['scene-9999'] are not in"),
         (("--config", tmp_path / "nope.json"), "does not exist"),

@@ -24,13 +24,13 @@ test: $(STAMP)
 	$(PY) -m pytest -q -n $(PYTEST_WORKERS) --dist loadfile --durations=15 tests
 
 lint: $(STAMP)
-	$(VENV)/bin/ruff check dogm_pipeline predictor training cli data_schemas tests
-	$(VENV)/bin/ruff format --check dogm_pipeline predictor training cli data_schemas tests
+	$(VENV)/bin/ruff check dogm_pipeline predictor cli data_schemas tests
+	$(VENV)/bin/ruff format --check dogm_pipeline predictor cli data_schemas tests
 	$(VENV)/bin/mypy
 
 format: $(STAMP)
-	$(VENV)/bin/ruff format dogm_pipeline predictor training cli data_schemas tests
-	$(VENV)/bin/ruff check --fix dogm_pipeline predictor training cli data_schemas tests
+	$(VENV)/bin/ruff format dogm_pipeline predictor cli data_schemas tests
+	$(VENV)/bin/ruff check --fix dogm_pipeline predictor cli data_schemas tests
 
 # the schema's golden file changes only here, on purpose (review its diff)
 golden: $(STAMP)

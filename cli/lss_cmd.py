@@ -49,7 +49,7 @@ def train_cmd(
 ) -> None:
     """Train the camera model on a split (DDP when launched with torchrun)."""
     from dogm_pipeline.semantics.camera import camera_preset, train_on_dataroot
-    from training import TrainConfig
+    from predictor.engine import TrainConfig
 
     run = camera_preset(preset)
     if batch_size is not None:
@@ -123,7 +123,7 @@ def evaluate_cmd(
     """Vehicle IoU the LSS way (logit > 0, summed over the split), by distance band, and
     pictures: the six images beside the predicted and the true BEV."""
     from dogm_pipeline.semantics.camera import EvalConfig, evaluate_on_dataroot
-    from training.checkpoint import atomic_write_text
+    from predictor.engine.checkpoint import atomic_write_text
 
     config = EvalConfig(
         batch_size=batch_size, device=device, max_keyframes=max_keyframes, pictures=pictures

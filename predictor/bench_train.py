@@ -93,8 +93,8 @@ def bench_train(run: RunConfig, config: BenchTrainConfig) -> dict[str, Any]:
         windows_per_s, peak_rss_mb, peak_cuda_mb (None on CPU), torch_threads and the
         paper's reference figure.
     """
+    from predictor.engine import resolve_device
     from predictor.train import forward_train
-    from training import resolve_device
 
     device = resolve_device(config.device)
     torch.manual_seed(config.seed)

@@ -10,8 +10,7 @@ from typing import Any
 from torch import nn
 
 from predictor.config import RunConfig
-from predictor.errors import CheckpointError
-from training.checkpoint import (
+from predictor.engine.checkpoint import (
     CHECKPOINT_FORMAT_VERSION,
     CHECKPOINT_NAME,
     REQUIRED_KEYS,
@@ -21,7 +20,8 @@ from training.checkpoint import (
     checkpoint_path,
     save_checkpoint,
 )
-from training.checkpoint import load_checkpoint as _load_checkpoint
+from predictor.engine.checkpoint import load_checkpoint as _load_checkpoint
+from predictor.errors import CheckpointError
 
 __all__ = [
     "CHECKPOINT_FORMAT_VERSION",

@@ -6,7 +6,7 @@ the training engine's (:mod:`training.errors`), raised by the loop the predictor
 """
 
 from data_schemas.errors import ConfigError, DogmFlowError, StoreError
-from training.errors import CheckpointError, TrainingDivergedError
+from predictor.engine.errors import CheckpointError, TrainingDivergedError
 
 __all__ = [
     "CheckpointError",

@@ -162,7 +162,7 @@ def evaluate(
         {"samples": K, "diversity": {"semantic", "warped"}, "metrics": results of the
         K-sample mean}, "windows_per_s": float}``, strict-JSON safe (NaN -> None).
     """
-    from training import resolve_device
+    from predictor.engine import resolve_device
 
     multimodal = config.samples >= 2
     if multimodal and not isinstance(model, FlowGuidedPredictor):

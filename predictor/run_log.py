@@ -5,9 +5,9 @@ from __future__ import annotations
 import torch
 
 from predictor.data.batch import WindowBatch
+from predictor.engine.tensorboard import RunWriter
 from predictor.losses import LossTerms
 from predictor.model.outputs import ModelOutput
-from training.tensorboard import RunWriter
 
 
 def grid_panel(batch: WindowBatch, output: ModelOutput, sample: int = 0) -> torch.Tensor:

@@ -1,4 +1,4 @@
-"""Training the predictor: a :class:`~training.loop.TrainTask` of the flow-guided network
+"""Training the predictor: a :class:`~predictor.engine.loop.TrainTask` of the flow-guided network
 (or a baseline) run by the shared engine (:func:`training.loop.fit`: Adam, bf16 autocast on
 GPU, DDP under torchrun, atomic checkpoints, exact resume, NaN guard, TensorBoard).
 
@@ -21,13 +21,13 @@ from torch.utils.data import Dataset
 from predictor.checkpoint import TRAIN_HINT
 from predictor.config import FlowGuidedConfig, RunConfig
 from predictor.data.batch import WindowBatch
+from predictor.engine import DEFAULT_TRAIN_STEPS, TrainConfig, TrainResult, epoch_batches, fit
+from predictor.engine import resolve_device as resolve_device
+from predictor.engine.tensorboard import RunWriter
 from predictor.losses import LossTerms, compute_losses
 from predictor.model import ModelOutput, build_model, future_gt_tensor
 from predictor.run_log import log_images, log_scalars
 from predictor.synthetic import collate_windows
-from training import DEFAULT_TRAIN_STEPS, TrainConfig, TrainResult, epoch_batches, fit
-from training import resolve_device as resolve_device
-from training.tensorboard import RunWriter
 
 __all__ = [
     "DEFAULT_TRAIN_STEPS",

@@ -15,8 +15,8 @@ from typer.testing import CliRunner
 from cli.app import app
 from data_schemas import v1
 from dogm_pipeline.synthetic import VERSION as SYNTH_VERSION
+from predictor.engine import file_sha256
 from tests.fixtures.worlds import small_config_file, synthetic_world
-from training import file_sha256
 
 torch.set_num_threads(1)
 runner = CliRunner()

@@ -41,7 +41,7 @@ def _format_numbers(path: Path) -> list[str]:
 
 def test_no_module_outside_data_schemas_spells_the_window_or_grid() -> None:
     found = []
-    for package in ("dogm_pipeline", "predictor", "training", "cli"):
+    for package in ("dogm_pipeline", "predictor", "cli"):
         for path in sorted((ROOT / package).rglob("*.py")):
             rel = path.relative_to(ROOT).as_posix()
             if any(rel == k or rel.startswith(k + "/") for k in OTHER_QUANTITIES):

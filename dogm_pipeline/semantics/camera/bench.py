@@ -24,7 +24,7 @@ from dogm_pipeline.semantics.camera.geometry import ego_points
 from dogm_pipeline.semantics.camera.network import LiftSplatShoot
 from dogm_pipeline.semantics.camera.splat import cell_ranks, splat_cumsum, splat_index_add
 from dogm_pipeline.semantics.camera.training import CameraTask
-from training import resolve_device
+from predictor.engine import resolve_device
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -26,7 +26,7 @@ from dogm_pipeline.semantics.camera.data import (
 from dogm_pipeline.semantics.camera.metrics import IouCounter
 from dogm_pipeline.semantics.camera.runs import load_camera_run
 from dogm_pipeline.sensors import CAMERA_CHANNELS, NuScenesReader
-from training import resolve_device
+from predictor.engine import resolve_device
 
 #: How the six images are laid out in a picture: front row left to right, then back row.
 PICTURE_LAYOUT: tuple[tuple[str, ...], ...] = (

@@ -13,8 +13,8 @@ from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.semantics import SemanticsModelRecord
 from dogm_pipeline.semantics.camera.config import CameraRunConfig
 from dogm_pipeline.semantics.camera.network import LiftSplatShoot
-from training.checkpoint import checkpoint_path, file_sha256, load_checkpoint
-from training.errors import CheckpointError
+from predictor.engine.checkpoint import checkpoint_path, file_sha256, load_checkpoint
+from predictor.engine.errors import CheckpointError
 
 VALIDATION_NAME = "validation.json"
 #: What a missing camera checkpoint tells the user to do.

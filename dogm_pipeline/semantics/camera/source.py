@@ -25,8 +25,8 @@ from dogm_pipeline.semantics.camera.inference import predict_keyframes
 from dogm_pipeline.semantics.camera.runs import load_camera_run
 from dogm_pipeline.sensors import NuScenesReader
 from dogm_pipeline.sensors.records import SceneRecord
-from training import resolve_device
-from training.checkpoint import checkpoint_path, file_sha256
+from predictor.engine import resolve_device
+from predictor.engine.checkpoint import checkpoint_path, file_sha256
 
 #: Lattice points per output cell side when a BEV is resampled into a window frame.
 RESAMPLE_SAMPLES_PER_SIDE = 2

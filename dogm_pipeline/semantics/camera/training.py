@@ -1,4 +1,4 @@
-"""Training the camera model: a :class:`~training.loop.TrainTask` run by the shared engine
+"""Training the camera model: a :class:`~predictor.engine.loop.TrainTask` run by the shared engine
 (atomic checkpoints, exact resume, NaN guard, TensorBoard, bf16 autocast and DDP on GPU),
 then a validation pass whose IoU the run directory keeps (``validation.json``)."""
 
@@ -20,9 +20,9 @@ from dogm_pipeline.semantics.camera.metrics import IouCounter
 from dogm_pipeline.semantics.camera.network import LiftSplatShoot
 from dogm_pipeline.semantics.camera.runs import TRAIN_HINT, VALIDATION_NAME
 from dogm_pipeline.sensors import NuScenesReader
-from training import TrainConfig, TrainResult, fit
-from training.checkpoint import atomic_write_text
-from training.tensorboard import RunWriter
+from predictor.engine import TrainConfig, TrainResult, fit
+from predictor.engine.checkpoint import atomic_write_text
+from predictor.engine.tensorboard import RunWriter
 
 #: Columns between the predicted and the true BEV of a TensorBoard panel.
 _PANEL_GAP_PX = 2

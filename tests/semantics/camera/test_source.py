@@ -19,8 +19,8 @@ from dogm_pipeline.semantics.camera.runs import model_record
 from dogm_pipeline.semantics.camera.training import CameraTask
 from dogm_pipeline.sensors import NuScenesReader
 from dogm_pipeline.synthetic import VERSION as SYNTH_VERSION
+from predictor.engine import CHECKPOINT_FORMAT_VERSION, checkpoint_path, save_checkpoint
 from tests.fixtures.worlds import synthetic_world
-from training import CHECKPOINT_FORMAT_VERSION, checkpoint_path, save_checkpoint
 
 torch.set_num_threads(1)
 

@@ -14,8 +14,8 @@ from dogm_pipeline.semantics.camera.presets import camera_preset
 from dogm_pipeline.semantics.camera.training import CameraTask
 from dogm_pipeline.sensors import NuScenesReader
 from dogm_pipeline.synthetic import VERSION as SYNTH_VERSION
+from predictor.engine import TrainConfig, fit
 from tests.fixtures.worlds import synthetic_world
-from training import TrainConfig, fit
 
 #: Steps to overfit two keyframes at learning rate 1e-2 (IoU ~0.85 after 100, ~0.95 after 160).
 STEPS = 150

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from training.errors import ConfigError
+from predictor.engine.errors import ConfigError
 
 #: Optimiser steps of a run that names neither steps nor epochs.
 DEFAULT_TRAIN_STEPS = 1000

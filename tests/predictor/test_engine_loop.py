@@ -11,8 +11,8 @@ import pytest
 import torch
 from torch import nn
 
-from training import CheckpointError, TrainConfig, TrainingDivergedError, fit
-from training.tensorboard import RunWriter
+from predictor.engine import CheckpointError, TrainConfig, TrainingDivergedError, fit
+from predictor.engine.tensorboard import RunWriter
 
 
 @dataclass(frozen=True)

@@ -21,7 +21,7 @@ from typing import Any
 
 import torch
 
-from training.errors import CheckpointError
+from predictor.engine.errors import CheckpointError
 
 CHECKPOINT_FORMAT_VERSION = 1
 CHECKPOINT_NAME = "checkpoint.pt"

@@ -23,7 +23,7 @@ import torch
 from torch import nn
 from torch.utils.data import DataLoader, Dataset
 
-from training.checkpoint import (
+from predictor.engine.checkpoint import (
     CHECKPOINT_FORMAT_VERSION,
     RUN_CONFIG_NAME,
     atomic_write_text,
@@ -31,11 +31,11 @@ from training.checkpoint import (
     load_checkpoint,
     save_checkpoint,
 )
-from training.config import TrainConfig
-from training.distributed import init_distributed, resolve_device
-from training.errors import CheckpointError, TrainingDivergedError, TrainingError
-from training.schedule import epoch_batches
-from training.tensorboard import RunWriter
+from predictor.engine.config import TrainConfig
+from predictor.engine.distributed import init_distributed, resolve_device
+from predictor.engine.errors import CheckpointError, TrainingDivergedError, TrainingError
+from predictor.engine.schedule import epoch_batches
+from predictor.engine.tensorboard import RunWriter
 
 B = TypeVar("B")
 O = TypeVar("O")  # noqa: E741 - the model output type

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import torch
 
-from training.errors import TrainingError
+from predictor.engine.errors import TrainingError
 
 
 @dataclass(frozen=True)

@@ -155,8 +155,14 @@ def preprocess(
     overwrite: bool = False,
     workers: int = 1,
     hooks: ProgressHooks | None = None,
+    semantics_device: str = "cpu",
+    semantics_batch_size: int = 4,
 ) -> PreprocessSummary:
     """Preprocess scenes of a dataroot into the store ``out``; resumes an existing store.
+
+    ``semantics_device`` and ``semantics_batch_size``: where and how a learned semantics
+    source (``lss``) runs its model (they do not change the store's content beyond
+    floating-point noise, so the config does not record them).
 
     Raises:
         DataRootError: bad dataroot or version.
@@ -168,12 +174,15 @@ def preprocess(
     if workers < 1:
         raise ConfigError(f"--workers must be >= 1, got {workers}")
     hooks = hooks or ProgressHooks()
+    if semantics_batch_size < 1:
+        raise ConfigError(f"the semantics batch size must be >= 1, got {semantics_batch_size}")
     reader = cached_reader(str(Path(dataroot).expanduser().resolve()), version)
     known = reader.scene_names()
     names = list(scenes) if scenes else known
     missing = [n for n in names if n not in known]
     if missing:
         raise ConfigError(f"scenes {missing} are not in {version} at {dataroot}; see `dogm info`")
+    config.check_runnable()
     plans = plan_scenes(reader, names)
     attrs = {
         "config": config.to_dict(),
@@ -208,6 +217,8 @@ def preprocess(
             store=str(out),
             plan=p,
             config=config,
+            semantics_device=semantics_device,
+            semantics_batch_size=semantics_batch_size,
             progress=progress,
         )
 

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from data_schemas import v1
-from predictor import checkpoint as checkpoint_module
+from predictor.engine import checkpoint as checkpoint_module
 from tests.fixtures.cli import run_cli
 
 torch.set_num_threads(1)

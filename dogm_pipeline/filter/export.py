@@ -10,26 +10,36 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from dogm_pipeline.filter.frames import DogmFrame
+from dogm_pipeline.filter.frames import STATE_NAMES, DogmFrame
+from dogm_pipeline.render.colors import (
+    MOTION_FULL_SCALE_MPS,
+    RGB_STATES,
+    dogm_rgb,
+    motion_rgb,
+    to_uint8,
+)
 
 
 def states_image(frame: DogmFrame) -> NDArray[np.uint8]:
-    """(H, W, 3) uint8 RGB: R = unknown, G = dynamic, B = static, free black (paper Fig. 2)."""
+    """(H, W, 3) uint8 RGB: R = unknown, G = dynamic, B = static, free black (paper Fig. 2;
+    the colour code of :mod:`dogm_pipeline.render.colors`)."""
     st = frame.states
-    rgb = np.stack([st[3], st[2], st[1]], axis=-1)
-    return (np.clip(rgb, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
+    index = {name: STATE_NAMES.index(name) for name in RGB_STATES}
+    return to_uint8(dogm_rgb(st[index["unknown"]], st[index["dynamic"]], st[index["static"]]))
 
 
-def velocity_image(frame: DogmFrame, *, full_speed_mps: float = 10.0) -> NDArray[np.uint8]:
-    """(H, W, 3) uint8 RGB colour wheel: hue = direction in the image (channel 0 along
-    columns, 1 along rows), brightness = speed / full_speed_mps times the occupied mass."""
-    u, v = frame.velocity[0], frame.velocity[1]
-    ang = (np.degrees(np.arctan2(v, u)) % 360.0) / 2.0  # OpenCV hue in [0, 180)
-    speed = np.hypot(u, v)
-    occ = frame.states[1] + frame.states[2]
-    val = np.clip(speed / full_speed_mps, 0.0, 1.0) * np.clip(occ, 0.0, 1.0)
-    hsv = np.stack([ang, np.full_like(ang, 255.0), val * 255.0], axis=-1).astype(np.uint8)
-    return cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+def velocity_image(
+    frame: DogmFrame, *, full_speed_mps: float = MOTION_FULL_SCALE_MPS
+) -> NDArray[np.uint8]:
+    """(H, W, 3) uint8 RGB on the motion wheel of :mod:`dogm_pipeline.render.colors`: hue =
+    direction in the image (channel 0 along columns, 1 along rows), white at rest, full
+    colour from ``full_speed_mps``, brightness = the occupied mass (free cells black)."""
+    st = frame.states
+    occupied = st[STATE_NAMES.index("static")] + st[STATE_NAMES.index("dynamic")]
+    rgb = motion_rgb(
+        frame.velocity[0], frame.velocity[1], full_scale=full_speed_mps, weight=occupied
+    )
+    return to_uint8(rgb)
 
 
 def write_frames(

@@ -42,6 +42,7 @@ from predictor.metrics.accumulators import (
     PRAUCAccumulator,
     SoftIoUAccumulator,
 )
+from predictor.metrics.binary import pr_thresholds
 from predictor.metrics.inputs import MetricInputError
 from predictor.metrics.retention import RetentionAccumulator
 
@@ -128,6 +129,11 @@ class _GridMetrics:
             auc_acc.merge(other_auc)
         for soft_acc, other_soft in zip(self.soft, other.soft, strict=True):
             soft_acc.merge(other_soft)
+
+    def step_curve(self, step: int) -> dict[str, list[float]]:
+        """The PR counts of one step at every threshold (``tp``, ``fp``, ``fn`` lists)."""
+        counts = self.auc[step].counts
+        return {"tp": counts.tp.tolist(), "fp": counts.fp.tolist(), "fn": counts.fn.tolist()}
 
     def step_values(self, step: int) -> dict[str, float]:
         return {
@@ -330,7 +336,11 @@ class MetricSuite:
         ``epe`` (per step and mean: epe_cells, epe_m, epe_moving_cells, epe_moving_m,
         num_cells, num_moving_cells), ``flow_grounded`` (``source`` plus per step and mean:
         pr_auc, pr_auc_batch_mean, soft_iou, soft_iou_batch_mean), ``retention``
-        (``{"semantic": ..., "warped": ...}``, each dynamic / static counts).
+        (``{"semantic": ..., "warped": ...}``, each dynamic / static counts), ``pr_curves``
+        (the streaming PR counts behind the AUCs, for PR curves: ``thresholds`` and, for
+        ``present`` and per step of ``semantic`` / ``warped``, ``{"tp", "fp", "fn"}`` lists
+        with one count per threshold; ``tp[i]`` counts the positives with
+        ``pred > thresholds[i]``).
         """
         p = self.config.num_future_steps
         results: dict[str, Any] = {
@@ -360,7 +370,22 @@ class MetricSuite:
             if f"retention_{kind}" in self.seen
         }
         results["retention"] = retention or None
+        results["pr_curves"] = self._pr_curves()
         return results
+
+    def _pr_curves(self) -> dict[str, Any]:
+        p = self.config.num_future_steps
+        curves: dict[str, Any] = {
+            "thresholds": pr_thresholds(self.config.num_thresholds).astype(float).tolist(),
+            "present": self.present.step_curve(0) if "present" in self.seen else None,
+        }
+        for kind in GRID_KINDS:
+            curves[kind] = (
+                {key: self.grids[kind].step_curve(k) for k, key in enumerate(step_keys(p))}
+                if kind in self.seen
+                else None
+            )
+        return curves
 
 
 def _warp_origins(target: np.ndarray, pred_flow_cells: np.ndarray) -> np.ndarray:

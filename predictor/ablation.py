@@ -23,10 +23,14 @@ from predictor.config import TABLE_I_ROWS, preset
 from predictor.errors import ConfigError
 from predictor.evaluate import EvalConfig, evaluate_on_store
 from predictor.metrics import comparison_markdown
+from predictor.report import write_ablation_report
 from predictor.train import TrainConfig, train_on_store
 
 _OUTPUT_LABELS = {"semantics": "Semantics only", "flow": "Flow only", "both": "Semantics + Flow"}
 
+
+#: Folder of the HTML report under the ablation's out_dir.
+ABLATION_REPORT_DIR = "report"
 
 #: Steps of every ablation run that names neither steps nor epochs (a CPU-sized default).
 ABLATION_STEPS = 300
@@ -76,7 +80,8 @@ def run_ablation(
     *,
     on_run: Callable[[str, str], None] | None = None,
 ) -> dict[str, Any]:
-    """Train and evaluate every run; write ``ablation.json`` and ``ablation.md`` in out_dir.
+    """Train and evaluate every run; write ``ablation.json``, ``ablation.md`` and the HTML
+    report (``report/index.html``) in out_dir.
 
     Args:
         store: the store to train and evaluate on.
@@ -85,17 +90,19 @@ def run_ablation(
         on_run: called with (preset, "train" | "evaluate") before each stage.
 
     Returns:
-        ``{"runs": {label: evaluation report}, "markdown": str}``.
+        ``{"runs": {label: evaluation report}, "markdown": str, "report": Path of the page}``.
     """
     out_dir = Path(out_dir)
     reports: dict[str, dict[str, Any]] = {}
     velocity: list[str] = []
     output: list[str] = []
+    run_dirs: dict[str, Path] = {}
     for name in ablation_presets(config.size, config.baselines):
         run = preset(name)
         if config.batch_size is not None:
             run = run.with_batch_size(config.batch_size)
         run_dir = out_dir / name
+        run_dirs[name] = run_dir
         resume = checkpoint_path(run_dir).exists()
         if on_run is not None:
             on_run(name, "train")
@@ -129,4 +136,7 @@ def run_ablation(
         json.dumps(reports, indent=2, allow_nan=False) + "\n", out_dir / "ablation.json"
     )
     atomic_write_text(markdown, out_dir / "ablation.md")
-    return {"runs": reports, "markdown": markdown}
+    report = write_ablation_report(
+        reports, markdown, out_dir / ABLATION_REPORT_DIR, run_dirs=run_dirs
+    )
+    return {"runs": reports, "markdown": markdown, "report": report}

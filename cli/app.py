@@ -27,9 +27,18 @@ def _root(
 
 def _register_all() -> None:
     # Imported here so that each module stays independent; every module exposes register().
-    from cli import demo_cmd, filter_cmd, info_cmd, predictor_cmd, store_cmd, synth_cmd
+    from cli import (
+        demo_cmd,
+        filter_cmd,
+        info_cmd,
+        predictor_cmd,
+        render_cmd,
+        store_cmd,
+        synth_cmd,
+    )
 
-    for module in (synth_cmd, info_cmd, filter_cmd, store_cmd, predictor_cmd, demo_cmd):
+    modules = (synth_cmd, info_cmd, filter_cmd, store_cmd, predictor_cmd, render_cmd, demo_cmd)
+    for module in modules:
         module.register(app, bench_app)
 
 

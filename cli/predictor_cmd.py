@@ -90,6 +90,9 @@ def evaluate_cmd(
     seed: int = typer.Option(0, "--seed", help="Seed of the multimodal samples."),
     as_json: bool = typer.Option(False, "--json", help="Print the results as one JSON object."),
     out: Path | None = typer.Option(None, "--out", help="Also write the JSON results here."),
+    report_dir: Path | None = typer.Option(
+        None, "--report", help="Also write an HTML report (plots, tables, config) in this folder."
+    ),
 ) -> None:
     """Every metric of CONVENTIONS.md §6, per step and mean, as a Table I/II-like report."""
     from predictor.checkpoint import atomic_write_text
@@ -111,6 +114,11 @@ def evaluate_cmd(
         typer.echo(text)
     else:
         typer.echo(report_markdown(report))
+    if report_dir is not None:
+        from predictor.report import write_evaluation_report
+
+        page = write_evaluation_report(report, run, report_dir)
+        err_console.print(f"report: open {page} in a browser", highlight=False)
 
 
 @handle_errors
@@ -190,7 +198,11 @@ def ablation_cmd(
 
     result = run_ablation(store, out, config, on_run=on_run)
     typer.echo(result["markdown"])
-    console.print(f"results in {out / 'ablation.json'} and {out / 'ablation.md'}", highlight=False)
+    console.print(
+        f"results in {out / 'ablation.json'} and {out / 'ablation.md'}; report: open "
+        f"{result['report']} in a browser",
+        highlight=False,
+    )
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:

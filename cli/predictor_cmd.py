@@ -37,6 +37,12 @@ def train_cmd(
     split: str = typer.Option("train", "--split", help="Store split to train on, or 'all'."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:i]."),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Write no event files."),
+    image_every: int = typer.Option(
+        200,
+        "--image-every",
+        help="Steps between TensorBoard images of a fixed val window, truth against "
+        "prediction (0: none).",
+    ),
 ) -> None:
     """Train a preset on a store (DDP when launched with torchrun)."""
     from predictor.config import preset as get_preset
@@ -53,6 +59,7 @@ def train_cmd(
         workers=workers,
         device=device,
         tensorboard=not no_tensorboard,
+        image_every=image_every,
         resume=resume,
     )
     every = max(1, (config.steps or 100) // 20)

@@ -3,12 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import torch
+from torch import nn
 
 from predictor.data.batch import WindowBatch
 from predictor.losses import LossTerms
 from predictor.model.outputs import ModelOutput
+
+if TYPE_CHECKING:
+    from dogm_pipeline.render.window_view import WindowView
 
 
 def grid_panel(batch: WindowBatch, output: ModelOutput, sample: int = 0) -> torch.Tensor:
@@ -70,6 +75,27 @@ class RunLogger:
             self.writer.add_image(
                 f"grids/{i}", grid_panel(batch, output, i), step, dataformats="HW"
             )
+
+    def preview(self, step: int, model: nn.Module, view: WindowView, batch: WindowBatch) -> None:
+        """A fixed (validation) window, truth against prediction: the prediction figure
+        (``preview/figure``) and the grid panel (``preview/grids``); the model predicts
+        with its latent at the present mean, in eval mode, and is put back as it was."""
+        from dogm_pipeline.render.animation import figure_rgb
+        from predictor.figures.prediction_figure import prediction_figure
+        from predictor.figures.prediction_view import prediction_view_of
+
+        was_training = model.training
+        device = next(iter(model.parameters()), torch.empty(0)).device
+        with torch.no_grad():
+            model.eval()
+            batch = batch.to(device)
+            output = model(batch.inputs, None, "present_mean")
+        model.train(was_training)
+        pred = prediction_view_of(f"step {step}", output)
+        self.writer.add_image(
+            "preview/figure", figure_rgb(prediction_figure(view, pred)), step, dataformats="HWC"
+        )
+        self.writer.add_image("preview/grids", grid_panel(batch, output, 0), step, dataformats="HW")
 
     def close(self) -> None:
         """Flush and close the event file."""

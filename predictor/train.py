@@ -20,7 +20,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
@@ -40,6 +40,9 @@ from predictor.errors import CheckpointError, ConfigError, PredictorError, Train
 from predictor.losses import LossTerms, compute_losses
 from predictor.model import ModelOutput, build_model, future_gt_tensor
 from predictor.synthetic import collate_windows
+
+if TYPE_CHECKING:
+    from dogm_pipeline.render.window_view import WindowView
 
 CollateFn = Callable[[Sequence[Any]], WindowBatch]
 
@@ -204,6 +207,7 @@ def train(
     *,
     collate_fn: CollateFn = collate_windows,
     on_step: Callable[[int, int, LossTerms], None] | None = None,
+    preview: tuple[WindowView, WindowBatch] | None = None,
 ) -> TrainResult:
     """Train ``run`` on ``dataset`` into the run directory ``out_dir``.
 
@@ -214,6 +218,8 @@ def train(
         config: steps/epochs, seed, checkpointing, device.
         collate_fn: samples -> WindowBatch.
         on_step: called after every step with (step, total_steps, terms).
+        preview: a fixed window (its view and a batch of it) whose truth and prediction
+            go to TensorBoard every ``image_every`` steps.
 
     Returns:
         :class:`TrainResult`.
@@ -348,6 +354,8 @@ def train(
                         logger.scalars(step, terms, output, rate)
                     if config.image_every and step % config.image_every == 0:
                         logger.images(step, batch, output)
+                        if preview is not None:
+                            logger.preview(step, model, *preview)
                 if on_step is not None:
                     on_step(step, total_steps, terms)
                 if step % config.checkpoint_every == 0 and step < total_steps:
@@ -376,15 +384,29 @@ def train_on_store(
     *,
     split: str | None = "train",
     on_step: Callable[[int, int, LossTerms], None] | None = None,
+    preview_split: str | None = "val",
 ) -> TrainResult:
     """:func:`train` on one split of a store (None: every split), reading only the input
-    channels the model uses."""
+    channels the model uses; with TensorBoard images on, the first window of
+    ``preview_split`` (else of the training data) is the fixed preview window."""
     from predictor.data.dataset import WindowDataset
     from predictor.data.dataset import collate_windows as store_collate
+    from predictor.figures.prediction_view import preview_window
 
     dataset = WindowDataset(
         store,
         splits=None if split is None else [split],
         channels=run.model.input_channels,
     )
-    return train(dataset, run, out_dir, config, collate_fn=store_collate, on_step=on_step)
+    preview = None
+    if config.tensorboard and config.image_every:
+        preview = preview_window(store, [preview_split, split])
+    return train(
+        dataset,
+        run,
+        out_dir,
+        config,
+        collate_fn=store_collate,
+        on_step=on_step,
+        preview=preview,
+    )

@@ -1,4 +1,4 @@
-"""Figures to files: PNG, and animations through matplotlib's writers (GIF, MP4).
+"""Figures to files and pixels: PNG, RGB arrays, and animations through matplotlib's writers (GIF, MP4).
 
 GIF goes through matplotlib's ``PillowWriter`` (Pillow comes with matplotlib); MP4 through
 ``FFMpegWriter``, which needs an ``ffmpeg`` executable: without one, a :class:`RenderError`
@@ -11,7 +11,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
 from matplotlib.animation import AbstractMovieWriter, FFMpegWriter, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from dogm_pipeline.render.errors import RenderError
@@ -30,6 +32,14 @@ def save_png(fig: Figure, path: Path, *, dpi: int = DEFAULT_DPI) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, format="png", dpi=dpi)
     return path
+
+
+def figure_rgb(fig: Figure, *, dpi: int = DEFAULT_DPI) -> np.ndarray:
+    """(H, W, 3) uint8 RGB pixels of ``fig`` drawn by the Agg backend (e.g. for TensorBoard)."""
+    fig.set_dpi(dpi)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
 
 def movie_writer(fmt: str, fps: int = ANIMATION_FPS) -> AbstractMovieWriter:

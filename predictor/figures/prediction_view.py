@@ -7,6 +7,7 @@ is :mod:`dogm_pipeline.render`'s.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -54,7 +55,8 @@ class PredictionView:
         return np.concatenate([self.present[None], future], axis=0)
 
 
-def _prediction_view(label: str, output: ModelOutput, j: int = 0) -> PredictionView:
+def prediction_view_of(label: str, output: ModelOutput, j: int = 0) -> PredictionView:
+    """The prediction of window ``j`` of a batch's model output, as numpy arrays."""
     pred = output.prediction()
 
     def grid(t: torch.Tensor | None) -> NDArray[np.float32] | None:
@@ -88,13 +90,13 @@ def predict(
     model = model.eval()
     device = next(iter(model.parameters()), torch.empty(0)).device
     inputs = batch.inputs[:1].to(device)
-    view = _prediction_view(label, model(inputs, None, "present_mean"))
+    view = prediction_view_of(label, model(inputs, None, "present_mean"))
     if not samples:
         return view
     assert isinstance(model, FlowGuidedPredictor)
     torch.manual_seed(seed)
     drawn = tuple(
-        _prediction_view(f"sample {i + 1}", out)
+        prediction_view_of(f"sample {i + 1}", out)
         for i, out in enumerate(model.sample(inputs, samples))
     )
     return PredictionView(
@@ -139,3 +141,19 @@ def window_from_loader(
         ego=ego_box_of_store(store),
     )
     return view, batch
+
+
+def preview_window(
+    store_path: Path | str, splits: Sequence[str | None]
+) -> tuple[WindowView, WindowBatch] | None:
+    """The first complete window of the first of ``splits`` the store has (None: any split),
+    as a view and a batch of one; None when the store has no complete window at all."""
+    store = v1.open_store(store_path)
+    known = store.attributes.counts.windows_per_split
+    for split in splits:
+        if split is not None and not known.get(split):
+            continue
+        dataset = WindowDataset(store_path, splits=None if split is None else [split])
+        if len(dataset):
+            return window_from_loader(dataset, store, int(dataset.indices[0]))
+    return None

@@ -30,11 +30,13 @@ def _config(
     camera_scale: float | None,
     cameras: bool,
     instance_masks: bool = False,
+    val_scenes: int = 0,
 ) -> SynthConfig:
     from dogm_pipeline.synthetic import SynthConfig
 
     config = SynthConfig(
         num_scenes=scenes,
+        val_scenes=val_scenes,
         duration_s=seconds,
         seed=seed,
         cameras=cameras,
@@ -49,6 +51,9 @@ def _config(
 def synth(
     out: Path = typer.Argument(..., help="Dataroot to write (created if absent)."),
     scenes: int = typer.Option(1, "--scenes", help="Number of scenes."),
+    val_scenes: int = typer.Option(
+        0, "--val-scenes", help="How many of them (the last) are validation scenes (synth-val-*)."
+    ),
     seconds: float = typer.Option(20.0, "--seconds", help="Length of each scene, seconds."),
     seed: int = typer.Option(0, "--seed", help="Seed of every random choice."),
     camera_scale: float | None = typer.Option(
@@ -64,7 +69,7 @@ def synth(
     """Write a synthetic world that NuScenes(version="v1.0-synthetic", dataroot=OUT) loads."""
     from dogm_pipeline.synthetic import TRUTH_DIR, VERSION, write_world
 
-    cfg = _config(scenes, seconds, seed, camera_scale, cameras, instance_masks)
+    cfg = _config(scenes, seconds, seed, camera_scale, cameras, instance_masks, val_scenes)
     start = time.perf_counter()
     with console.status(f"writing {scenes} synthetic scene(s) to {out}"):
         names = write_world(out, cfg)

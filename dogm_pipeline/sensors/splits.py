@@ -12,6 +12,9 @@ _OFFICIAL = {
 
 #: Fraction of scenes of an unofficial version that go to ``val`` (by a hash of the name).
 VAL_FRACTION = 0.2
+#: A scene of an unofficial version whose name holds this is held out for ``val`` (the
+#: synthetic worlds name their validation scenes ``synth-val-NNNN``).
+VAL_SCENE_MARKER = "-val-"
 
 
 def hashed_split(scene_name: str, val_fraction: float = VAL_FRACTION) -> str:
@@ -26,7 +29,8 @@ def scene_split(version: str, scene_name: str) -> str:
 
     trainval/mini/test: the official split of ``nuscenes.utils.splits``. Any other version
     (an extract, a synthetic world): the scene's official train/val split when its name is a
-    real nuScenes scene, else :func:`hashed_split`.
+    real nuScenes scene, else ``val`` when the name holds :data:`VAL_SCENE_MARKER`, else
+    :func:`hashed_split`.
     """
     from nuscenes.utils.splits import create_splits_scenes
 
@@ -39,6 +43,8 @@ def scene_split(version: str, scene_name: str) -> str:
     for split in ("train", "val"):
         if scene_name in splits[split]:
             return split
+    if VAL_SCENE_MARKER in scene_name:
+        return "val"
     return hashed_split(scene_name)
 
 
@@ -48,5 +54,6 @@ def split_rule(version: str) -> str:
         return f"official nuscenes.utils.splits {'/'.join(_OFFICIAL[version])}"
     return (
         "official train/val for real nuScenes scene names, else "
+        f"val for names holding {VAL_SCENE_MARKER!r}, else "
         f"sha1(scene name) bucket < {VAL_FRACTION} -> val, else train"
     )

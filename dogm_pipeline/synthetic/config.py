@@ -15,6 +15,9 @@ class SynthConfig:
 
     Attributes:
         num_scenes: number of scenes, each with its own ego route and agents, in one world.
+        val_scenes: how many of them (the last) are held out for validation: they are named
+            ``synth-val-NNNN``, which ``sensors/splits.py`` puts into the ``val`` split; the
+            others, ``synth-NNNN``, get the hashed split of any unofficial scene name.
         duration_s: length of every scene in seconds; rounded to whole 0.5 s keyframe steps
             (a scene of ``duration_s`` has ``round(duration_s / 0.5) + 1`` keyframes).
         seed: seed of every random choice; same seed and config give identical files.
@@ -34,6 +37,7 @@ class SynthConfig:
     """
 
     num_scenes: int = 1
+    val_scenes: int = 0
     duration_s: float = 20.0
     seed: int = 0
     camera_scale: float = 0.25
@@ -54,6 +58,12 @@ class SynthConfig:
             "num_scenes",
             self.num_scenes,
             "an integer in 1..100",
+        )
+        _require(
+            isinstance(self.val_scenes, int) and 0 <= self.val_scenes <= self.num_scenes,
+            "val_scenes",
+            self.val_scenes,
+            f"an integer in 0..num_scenes ({self.num_scenes})",
         )
         _require(
             isinstance(self.duration_s, int | float)
@@ -117,6 +127,13 @@ class SynthConfig:
     def num_keyframes(self) -> int:
         """Keyframes (2 Hz samples) per scene."""
         return int(round(self.duration_s / 0.5)) + 1
+
+    def scene_name(self, index: int) -> str:
+        """Name of scene ``index`` (0-based): ``synth-NNNN``, or ``synth-val-NNNN`` for the
+        last ``val_scenes``. "synth-" rather than nuScenes' "scene-": a real scene name would
+        be given its official split (sensors/splits.py), which a synthetic scene must not get."""
+        held_out = index >= self.num_scenes - self.val_scenes
+        return f"synth-{'val-' if held_out else ''}{index + 1:04d}"
 
     @property
     def num_sweeps(self) -> int:

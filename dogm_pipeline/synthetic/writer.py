@@ -99,9 +99,7 @@ def _write_world(out_dir: Path, cfg: SynthConfig) -> list[str]:
     scene_names: list[str] = []
     scene_period_us = (cfg.num_sweeps - 1) * rig.SWEEP_PERIOD_US + SCENE_GAP_US
     for index in range(cfg.num_scenes):
-        # "synth-" rather than nuScenes' "scene-": a real scene name would be given its
-        # official split (sensors/splits.py), which a synthetic scene must not get
-        name = f"synth-{index + 1:04d}"
+        name = cfg.scene_name(index)
         ids = SceneIds(
             seed=cfg.seed,
             index=index,

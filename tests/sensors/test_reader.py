@@ -85,6 +85,10 @@ def test_split_rules() -> None:
     names = [f"synth-{i:04d}" for i in range(200)]
     frac = np.mean([hashed_split(n) == "val" for n in names])
     assert 0.1 < frac < 0.3
+    # a held-out name is val whatever its hash; official names keep their official split
+    assert hashed_split("synth-val-0001") == "train"
+    assert scene_split("v1.0-synthetic", "synth-val-0001") == "val"
+    assert scene_split("v1.0-extract", "scene-0001") == "train"
 
 
 def _copy_tables(src: Path, dst: Path) -> Path:

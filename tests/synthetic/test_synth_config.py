@@ -30,11 +30,18 @@ from dogm_pipeline.synthetic.truth import REQUIRED_ARRAYS
         ({"lidar_range_noise_m": 1.0}, "lidar_range_noise_m"),
         ({"lidar_dropout": 0.7}, "lidar_dropout"),
         ({"jpeg_quality": 0}, "jpeg_quality"),
+        ({"num_scenes": 2, "val_scenes": 3}, "val_scenes"),
     ],
 )
 def test_bad_config_names_the_parameter(kwargs: dict, name: str) -> None:
     with pytest.raises(ValueError, match=rf"SynthConfig\.{name} must be"):
         SynthConfig(**kwargs)
+
+
+def test_the_last_val_scenes_are_named_for_the_val_split() -> None:
+    cfg = SynthConfig(num_scenes=3, val_scenes=1)
+    assert [cfg.scene_name(i) for i in range(3)] == ["synth-0001", "synth-0002", "synth-val-0003"]
+    assert SynthConfig(num_scenes=2).scene_name(1) == "synth-0002"
 
 
 def test_config_is_frozen_and_keyword_only() -> None:

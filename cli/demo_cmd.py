@@ -39,17 +39,22 @@ def _run_step(app: typer.Typer, title: str, args: list[str]) -> float:
 
 def demo(
     out: Path = typer.Option(Path("demo_out"), "--out", help="Folder for everything written."),
-    scenes: int = typer.Option(2, "--scenes", help="Synthetic scenes."),
+    scenes: int = typer.Option(2, "--scenes", help="Synthetic training scenes."),
+    val_scenes: int = typer.Option(
+        1, "--val-scenes", min=1, help="Held-out validation scenes (evaluated and drawn)."
+    ),
     seconds: float = typer.Option(8.0, "--seconds", help="Length of each scene in seconds."),
     steps: int = typer.Option(300, "--steps", help="Training steps of the tiny predictor."),
     seed: int = typer.Option(0, "--seed", help="Seed of the world and of training."),
 ) -> None:
-    """Synthetic world -> DOGM pictures -> zarr store -> tiny predictor -> evaluation table."""
+    """Synthetic world -> DOGM pictures -> zarr store -> tiny predictor trained on the train
+    scenes -> evaluation, report and pictures on the held-out validation scene."""
     from cli.app import app
 
     out = out.expanduser().resolve()
     world, dogm_dir, store = out / "world", out / "dogm", out / "store.zarr"
     run_dir, report = out / "run-tiny", out / "evaluation.json"
+    report_dir, render_dir = out / "report", out / "render"
     timings: dict[str, float] = {}
     timings["synth"] = _run_step(
         app,
@@ -58,7 +63,9 @@ def demo(
             "synth",
             str(world),
             "--scenes",
-            str(scenes),
+            str(scenes + val_scenes),
+            "--val-scenes",
+            str(val_scenes),
             "--seconds",
             str(seconds),
             "--seed",
@@ -67,7 +74,8 @@ def demo(
     )
     from dogm_pipeline.sensors import NuScenesReader
 
-    first_scene = NuScenesReader(world, SYNTH_VERSION).scene_names()[0]
+    scene_names = NuScenesReader(world, SYNTH_VERSION).scene_names()
+    first_scene, val_scene = scene_names[0], scene_names[-1]
     timings["filter"] = _run_step(
         app,
         "DOGM filter on one scene",
@@ -113,7 +121,7 @@ def demo(
             "--steps",
             str(steps),
             "--split",
-            "all",
+            "train",
             "--seed",
             str(seed),
             "--checkpoint-every",
@@ -122,8 +130,23 @@ def demo(
     )
     timings["evaluate"] = _run_step(
         app,
-        "evaluate on the store",
-        ["evaluate", str(run_dir), str(store), "--split", "all", "--out", str(report)],
+        "evaluate on the held-out val scene",
+        [
+            "evaluate",
+            str(run_dir),
+            str(store),
+            "--split",
+            "val",
+            "--out",
+            str(report),
+            "--report",
+            str(report_dir),
+        ],
+    )
+    render = ["render", str(store), "--out", str(render_dir), "--scene", val_scene]
+    timings["render"] = _run_step(app, "draw a val window", render)
+    timings["render"] += _run_step(
+        app, "draw its prediction", [*render, "--run", str(run_dir), "--device", "cpu"]
     )
     console.rule("[bold green]demo done[/]")
     console.print(
@@ -136,8 +159,16 @@ def demo(
         ("store", store),
         ("training run", run_dir),
         ("evaluation (JSON)", report),
+        ("pictures of a val window", render_dir),
     ):
         console.print(f"  {label:<24} {path}", highlight=False)
+    from predictor.report import REPORT_PAGE
+
+    console.print(
+        f"open {report_dir / REPORT_PAGE} in a browser (no server needed) for the report, "
+        f"and the PNGs in {render_dir} for the window and its prediction",
+        highlight=False,
+    )
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:

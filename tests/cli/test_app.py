@@ -3,6 +3,7 @@ demo runs every stage end to end."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -30,7 +31,7 @@ def _commands() -> list[list[str]]:
 def test_the_commands_of_the_readme_are_registered() -> None:
     names = {" ".join(p) for p in _commands()}
     expected = {"synth", "info", "filter", "eval-filter", "preprocess", "validate", "regen-flow"}
-    expected |= {"train", "evaluate", "ablation", "demo"}
+    expected |= {"train", "evaluate", "ablation", "render", "demo"}
     expected |= {"bench synth", "bench filter", "bench loader", "bench train"}
     assert expected <= names, expected - names
 
@@ -59,3 +60,12 @@ def test_demo_runs_every_stage(tmp_path: Path) -> None:
     for path in ("world", "dogm", "store.zarr", "run-tiny", "evaluation.json"):
         assert (out / path).exists(), path
     assert "demo done" in result.output
+    # trained on train, evaluated and drawn on the held-out val scene
+    evaluation = json.loads((out / "evaluation.json").read_text())
+    assert evaluation["split"] == "val" and evaluation["metrics"]["num_windows"] > 0
+    assert (out / "report" / "index.html").is_file()
+    assert sorted(p.name for p in (out / "render").glob("*.png")) == [
+        "synth-val-0002_w000.png",
+        "synth-val-0002_w000_run-tiny.png",
+    ]
+    assert str(out / "report" / "index.html") in result.output.replace("\n", "")

@@ -82,9 +82,16 @@ def window_figure(view: WindowView) -> Figure:
     return fig
 
 
-def frame_figure() -> Figure:
-    """An empty figure of the size :func:`draw_window_frame` fills."""
-    return Figure(figsize=(5 * PANEL_IN, PANEL_IN + 0.5), layout="constrained")
+#: Fixed margins of the animation frames: a layout engine per frame would cost more than
+#: drawing the frame.
+FRAME_MARGINS = {"left": 0.05, "right": 0.99, "bottom": 0.17, "top": 0.8, "wspace": 0.45}
+
+
+def frame_figure(panels: int = 5) -> Figure:
+    """An empty figure of the size :func:`draw_window_frame` fills (``panels`` across)."""
+    fig = Figure(figsize=(panels * PANEL_IN, PANEL_IN + 0.5))
+    fig.subplots_adjust(**FRAME_MARGINS)
+    return fig
 
 
 def draw_window_frame(fig: Figure, view: WindowView, frame: int) -> None:

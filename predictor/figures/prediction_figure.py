@@ -32,7 +32,7 @@ from dogm_pipeline.render.panels import (
     flow_motion_image,
     show_grid,
 )
-from dogm_pipeline.render.window_figure import PANEL_IN, gt_motion_panel_image
+from dogm_pipeline.render.window_figure import PANEL_IN, frame_figure, gt_motion_panel_image
 from dogm_pipeline.render.window_view import WindowView
 from predictor.figures.prediction_view import PredictionView
 
@@ -135,7 +135,7 @@ def prediction_figure(view: WindowView, pred: PredictionView) -> Figure:
 
 def prediction_frame_figure() -> Figure:
     """An empty figure of the size :func:`draw_prediction_frame` fills."""
-    return Figure(figsize=(6 * PANEL_IN, PANEL_IN + 0.5), layout="constrained")
+    return frame_figure(panels=6)
 
 
 def draw_prediction_frame(fig: Figure, view: WindowView, pred: PredictionView, frame: int) -> None:

@@ -15,6 +15,7 @@ from typing import Any
 
 from dogm_pipeline.render.animation import save_png
 from predictor.checkpoint import RUN_CONFIG_NAME, atomic_write_text
+from predictor.metrics import json_safe
 from predictor.report.html_page import PageImage, page_html
 from predictor.report.plots import REPORT_PLOTS
 
@@ -51,7 +52,8 @@ def write_report(
     for stem, (plot, caption) in REPORT_PLOTS.items():
         save_png(plot(runs), out_dir / f"{stem}.png")
         images.append(PageImage(file=f"{stem}.png", caption=caption))
-    atomic_write_text(json.dumps(results, indent=2, allow_nan=False) + "\n", out_dir / RESULTS_FILE)
+    text = json.dumps(json_safe(results), indent=2, allow_nan=False)
+    atomic_write_text(text + "\n", out_dir / RESULTS_FILE)
     page = page_html(
         title=title,
         images=images,
@@ -86,7 +88,7 @@ def write_evaluation_report(report: Mapping[str, Any], run: str | Path, out_dir:
         out_dir,
         title=title,
         runs={label: report["metrics"]},
-        tables_markdown=report_markdown(report),
+        tables_markdown=report_markdown(dict(report)),
         configs={
             "run": run_config_of(run),
             "evaluation": report.get("eval_config", {}),

@@ -19,6 +19,7 @@ from matplotlib.patches import FancyArrow, Polygon
 from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.filter.config import SensorModelConfig
 from dogm_pipeline.geometry import FlatPose, GridSpec
+from dogm_pipeline.render.style import LABEL_PT, SMALL_PT, TITLE_PT
 
 #: Colour of the ego box and the forward arrow: visible on black DOGMs and white composites.
 EGO_COLOR = "#ffd400"
@@ -87,11 +88,11 @@ def style_bev_axes(ax: Axes, grid: GridSpec, *, title: str, labels: bool = True)
     ax.set_xticks(np.linspace(left, right, 5))
     ax.set_yticks(np.linspace(bottom, top, 5))
     ax.set_aspect("equal")
-    ax.set_title(title, fontsize=8)
-    ax.tick_params(labelsize=6, length=2)
+    ax.set_title(title, fontsize=TITLE_PT)
+    ax.tick_params(labelsize=SMALL_PT, length=2)
     if labels:
-        ax.set_xlabel("right of ego (m)", fontsize=7)
-        ax.set_ylabel("forward (m)", fontsize=7)
+        ax.set_xlabel("right of ego (m)", fontsize=LABEL_PT)
+        ax.set_ylabel("forward (m)", fontsize=LABEL_PT)
 
 
 def draw_ego(

@@ -27,6 +27,7 @@ from dogm_pipeline.render.colors import (
     time_composite,
     wheel_legend,
 )
+from dogm_pipeline.render.style import LABEL_PT, SMALL_PT, TINY_PT
 
 #: Seconds between two keyframes of a window (flows are per keyframe step).
 STEP_S = v1.KEYFRAME_PERIOD_US * 1e-6
@@ -45,7 +46,7 @@ def show_grid(
 def blank_panel(ax: Axes, grid: GridSpec, *, title: str, note: str, labels: bool = True) -> None:
     """A grey panel that says why it is empty (no input after t, no truth before t)."""
     show_grid(ax, np.full((2, 2, 3), 0.5), grid, title=title, labels=labels)
-    ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", fontsize=7)
+    ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", fontsize=LABEL_PT)
 
 
 def dogm_image(inputs: NDArray[np.floating]) -> NDArray[np.float64]:
@@ -129,7 +130,7 @@ def draw_instances(
             x,
             y,
             str(int(instance_id)),
-            fontsize=5,
+            fontsize=TINY_PT,
             ha="center",
             va="center",
             color="white",
@@ -150,10 +151,10 @@ def draw_wheel_legend(ax: Axes, *, full_scale_mps: float = MOTION_FULL_SCALE_MPS
         ("right", 1.3, 0.0),
         ("left", -1.3, 0.0),
     ):
-        ax.text(x, y, text, fontsize=6, ha="center", va="center")
+        ax.text(x, y, text, fontsize=SMALL_PT, ha="center", va="center")
     ax.set_title(
         f"motion: hue = direction\nwhite = at rest, full colour >= {full_scale_mps:g} m/s",
-        fontsize=6,
+        fontsize=SMALL_PT,
     )
 
 
@@ -166,7 +167,9 @@ def draw_time_legend(ax: Axes, offsets: Sequence[int]) -> None:
     for i, (offset, color) in enumerate(zip(offsets, colors, strict=True)):
         y = len(offsets) - 1 - i
         rgb = (float(color[0]), float(color[1]), float(color[2]))
-        ax.add_patch(Rectangle((0.05, y + 0.15), 0.25, 0.7, facecolor=rgb, edgecolor="0.5"))
+        ax.add_patch(Rectangle((0.05, y + 0.15), 0.3, 0.7, facecolor=rgb, edgecolor="0.5"))
         label = "t" if offset == 0 else f"t{offset:+d}"
-        ax.text(0.38, y + 0.5, f"{label} ({offset * STEP_S:+.1f} s)", fontsize=6, va="center")
-    ax.set_title("time colours", fontsize=6)
+        ax.text(
+            0.38, y + 0.5, f"{label} ({offset * STEP_S:+.1f} s)", fontsize=SMALL_PT, va="center"
+        )
+    ax.set_title("time colours", fontsize=SMALL_PT)

@@ -28,6 +28,7 @@ from dogm_pipeline.render.panels import (
     show_grid,
     velocity_image,
 )
+from dogm_pipeline.render.style import FIGURE_TITLE_PT
 from dogm_pipeline.render.window_view import WindowView
 
 #: Size of one panel in inches.
@@ -52,7 +53,7 @@ def window_figure(view: WindowView) -> Figure:
     grid = view.grid
     fig.suptitle(
         f"{view.label}: DOGM inputs (R unknown, G dynamic, B static, free black) and ground truth",
-        fontsize=9,
+        fontsize=FIGURE_TITLE_PT,
     )
     present = v1.PRESENT_INDEX
     for i, offset in enumerate(v1.INPUT_TIME_OFFSETS):
@@ -108,7 +109,7 @@ def draw_window_frame(fig: Figure, view: WindowView, frame: int) -> None:
     grid = view.grid
     offset = v1.FRAME_OFFSETS[frame]
     label = _offset_label(offset)
-    fig.suptitle(f"{view.label}: {label} ({offset * STEP_S:+.1f} s)", fontsize=9)
+    fig.suptitle(f"{view.label}: {label} ({offset * STEP_S:+.1f} s)", fontsize=FIGURE_TITLE_PT)
     pose = view.ego_pose(frame)
     if frame < v1.INPUT_FRAMES:
         show_grid(axes[0], dogm_image(view.inputs[frame]), grid, title=f"DOGM {label}")

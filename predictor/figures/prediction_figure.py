@@ -32,6 +32,7 @@ from dogm_pipeline.render.panels import (
     flow_motion_image,
     show_grid,
 )
+from dogm_pipeline.render.style import FIGURE_TITLE_PT
 from dogm_pipeline.render.window_figure import PANEL_IN, frame_figure, gt_motion_panel_image
 from dogm_pipeline.render.window_view import WindowView
 from predictor.figures.prediction_view import PredictionView
@@ -82,7 +83,7 @@ def prediction_figure(view: WindowView, pred: PredictionView) -> Figure:
     fig = Figure(figsize=(width * PANEL_IN, rows * PANEL_IN + 0.6), layout="constrained")
     fig.suptitle(
         f"{view.label}, predicted by {pred.label} (truth at t+{last} outlined in blue)",
-        fontsize=9,
+        fontsize=FIGURE_TITLE_PT,
     )
     subfigs = np.atleast_1d(fig.subfigures(rows, 1))  # type: ignore[arg-type]
     grid = view.grid
@@ -149,7 +150,9 @@ def draw_prediction_frame(fig: Figure, view: WindowView, pred: PredictionView, f
     grid = view.grid
     offset = v1.FRAME_OFFSETS[frame]
     label = "t" if offset == 0 else f"t{offset:+d}"
-    fig.suptitle(f"{view.label}, {pred.label}: {label} ({offset * STEP_S:+.1f} s)", fontsize=9)
+    fig.suptitle(
+        f"{view.label}, {pred.label}: {label} ({offset * STEP_S:+.1f} s)", fontsize=FIGURE_TITLE_PT
+    )
     if frame < v1.INPUT_FRAMES:
         show_grid(axes[0], dogm_with_semantics(view.inputs[frame]), grid, title=f"DOGM {label}")
     else:

@@ -16,6 +16,7 @@ from matplotlib import colormaps
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from dogm_pipeline.render.style import FIGURE_TITLE_PT, LABEL_PT, SMALL_PT, TITLE_PT
 from predictor.metrics import GRID_KINDS, step_keys
 
 Runs = Mapping[str, Mapping[str, Any]]
@@ -54,16 +55,16 @@ def precision_recall(counts: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]
 
 
 def _note(ax: Axes, text: str) -> None:
-    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=8)
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=TITLE_PT)
 
 
 def _finish(ax: Axes, drawn: bool, empty: str) -> None:
     if drawn:
-        ax.legend(fontsize=6, loc="best")
+        ax.legend(fontsize=SMALL_PT, loc="best")
     else:
         _note(ax, empty)
     ax.grid(True, alpha=0.3)
-    ax.tick_params(labelsize=7)
+    ax.tick_params(labelsize=LABEL_PT)
 
 
 def pr_curves_figure(runs: Runs) -> Figure:
@@ -94,10 +95,10 @@ def pr_curves_figure(runs: Runs) -> Figure:
                 drawn = True
         ax.set_xlim(0.0, 1.0)
         ax.set_ylim(0.0, 1.02)
-        ax.set_xlabel("recall", fontsize=8)
-        ax.set_title(f"{key} ({sec:.1f} s)", fontsize=9)
+        ax.set_xlabel("recall", fontsize=TITLE_PT)
+        ax.set_title(f"{key} ({sec:.1f} s)", fontsize=FIGURE_TITLE_PT)
         _finish(ax, drawn, "no PR counts in these results")
-    axes[0].set_ylabel("precision", fontsize=8)
+    axes[0].set_ylabel("precision", fontsize=TITLE_PT)
     return fig
 
 
@@ -127,11 +128,11 @@ def horizon_figure(runs: Runs) -> Figure:
                     label=f"{label} {kind}",
                 )
                 drawn = True
-        ax.set_xlabel("horizon (s)", fontsize=8)
-        ax.set_ylabel(name, fontsize=8)
+        ax.set_xlabel("horizon (s)", fontsize=TITLE_PT)
+        ax.set_ylabel(name, fontsize=TITLE_PT)
         ax.set_xticks(seconds)
         ax.set_ylim(bottom=0.0)
-        ax.set_title(f"{name} against the horizon", fontsize=9)
+        ax.set_title(f"{name} against the horizon", fontsize=FIGURE_TITLE_PT)
         _finish(ax, drawn, "no semantic or warped grids")
     return fig
 
@@ -164,11 +165,11 @@ def epe_figure(runs: Runs) -> Figure:
                 label=f"{label} ({what})",
             )
             drawn = True
-    ax.set_xlabel("horizon (s)", fontsize=8)
-    ax.set_ylabel("EPE (m)", fontsize=8)
+    ax.set_xlabel("horizon (s)", fontsize=TITLE_PT)
+    ax.set_ylabel("EPE (m)", fontsize=TITLE_PT)
     ax.set_xticks(seconds)
     ax.set_ylim(bottom=0.0)
-    ax.set_title("flow end-point error", fontsize=9)
+    ax.set_title("flow end-point error", fontsize=FIGURE_TITLE_PT)
     _finish(ax, drawn, "no flow output in these runs")
     return fig
 
@@ -197,17 +198,21 @@ def retention_figure(runs: Runs) -> Figure:
                 linewidth=0.5,
             )
             ax.text(
-                i, height + 1.0, f"{entry['retained']}/{entry['total']}", ha="center", fontsize=6
+                i,
+                height + 1.0,
+                f"{entry['retained']}/{entry['total']}",
+                ha="center",
+                fontsize=SMALL_PT,
             )
         ax.set_xticks(x)
-        ax.set_xticklabels([f"{label}\n{kind}" for label, kind, _ in bars], fontsize=6)
+        ax.set_xticklabels([f"{label}\n{kind}" for label, kind, _ in bars], fontsize=SMALL_PT)
         ax.set_ylim(0.0, 105.0)
-        ax.set_title(f"{motion} vehicles retained", fontsize=9)
+        ax.set_title(f"{motion} vehicles retained", fontsize=FIGURE_TITLE_PT)
         ax.grid(True, axis="y", alpha=0.3)
-        ax.tick_params(labelsize=7)
+        ax.tick_params(labelsize=LABEL_PT)
         if not bars:
             _note(ax, "no retention in these results")
-    axes[0].set_ylabel("retained (%)", fontsize=8)
+    axes[0].set_ylabel("retained (%)", fontsize=TITLE_PT)
     return fig
 
 

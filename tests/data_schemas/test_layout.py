@@ -23,6 +23,7 @@ OTHER_QUANTITIES = {
     "dogm_pipeline/filter/config.py": "filter settings (azimuth step, obstacle height, ages)",
     "predictor/baselines/predrnn.py": "the 7 gates of an ST-LSTM cell",
     "predictor/synthetic.py": "box sizes of the synthetic windows, in cells",
+    "dogm_pipeline/render/style.py": "type sizes of the figures, in points",
 }
 
 

@@ -182,6 +182,9 @@ def ablation_cmd(
     no_baselines: bool = typer.Option(
         False, "--no-baselines", help="Skip PredRNN and copy-present."
     ),
+    report: bool = typer.Option(
+        True, "--report/--no-report", help="Write the HTML report of all rows (OUT/report/)."
+    ),
 ) -> None:
     """Table I: the six ablation rows, PredRNN and copy-present, trained and evaluated."""
     from predictor.ablation import ABLATION_STEPS, AblationConfig, run_ablation
@@ -198,6 +201,7 @@ def ablation_cmd(
         train_split=_split(train_split),
         eval_split=_split(eval_split),
         baselines=not no_baselines,
+        report=report,
     )
 
     def on_run(name: str, stage: str) -> None:
@@ -205,10 +209,9 @@ def ablation_cmd(
 
     result = run_ablation(store, out, config, on_run=on_run)
     typer.echo(result["markdown"])
+    where = f"; report: open {result['report']} in a browser" if result["report"] else ""
     console.print(
-        f"results in {out / 'ablation.json'} and {out / 'ablation.md'}; report: open "
-        f"{result['report']} in a browser",
-        highlight=False,
+        f"results in {out / 'ablation.json'} and {out / 'ablation.md'}{where}", highlight=False
     )
 
 

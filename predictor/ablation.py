@@ -47,6 +47,7 @@ class AblationConfig:
         batch_size: overrides the presets' batch size (None: keep it).
         train_split, eval_split: store splits (None: all).
         baselines: also train PredRNN and evaluate copy-present.
+        report: also write the HTML report of all rows (``report/index.html``).
     """
 
     size: Literal["tiny", "paper"] = "tiny"
@@ -56,6 +57,7 @@ class AblationConfig:
     train_split: str | None = "train"
     eval_split: str | None = "val"
     baselines: bool = True
+    report: bool = True
 
     def __post_init__(self) -> None:
         if self.size not in ("tiny", "paper"):
@@ -80,8 +82,8 @@ def run_ablation(
     *,
     on_run: Callable[[str, str], None] | None = None,
 ) -> dict[str, Any]:
-    """Train and evaluate every run; write ``ablation.json``, ``ablation.md`` and the HTML
-    report (``report/index.html``) in out_dir.
+    """Train and evaluate every run; write ``ablation.json``, ``ablation.md`` and (unless
+    ``config.report`` is off) the HTML report ``report/index.html`` in out_dir.
 
     Args:
         store: the store to train and evaluate on.
@@ -90,7 +92,7 @@ def run_ablation(
         on_run: called with (preset, "train" | "evaluate") before each stage.
 
     Returns:
-        ``{"runs": {label: evaluation report}, "markdown": str, "report": Path of the page}``.
+        ``{"runs": {label: evaluation report}, "markdown": str, "report": Path of the page or None}``.
     """
     out_dir = Path(out_dir)
     reports: dict[str, dict[str, Any]] = {}
@@ -136,7 +138,9 @@ def run_ablation(
         json.dumps(reports, indent=2, allow_nan=False) + "\n", out_dir / "ablation.json"
     )
     atomic_write_text(markdown, out_dir / "ablation.md")
-    report = write_ablation_report(
-        reports, markdown, out_dir / ABLATION_REPORT_DIR, run_dirs=run_dirs
-    )
+    report = None
+    if config.report:
+        report = write_ablation_report(
+            reports, markdown, out_dir / ABLATION_REPORT_DIR, run_dirs=run_dirs
+        )
     return {"runs": reports, "markdown": markdown, "report": report}

@@ -45,13 +45,16 @@ def to_uint8(rgb: NDArray[np.floating]) -> NDArray[np.uint8]:
 
 def dogm_rgb(
     unknown: NDArray[np.floating], dynamic: NDArray[np.floating], static: NDArray[np.floating]
-) -> NDArray[np.float64]:
-    """(H, W, 3) float64 RGB in [0, 1] of three (H, W) state probabilities.
+) -> NDArray[np.floating]:
+    """(H, W, 3) RGB in [0, 1] of three (H, W) state probabilities, in their float dtype.
 
     R = unknown, G = dynamic, B = static (:data:`RGB_STATES`); free cells (all three 0) are
-    black. The predictor's input channels 0..2 are these three, in this order.
+    black. The predictor's input channels 0..2 are these three, in this order. (The dtype
+    is kept so that ``dogm filter``'s float32 grids give the same bytes as ever.)
     """
-    rgb = np.stack([unknown, dynamic, static], axis=-1).astype(np.float64)
+    rgb = np.stack([unknown, dynamic, static], axis=-1)
+    if not np.issubdtype(rgb.dtype, np.floating):
+        rgb = rgb.astype(np.float64)
     return np.clip(rgb, 0.0, 1.0)
 
 

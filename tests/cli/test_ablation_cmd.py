@@ -59,12 +59,15 @@ def test_ablation_end_to_end(
     md = (out / "ablation.md").read_text()
     assert "Velocity in" in md and "Semantics + Flow" in md and "copy-present" in md
     assert "IoU Sem" in result.output
+    page = (out / "report" / "index.html").read_text()  # every row in the report
+    assert all(name in page for name in [*names, "copy-present"])
+    assert "report/index.html" in result.output.replace("\n", "")
     # A second call resumes every run at its last step: the runs that reached the requested
     # steps take no step, and their weights stay those of the first call.
     checkpoint = out / "tiny-sem-vel" / "checkpoint.pt"
     first = torch.load(checkpoint, weights_only=True)
     steps = _count_training_steps(monkeypatch)
-    again = CliRunner().invoke(app, args + ["--no-baselines"])
+    again = CliRunner().invoke(app, args + ["--no-baselines", "--no-report"])
     assert again.exit_code == 0, again.output
     assert sum(steps.values()) == 0, steps
     state = torch.load(checkpoint, weights_only=True)
@@ -73,7 +76,7 @@ def test_ablation_end_to_end(
     assert all(torch.equal(state["model"][k], v) for k, v in first["model"].items())
     # One more step asked for: every row continues from its checkpoint with exactly one
     # step (a retrained row would take two).
-    more = [*args, "--no-baselines"]
+    more = [*args, "--no-baselines", "--no-report"]
     more[more.index("--steps") + 1] = "2"
     third = CliRunner().invoke(app, more)
     assert third.exit_code == 0, third.output

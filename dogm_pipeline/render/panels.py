@@ -19,6 +19,7 @@ from dogm_pipeline.geometry import GridSpec
 from dogm_pipeline.render.bev_axes import bev_extent, style_bev_axes
 from dogm_pipeline.render.colors import (
     MOTION_FULL_SCALE_MPS,
+    RGB_STATES,
     dogm_rgb,
     instance_color,
     instance_rgb,
@@ -49,10 +50,10 @@ def blank_panel(ax: Axes, grid: GridSpec, *, title: str, note: str, labels: bool
     ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", fontsize=LABEL_PT)
 
 
-def dogm_image(inputs: NDArray[np.floating]) -> NDArray[np.float64]:
+def dogm_image(inputs: NDArray[np.floating]) -> NDArray[np.floating]:
     """(H, W, 3) paper-coloured DOGM of one keyframe's (C, H, W) inputs (``v1.INPUT_CHANNELS``)."""
-    idx = [v1.INPUT_CHANNELS.index(n) for n in ("unknown", "dynamic", "static")]
-    return dogm_rgb(inputs[idx[0]], inputs[idx[1]], inputs[idx[2]])
+    unknown, dynamic, static = (inputs[v1.INPUT_CHANNELS.index(n)] for n in RGB_STATES)
+    return dogm_rgb(unknown, dynamic, static)
 
 
 def velocity_image(inputs: NDArray[np.floating]) -> NDArray[np.float64]:

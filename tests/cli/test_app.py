@@ -54,7 +54,7 @@ def test_a_user_error_is_one_line_without_traceback(tmp_path: Path) -> None:
 
 def test_demo_runs_every_stage(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    args = ["demo", "--out", str(out), "--scenes", "1", "--seconds", "4", "--steps", "2"]
+    args = ["demo", "--out", str(out), "--scenes", "1", "--seconds", "3", "--steps", "2"]
     result = runner.invoke(app, args)
     assert result.exit_code == 0, result.output
     for path in ("world", "dogm", "store.zarr", "run-tiny", "evaluation.json"):

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from data_schemas import v1
 from dogm_pipeline.filter.export import states_image, velocity_image
 from dogm_pipeline.filter.frames import STATE_NAMES, DogmFrame
 from dogm_pipeline.geometry import FlatPose, GridSpec, local_vectors_to_grid_channels
@@ -18,6 +19,7 @@ from dogm_pipeline.render.colors import (
     time_composite,
     wheel_legend,
 )
+from dogm_pipeline.render.panels import flow_motion_image
 
 
 def _one(value: float) -> np.ndarray:
@@ -141,3 +143,14 @@ def test_dogm_filter_pictures_use_the_same_code() -> None:
     np.testing.assert_array_equal(vel[1, 0], (255, 255, 255))  # static at rest: white
     expected = np.round(_legend_pixel("up") * 255.0)
     np.testing.assert_allclose(vel[2, 0], expected, atol=1)  # forward: the legend's "up"
+
+
+def test_a_backward_flow_is_drawn_as_the_motion_it_implies() -> None:
+    # a car that drove forward (up the image, rows decreasing) by d cells has the backward
+    # flow position(t+k-1) - position(t+k) = +d rows on its cells: drawn as forward
+    d = 40.0  # cells per 0.5 s step: 20 m/s, past the wheel's full scale
+    flow = np.array([[[0.0]], [[d]]])
+    forward = flow_motion_image(flow, np.ones((1, 1)), v1.GRID_RESOLUTION_M)[0, 0]
+    np.testing.assert_allclose(forward, _legend_pixel("up"), atol=1e-9)
+    left = flow_motion_image(np.array([[[d]], [[0.0]]]), np.ones((1, 1)), v1.GRID_RESOLUTION_M)
+    np.testing.assert_allclose(left[0, 0], _legend_pixel("left"), atol=1e-9)

@@ -106,9 +106,9 @@ def test_a_vehicle_is_drawn_where_its_metric_position_says(store: Path) -> None:
 
 def test_render_store_writes_a_png_per_window(store: Path, tmp_path: Path) -> None:
     written = render_store(
-        store, RenderConfig(out_dir=tmp_path, scene="scene-0001", all_windows=True, dpi=30)
+        store, RenderConfig(out_dir=tmp_path, scene="scene-0000", all_windows=True, dpi=30)
     )
-    assert [p.name for p in written] == [f"scene-0001_w{k:03d}.png" for k in range(3)]
+    assert [p.name for p in written] == ["scene-0000_w000.png", "scene-0000_w001.png"]
     with Image.open(written[0]) as image:
         assert image.format == "PNG" and image.size[0] > 100
 

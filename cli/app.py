@@ -33,11 +33,22 @@ def _register_all() -> None:
         info_cmd,
         lss_cmd,
         predictor_cmd,
+        render_cmd,
         store_cmd,
         synth_cmd,
     )
 
-    for module in (synth_cmd, info_cmd, filter_cmd, store_cmd, lss_cmd, predictor_cmd, demo_cmd):
+    modules = (
+        synth_cmd,
+        info_cmd,
+        filter_cmd,
+        store_cmd,
+        lss_cmd,
+        predictor_cmd,
+        render_cmd,
+        demo_cmd,
+    )
+    for module in modules:
         module.register(app, bench_app)
 
 

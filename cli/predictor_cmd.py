@@ -37,6 +37,12 @@ def train_cmd(
     split: str = typer.Option("train", "--split", help="Store split to train on, or 'all'."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:i]."),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Write no event files."),
+    image_every: int = typer.Option(
+        200,
+        "--image-every",
+        help="Steps between TensorBoard images of a fixed val window, truth against "
+        "prediction (0: none).",
+    ),
 ) -> None:
     """Train a preset on a store (DDP when launched with torchrun)."""
     from predictor.config import preset as get_preset
@@ -53,6 +59,7 @@ def train_cmd(
         workers=workers,
         device=device,
         tensorboard=not no_tensorboard,
+        image_every=image_every,
         resume=resume,
     )
     every = max(1, (config.steps or 100) // 20)
@@ -90,6 +97,9 @@ def evaluate_cmd(
     seed: int = typer.Option(0, "--seed", help="Seed of the multimodal samples."),
     as_json: bool = typer.Option(False, "--json", help="Print the results as one JSON object."),
     out: Path | None = typer.Option(None, "--out", help="Also write the JSON results here."),
+    report_dir: Path | None = typer.Option(
+        None, "--report", help="Also write an HTML report (plots, tables, config) in this folder."
+    ),
 ) -> None:
     """Every metric of CONVENTIONS.md §6, per step and mean, as a Table I/II-like report."""
     from predictor.checkpoint import atomic_write_text
@@ -111,6 +121,11 @@ def evaluate_cmd(
         typer.echo(text)
     else:
         typer.echo(report_markdown(report))
+    if report_dir is not None:
+        from predictor.report import write_evaluation_report
+
+        page = write_evaluation_report(report, run, report_dir)
+        err_console.print(f"report: open {page} in a browser", highlight=False)
 
 
 @handle_errors
@@ -167,6 +182,9 @@ def ablation_cmd(
     no_baselines: bool = typer.Option(
         False, "--no-baselines", help="Skip PredRNN and copy-present."
     ),
+    report: bool = typer.Option(
+        True, "--report/--no-report", help="Write the HTML report of all rows (OUT/report/)."
+    ),
 ) -> None:
     """Table I: the six ablation rows, PredRNN and copy-present, trained and evaluated."""
     from predictor.ablation import ABLATION_STEPS, AblationConfig, run_ablation
@@ -183,6 +201,7 @@ def ablation_cmd(
         train_split=_split(train_split),
         eval_split=_split(eval_split),
         baselines=not no_baselines,
+        report=report,
     )
 
     def on_run(name: str, stage: str) -> None:
@@ -190,7 +209,10 @@ def ablation_cmd(
 
     result = run_ablation(store, out, config, on_run=on_run)
     typer.echo(result["markdown"])
-    console.print(f"results in {out / 'ablation.json'} and {out / 'ablation.md'}", highlight=False)
+    where = f"; report: open {result['report']} in a browser" if result["report"] else ""
+    console.print(
+        f"results in {out / 'ablation.json'} and {out / 'ablation.md'}{where}", highlight=False
+    )
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
@@ -26,8 +26,11 @@ from predictor.engine import resolve_device as resolve_device
 from predictor.engine.tensorboard import RunWriter
 from predictor.losses import LossTerms, compute_losses
 from predictor.model import ModelOutput, build_model, future_gt_tensor
-from predictor.run_log import log_images, log_scalars
+from predictor.run_log import log_images, log_preview, log_scalars
 from predictor.synthetic import collate_windows
+
+if TYPE_CHECKING:
+    from dogm_pipeline.render.window_view import WindowView
 
 __all__ = [
     "DEFAULT_TRAIN_STEPS",
@@ -57,6 +60,8 @@ class PredictorTask:
 
     run: RunConfig
     sample_name: str = "windows"
+    #: a fixed window (its view and a batch of it) drawn with every set of images
+    preview: tuple[WindowView, WindowBatch] | None = None
 
     @property
     def batch_size(self) -> int:
@@ -110,9 +115,16 @@ class PredictorTask:
         log_scalars(writer, step, terms, output)
 
     def log_images(
-        self, writer: RunWriter, step: int, batch: WindowBatch, output: ModelOutput
+        self,
+        writer: RunWriter,
+        step: int,
+        model: nn.Module,
+        batch: WindowBatch,
+        output: ModelOutput,
     ) -> None:
         log_images(writer, step, batch, output)
+        if self.preview is not None:
+            log_preview(writer, step, model, *self.preview)
 
 
 def train(
@@ -123,6 +135,7 @@ def train(
     *,
     collate_fn: CollateFn = collate_windows,
     on_step: Callable[[int, int, LossTerms], None] | None = None,
+    preview: tuple[WindowView, WindowBatch] | None = None,
 ) -> TrainResult[LossTerms]:
     """Train ``run`` on ``dataset`` into the run directory ``out_dir``.
 
@@ -133,6 +146,8 @@ def train(
         config: steps/epochs, seed, checkpointing, device.
         collate_fn: samples -> WindowBatch.
         on_step: called after every step with (step, total_steps, terms).
+        preview: a fixed window (its view and a batch of it) whose truth and prediction
+            TensorBoard shows with every set of images.
 
     Raises:
         CheckpointError: resume without a checkpoint, a fresh run over an existing one, or
@@ -140,7 +155,7 @@ def train(
         TrainingDivergedError: the loss became NaN or infinite.
     """
     return fit(
-        PredictorTask(run),
+        PredictorTask(run, preview=preview),
         dataset,
         out_dir,
         config,
@@ -158,15 +173,29 @@ def train_on_store(
     *,
     split: str | None = "train",
     on_step: Callable[[int, int, LossTerms], None] | None = None,
+    preview_split: str | None = "val",
 ) -> TrainResult[LossTerms]:
     """:func:`train` on one split of a store (None: every split), reading only the input
-    channels the model uses."""
+    channels the model uses; with TensorBoard images on, the first window of
+    ``preview_split`` (else of the training data) is the fixed preview window."""
     from predictor.data.dataset import WindowDataset
     from predictor.data.dataset import collate_windows as store_collate
+    from predictor.figures.prediction_view import preview_window
 
     dataset = WindowDataset(
         store,
         splits=None if split is None else [split],
         channels=run.model.input_channels,
     )
-    return train(dataset, run, out_dir, config, collate_fn=store_collate, on_step=on_step)
+    preview = None
+    if config.tensorboard and config.image_every:
+        preview = preview_window(store, [preview_split, split])
+    return train(
+        dataset,
+        run,
+        out_dir,
+        config,
+        collate_fn=store_collate,
+        on_step=on_step,
+        preview=preview,
+    )

@@ -106,8 +106,10 @@ class TrainTask(Protocol[B, O, L]):
         """Scalars beyond ``loss/<name>`` and the throughput (may do nothing)."""
         ...
 
-    def log_images(self, writer: RunWriter, step: int, batch: B, output: O) -> None:
-        """A few samples as pictures."""
+    def log_images(
+        self, writer: RunWriter, step: int, model: nn.Module, batch: B, output: O
+    ) -> None:
+        """A few samples as pictures (``model`` may predict on fixed samples too)."""
         ...
 
 
@@ -301,7 +303,7 @@ def fit(
                         task.log_scalars(writer, step, terms, output)
                         writer.scalar(f"speed/{task.sample_name}_per_s", rate, step)
                     if config.image_every and step % config.image_every == 0:
-                        task.log_images(writer, step, batch, output)
+                        task.log_images(writer, step, model, batch, output)
                 if on_step is not None:
                     on_step(step, total_steps, terms)
                 if step % config.checkpoint_every == 0 and step < total_steps:

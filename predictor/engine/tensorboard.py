@@ -38,6 +38,10 @@ class RunWriter:
         """(H, W) grey or (3, H, W) RGB float image in [0, 1]."""
         self.writer.add_image(tag, image, step, dataformats="HW" if image.ndim == 2 else "CHW")
 
+    def rgb_image(self, tag: str, image: object, step: int) -> None:
+        """(H, W, 3) uint8 RGB image (e.g. a rendered matplotlib figure)."""
+        self.writer.add_image(tag, image, step, dataformats="HWC")
+
     def close(self) -> None:
         """Flush and close the event file."""
         self.writer.flush()

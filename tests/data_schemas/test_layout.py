@@ -24,6 +24,7 @@ OTHER_QUANTITIES = {
     "predictor/baselines/predrnn.py": "the 7 gates of an ST-LSTM cell",
     "dogm_pipeline/semantics/camera/bev_encoder.py": "the 7 x 7 stem convolution of ResNet-18",
     "predictor/synthetic.py": "box sizes of the synthetic windows, in cells",
+    "dogm_pipeline/render/style.py": "type sizes of the figures, in points",
 }
 
 

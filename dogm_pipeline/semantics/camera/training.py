@@ -110,7 +110,12 @@ class CameraTask:
         return None
 
     def log_images(
-        self, writer: RunWriter, step: int, batch: CameraBatch, output: torch.Tensor
+        self,
+        writer: RunWriter,
+        step: int,
+        model: nn.Module,
+        batch: CameraBatch,
+        output: torch.Tensor,
     ) -> None:
         for i in range(min(2, output.shape[0])):
             writer.image(f"bev/{i}", bev_panel(output[i, 0], batch.target[i, 0]), step)

@@ -1,19 +1,25 @@
 """A preprocessing run: plan the scenes from the tables, create or resume the store, run
-every scene task (in process or in worker processes) and report what happened."""
+every scene task (in process or on a Dask cluster, :mod:`.cluster`) and report what happened.
+
+Only this client creates the store, writes its metadata and commits the root attributes;
+the scene tasks write their own chunks and scene groups (:mod:`.scene_task`).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from data_schemas import v1
 from dogm_pipeline.errors import ConfigError, PreprocessError
+from dogm_pipeline.preprocess.cluster import ClusterConfig, ClusterInfo, open_cluster
 from dogm_pipeline.preprocess.config import PreprocessConfig
+from dogm_pipeline.preprocess.execution import TaskOutcome, TaskRunner
 from dogm_pipeline.preprocess.provenance import code_version
 from dogm_pipeline.preprocess.scene_task import (
     SceneResult,
@@ -60,6 +66,8 @@ class PreprocessSummary:
             "written": [r.name for r in self.results if r.status == "written"],
             "skipped": {r.name: r.reason for r in self.results if r.status == "skipped"},
             "failed": {r.name: r.reason for r in self.results if r.status == "failed"},
+            "workers": {r.name: r.worker for r in self.results if r.worker},
+            "retried": {r.name: r.worker_deaths for r in self.results if r.worker_deaths},
         }
 
 
@@ -84,30 +92,36 @@ def plan_scenes(reader: NuScenesReader, names: Sequence[str]) -> list[v1.SceneEn
 
 @dataclass
 class ProgressHooks:
-    """Callbacks of a run (the CLI draws progress bars with them); all optional."""
+    """Callbacks of a run (the CLI draws progress bars with them), all called in the calling
+    thread; all optional. ``worker`` is a worker's address or ``this process``."""
 
+    on_cluster: Callable[[ClusterInfo], None] | None = None
     on_plan: Callable[[list[v1.SceneEntry], list[str]], None] | None = None
-    on_scene_start: Callable[[str, int], None] | None = None
+    on_scene_start: Callable[[str, int, str], None] | None = None
     on_sweep: Callable[[str, int, int], None] | None = None
     on_scene_done: Callable[[SceneResult], None] | None = None
 
 
-class _DirectQueue:
-    """put() straight into the hooks (single-process runs)."""
-
-    def __init__(self, hooks: ProgressHooks) -> None:
-        self.hooks = hooks
-
-    def put(self, event: tuple[Any, ...]) -> None:
-        _dispatch(self.hooks, event)
-
-
-def _dispatch(hooks: ProgressHooks, event: tuple[Any, ...]) -> None:
+def _dispatch(hooks: ProgressHooks, worker: str, event: tuple[Any, ...]) -> None:
     kind = event[0]
     if kind == "start" and hooks.on_scene_start:
-        hooks.on_scene_start(event[1], event[2])
+        hooks.on_scene_start(event[1], event[2], worker)
     elif kind == "sweep" and hooks.on_sweep:
         hooks.on_sweep(event[1], event[2], event[3])
+
+
+def _scene_result(outcome: TaskOutcome[SceneResult]) -> SceneResult:
+    if outcome.result is None:
+        return SceneResult(
+            name=outcome.name,
+            status="failed",
+            reason=outcome.error,
+            worker=outcome.worker,
+            worker_deaths=outcome.worker_deaths,
+        )
+    return dataclasses.replace(
+        outcome.result, worker=outcome.worker, worker_deaths=outcome.worker_deaths
+    )
 
 
 def preprocess(
@@ -119,10 +133,13 @@ def preprocess(
     scenes: Sequence[str] | None = None,
     keep_going: bool = False,
     overwrite: bool = False,
-    workers: int = 1,
+    cluster: ClusterConfig | None = None,
     hooks: ProgressHooks | None = None,
 ) -> PreprocessSummary:
     """Preprocess scenes of a dataroot into the store ``out``; resumes an existing store.
+
+    The scenes run where ``cluster`` says (default: in this process); a local cluster gets
+    no more workers than there are scenes to do.
 
     Raises:
         DataRootError: bad dataroot or version.
@@ -131,8 +148,7 @@ def preprocess(
         PreprocessError: a scene failed and ``keep_going`` is false (finished scenes stay).
     """
     t0 = time.perf_counter()
-    if workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    cluster = cluster or ClusterConfig()
     hooks = hooks or ProgressHooks()
     reader = cached_reader(str(Path(dataroot).expanduser().resolve()), version)
     known = reader.scene_names()
@@ -190,60 +206,22 @@ def preprocess(
             )
 
     try:
-        if workers == 1 or len(todo) <= 1:
-            direct = _DirectQueue(hooks)
-            for p in todo:
-                finish(process_scene(task(p, direct)))
-        else:
-            _run_pool(todo, task, finish, hooks, workers)
+        if todo:
+            with open_cluster(cluster.for_tasks(len(todo)), on_info=hooks.on_cluster) as client:
+                runner = TaskRunner(client, on_event=lambda w, e: _dispatch(hooks, w, e))
+                tasks = [task(p, runner.progress) for p in todo]
+                todo_names = [p.name for p in todo]
+                with contextlib.closing(
+                    runner.run(process_scene, tasks, todo_names, label="preprocess")
+                ) as outcomes:
+                    for outcome in outcomes:
+                        finish(_scene_result(outcome))
     finally:
         summary = PreprocessSummary(
             store=str(out), results=tuple(results), seconds=time.perf_counter() - t0
         )
         update_root_attributes(out, {"last_run": summary.to_dict()})
     return summary
-
-
-def _run_pool(
-    todo: Sequence[v1.SceneEntry],
-    task: Callable[[v1.SceneEntry, Any], SceneTask],
-    finish: Callable[[SceneResult], None],
-    hooks: ProgressHooks,
-    workers: int,
-) -> None:
-    import multiprocessing as mp
-    import queue as queue_mod
-
-    ctx = mp.get_context("spawn")  # zarr and numba keep threads: never fork them
-    with ctx.Manager() as manager:
-        q = manager.Queue()
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            names = {pool.submit(process_scene, task(p, q)): p.name for p in todo}
-            pending: set[Future[SceneResult]] = set(names)
-            try:
-                while pending:
-                    done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                    while True:
-                        try:
-                            _dispatch(hooks, q.get_nowait())
-                        except queue_mod.Empty:
-                            break
-                    for f in done:
-                        try:
-                            result = f.result()
-                        except BrokenProcessPool:
-                            # a worker died (killed, out of memory): never drop it silently
-                            result = SceneResult(
-                                name=names[f],
-                                status="failed",
-                                reason="its worker process died (killed or out of memory?); "
-                                "rerun to resume, with fewer --workers if memory is short",
-                            )
-                        finish(result)
-            except BaseException:
-                for f in pending:
-                    f.cancel()
-                raise
 
 
 def scene_status(out: Path, plans: Sequence[v1.SceneEntry]) -> dict[str, str]:

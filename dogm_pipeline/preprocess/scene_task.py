@@ -2,7 +2,10 @@
 
 The window layout follows from the tables before any filtering (scene -> window index range),
 so every scene writes disjoint chunks: :func:`process_scene` is a pure top-level function of a
-:class:`SceneTask`, run in process or in worker processes.
+:class:`SceneTask`, run in process or on Dask workers (:mod:`.execution`). It never touches
+the root of the store and never resizes an array (the client made them), and running it twice
+gives the same store: a rerun rewrites the same chunks, or finds its scene finished by an
+earlier attempt and commits nothing.
 """
 
 from __future__ import annotations
@@ -20,7 +23,13 @@ from dogm_pipeline.preprocess.assembly import build_scene_arrays, build_window
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.semantics import SemanticsContext, make_semantics_source
 from dogm_pipeline.sensors import NuScenesReader
-from dogm_pipeline.storage import begin_scene, commit_scene, open_windows, write_window
+from dogm_pipeline.storage import (
+    begin_scene,
+    commit_scene,
+    open_windows,
+    scene_is_finished,
+    write_window,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -32,13 +41,13 @@ class SceneTask:
     store: str
     plan: v1.SceneEntry
     config: PreprocessConfig
-    #: a queue-like object with put() for progress events, or None
+    #: an object with put() for progress events (picklable: it travels to the worker), or None
     progress: Any = None
 
 
 @dataclass(frozen=True, kw_only=True)
 class SceneResult:
-    """What happened to one scene."""
+    """What happened to one scene (``worker`` and ``worker_deaths`` filled in by the run)."""
 
     name: str
     status: Literal["written", "skipped", "failed"]
@@ -48,6 +57,10 @@ class SceneResult:
     scene_seconds: float = 0.0
     reason: str = ""
     detail: str = ""
+    #: the worker that ran it (its address, or "this process")
+    worker: str = ""
+    #: times a worker died while running it (the scene was rerun each time)
+    worker_deaths: int = 0
 
 
 _READERS: dict[tuple[str, str], NuScenesReader] = {}
@@ -71,7 +84,18 @@ def process_scene(task: SceneTask) -> SceneResult:
     t0 = time.perf_counter()
     name = task.plan.name
     config = task.config
+    store = Path(task.store)
     try:
+        if scene_is_finished(store, task.plan):
+            # an earlier attempt committed it and its worker died before the result reached
+            # the client: the scene is in the store once
+            return SceneResult(
+                name=name,
+                status="written",
+                windows=task.plan.num_windows,
+                seconds=time.perf_counter() - t0,
+                reason="committed by an earlier attempt of this task",
+            )
         reader = cached_reader(task.dataroot, task.version)
         scene = reader.scene(name, lidar_rate=config.lidar_rate)
         if len(scene.keyframes) != task.plan.keyframes:
@@ -89,7 +113,6 @@ def process_scene(task: SceneTask) -> SceneResult:
                 dataroot=Path(task.dataroot), version=task.version, ground_truth=config.ground_truth
             ),
         )
-        store = Path(task.store)
         begin_scene(store, task.plan)
         group = open_windows(store)
         for w in range(task.plan.num_windows):

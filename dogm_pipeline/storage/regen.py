@@ -7,6 +7,11 @@ store untouched and the staging is discarded on rerun. Then a journal
 renames (old -> ``regen.old/``, new -> its place). A run killed during the swap finds the
 journal and completes it before anything else, so the store ends with either all old or
 all new arrays.
+
+The staging may be written by many processes at once (one scene each, every window its own
+chunk); only the process that began it commits. Its ``run_id`` attribute names the run that
+owns it: a writer of another run (a task that outlived its client on a shared cluster) is
+refused instead of mixing its arrays into a newer staging.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from typing import Any
 import zarr
 
 from data_schemas import v1
+from dogm_pipeline.errors import StoreError
 from dogm_pipeline.storage.zarr_store import as_stored, create_array
 
 #: The window arrays that regen-flow recomputes.
@@ -48,13 +54,14 @@ def finish_interrupted_swap(path: Path) -> bool:
     return True
 
 
-def begin_staging(path: Path, num_windows: int) -> zarr.Group:
-    """A fresh staging ``windows`` group holding empty ground-truth arrays."""
+def begin_staging(path: Path, num_windows: int, run_id: str = "") -> zarr.Group:
+    """A fresh staging ``windows`` group holding empty ground-truth arrays, owned by
+    ``run_id``."""
     finish_interrupted_swap(path)
     staging = path / STAGING
     if staging.exists():
         shutil.rmtree(staging)
-    root = zarr.open_group(str(staging), mode="w", zarr_format=3)
+    root = zarr.open_group(str(staging), mode="w", zarr_format=3, attributes={"run_id": run_id})
     group = root.create_group(v1.WINDOWS_GROUP)
     sizes = {d.name: d.size for d in v1.WINDOW_DIMENSIONS}
     for name in GROUND_TRUTH_ARRAYS:
@@ -62,6 +69,34 @@ def begin_staging(path: Path, num_windows: int) -> zarr.Group:
         shape = (num_windows,) + tuple(int(sizes[d] or 0) for d in spec.dims[1:])
         create_array(group, spec, shape)
     return group
+
+
+def check_staging_owner(path: Path, run_id: str) -> None:
+    """Raise unless the staging of ``path`` exists and belongs to run ``run_id``.
+
+    Raises:
+        StoreError: no staging, or another run's (this run was superseded: nothing to do).
+    """
+    meta = path / STAGING / "zarr.json"
+    try:
+        owner = (json.loads(meta.read_text()).get("attributes") or {}).get("run_id")
+    except (OSError, json.JSONDecodeError):
+        owner = None
+    if owner != run_id:
+        raise StoreError(
+            f"the regen-flow staging of {path} belongs to another run ({owner!r}, not "
+            f"{run_id!r}): this task outlived its run; rerun regen-flow"
+        )
+
+
+def open_staging(path: Path, run_id: str) -> zarr.Group:
+    """The staging ``windows`` group of run ``run_id`` (for the scene tasks).
+
+    Raises:
+        StoreError: the staging belongs to another run (:func:`check_staging_owner`).
+    """
+    check_staging_owner(path, run_id)
+    return zarr.open_group(str(path / STAGING / v1.WINDOWS_GROUP), mode="r+")
 
 
 def write_staged(group: zarr.Group, index: int, values: Mapping[str, Any]) -> None:

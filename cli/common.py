@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import os
 import traceback
 from collections.abc import Callable
 from typing import Any, TypeVar
@@ -34,6 +35,11 @@ def setup_logging(verbose: bool) -> None:
     if not any(isinstance(h, RichHandler) for h in root.handlers):
         root.addHandler(RichHandler(console=err_console, show_path=False, show_time=False))
     root.setLevel(logging.INFO if verbose else logging.WARNING)
+    # dask sets its loggers to INFO when it is imported (here and in every worker process it
+    # spawns, which inherit the environment): the scheduler and nanny chatter only with -v
+    level = "info" if verbose else "warning"
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", level)
+    logging.getLogger("distributed").setLevel(level.upper())
 
 
 #: Errors that mean bad input or bad state: reported in one line, exit code 1.

@@ -10,14 +10,18 @@ from __future__ import annotations
 import json
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from cli.cluster_options import cluster_options, print_cluster_info, where
 from cli.common import console, err_console, handle_errors
 from dogm_pipeline.errors import ConfigError
+
+if TYPE_CHECKING:
+    from dogm_pipeline.preprocess.cluster import ClusterConfig
 
 #: exit code of a --keep-going run in which scenes failed
 EXIT_SCENES_FAILED = 2
@@ -52,7 +56,17 @@ def print_store_summary(path: Path) -> dict[str, Any]:
     return s
 
 
+def _first_line(text: str) -> str:
+    lines = text.strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def _retried(deaths: int) -> str:
+    return f", rerun {deaths}x: its worker died" if deaths else ""
+
+
 @handle_errors
+@cluster_options
 def preprocess_cmd(
     dataroot: Path = typer.Argument(
         ..., help="nuScenes dataroot (holds <version>/, samples/, sweeps/)."
@@ -76,14 +90,17 @@ def preprocess_cmd(
     overwrite: bool = typer.Option(
         False, "--overwrite", help="Replace a store made with another config."
     ),
-    workers: int = typer.Option(1, "--workers", help="Scenes processed in parallel processes."),
     flow: str | None = typer.Option(
         None, "--flow", help="Ground-truth flow: centroid (paper) or rigid."
     ),
     lidar_rate: str | None = typer.Option(None, "--lidar-rate", help="auto, sweeps or keyframes."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    cluster: ClusterConfig | None = None,
 ) -> None:
-    """Filter every scene, make ground truth and windows, write a resumable store."""
+    """Filter every scene, make ground truth and windows, write a resumable store.
+
+    Scenes run in this process, on local worker processes (--workers), on a running Dask
+    cluster (--scheduler) or on SLURM / OAR jobs (--cluster); see the README."""
     from dogm_pipeline.preprocess import PreprocessConfig, ProgressHooks, preprocess
 
     config = PreprocessConfig.load(
@@ -105,8 +122,9 @@ def preprocess_cmd(
             "scenes", total=len(plans), completed=len(plans) - len(todo)
         )
 
-    def on_start(name: str, sweeps: int) -> None:
+    def on_start(name: str, sweeps: int, worker: str) -> None:
         tasks[name] = progress.add_task(f"  {name} sweeps", total=sweeps)
+        progress.console.print(f"{name} started {where(worker)}", highlight=False)
 
     def on_sweep(name: str, i: int, n: int) -> None:
         if name in tasks:
@@ -116,9 +134,19 @@ def preprocess_cmd(
         progress.advance(tasks["scenes"])
         if result.name in tasks:
             progress.remove_task(tasks.pop(result.name))
+        at = f" {where(result.worker)}" if result.worker else ""
+        if result.status == "failed":
+            line = f"[red]{result.name} failed{at}: {_first_line(result.reason)}[/]"
+        else:
+            line = f"{result.name} {result.status}{at} ({result.seconds:.1f} s)"
+        progress.console.print(line + _retried(result.worker_deaths), highlight=False)
 
     hooks = ProgressHooks(
-        on_plan=on_plan, on_scene_start=on_start, on_sweep=on_sweep, on_scene_done=on_done
+        on_cluster=print_cluster_info,
+        on_plan=on_plan,
+        on_scene_start=on_start,
+        on_sweep=on_sweep,
+        on_scene_done=on_done,
     )
     with progress:
         summary = preprocess(
@@ -129,7 +157,7 @@ def preprocess_cmd(
             scenes=names,
             keep_going=keep_going,
             overwrite=overwrite,
-            workers=workers,
+            cluster=cluster,
             hooks=hooks,
         )
     report = summary.to_dict()
@@ -137,7 +165,7 @@ def preprocess_cmd(
         typer.echo(json.dumps(report, indent=2))
     else:
         table = Table(title=f"preprocess -> {summary.store} ({summary.seconds:.1f} s)")
-        for col in ("scene", "status", "windows", "sweeps", "seconds", "reason"):
+        for col in ("scene", "status", "windows", "sweeps", "seconds", "worker", "reason"):
             table.add_column(col)
         for r in summary.results:
             style = {"written": "green", "skipped": "yellow", "failed": "red"}[r.status]
@@ -147,7 +175,8 @@ def preprocess_cmd(
                 str(r.windows),
                 str(r.sweeps),
                 f"{r.seconds:.1f}",
-                r.reason,
+                r.worker,
+                r.reason + _retried(r.worker_deaths),
             )
         console.print(table)
         if report["seconds_per_scene_second"] is not None:
@@ -187,6 +216,7 @@ def validate_cmd(
 
 
 @handle_errors
+@cluster_options
 def regen_flow_cmd(
     store: Path = typer.Argument(..., help="Store whose ground truth to recompute."),
     dataroot: Path = typer.Option(
@@ -196,22 +226,38 @@ def regen_flow_cmd(
     flow: str | None = typer.Option(
         None, "--flow", help="centroid or rigid (default: the store's)."
     ),
+    cluster: ClusterConfig | None = None,
 ) -> None:
-    """Recompute vehicle grids, instances, flows, validity and dynamic flags (no filter)."""
+    """Recompute vehicle grids, instances, flows, validity and dynamic flags (no filter).
+
+    Scene by scene, where the cluster options say; the new arrays replace the old ones at
+    once when every scene is done."""
     from dogm_pipeline.preprocess import regen_flow
 
     if flow is not None and flow not in ("centroid", "rigid"):
         raise ConfigError(f"--flow must be centroid or rigid, got {flow!r}")
     with Progress(
-        TextColumn("windows"), BarColumn(), MofNCompleteColumn(), console=err_console
+        TextColumn("scenes"), BarColumn(), MofNCompleteColumn(), console=err_console
     ) as progress:
-        task = progress.add_task("windows", total=None)
+        task = progress.add_task("scenes", total=None)
+
+        def on_scene(outcome: Any, done: int, total: int) -> None:
+            progress.update(task, completed=done, total=total)
+            if outcome.worker_deaths:
+                progress.console.print(
+                    f"{outcome.name} staged {where(outcome.worker)}"
+                    + _retried(outcome.worker_deaths),
+                    highlight=False,
+                )
+
         s = regen_flow(
             store,
             dataroot,
             version,
             flow_mode=flow,
-            on_window=lambda i, n: progress.update(task, completed=i, total=n),
+            cluster=cluster,
+            on_cluster=print_cluster_info,
+            on_scene=on_scene,
         )
     console.print(
         f"regenerated {s.windows} windows of {s.scenes} scenes ({s.flow_mode} flow) in {s.seconds:.1f} s"

@@ -65,3 +65,21 @@ def test_bench_loader_and_store_summary(reference: Path) -> None:
     summary = print_store_summary(reference)
     assert summary["windows_complete"] == 6 and summary["bytes_per_window"] > 0
     assert summary["semantics"] == "gt" and summary["flow_mode"] == "centroid"
+
+
+def test_job_script_is_printed_and_nothing_runs(world: Path, tmp_path: Path) -> None:
+    out = tmp_path / "never.zarr"
+    args = ["preprocess", world, "--version", SYNTH_VERSION, "--out", out]
+    job = ["--cluster", "slurm", "--cores", "4", "--memory", "16GiB", "--walltime", "01:00:00"]
+    result = run_cli(*args, *job, "--queue", "cpu", "--job-script")
+    assert result.exit_code == 0, result.output
+    assert "#SBATCH --cpus-per-task=4" in result.stdout and "#SBATCH -p cpu" in result.stdout
+    assert "distributed.cli.dask_worker" in result.stdout and not out.exists()
+    regen = run_cli(
+        "regen-flow", out, "--dataroot", world, "--version", SYNTH_VERSION, *job, "--job-script"
+    )
+    assert regen.exit_code == 0 and "#SBATCH --mem=16G" in regen.stdout  # the same options
+    bad = run_cli(*args, "--job-script")
+    assert bad.exit_code == 1 and "--job-script needs --cluster slurm or oar" in bad.output
+    both = run_cli(*args, "--scheduler", "tcp://127.0.0.1:1", "--workers", "2")
+    assert both.exit_code == 1 and "drop --workers" in both.output

@@ -1,5 +1,6 @@
-"""dogm preprocess survives SIGKILL at random moments and runs scenes in parallel processes:
-both give arrays identical to an uninterrupted single-process run."""
+"""dogm preprocess survives SIGKILL: of the client at random moments (in process, and with
+its Dask workers), and of a Dask worker in the middle of a scene. Each gives arrays identical
+to an uninterrupted single-process run (the ``reference`` store)."""
 
 from __future__ import annotations
 
@@ -11,30 +12,17 @@ import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 
 from tests.fixtures.cli import run_cli
+from tests.fixtures.processes import (
+    end_processes,
+    pid_listening_on,
+    read_until,
+    start_dogm,
+)
 from tests.fixtures.stores import assert_same_arrays
 from tests.fixtures.worlds import SYNTH_VERSION
-
-
-def test_two_workers_give_the_same_store(
-    reference: Path, world: Path, config: Path, tmp_path: Path
-) -> None:
-    out = tmp_path / "w2.zarr"
-    result = run_cli(
-        "preprocess",
-        world,
-        "--version",
-        SYNTH_VERSION,
-        "--out",
-        out,
-        "--config",
-        config,
-        "--workers",
-        "2",
-    )
-    assert result.exit_code == 0, result.output
-    assert_same_arrays(reference, out)
 
 
 def _newest_write(root: Path) -> float:
@@ -82,5 +70,68 @@ def test_sigkill_at_random_moments_then_rerun_gives_identical_arrays(
         proc.wait()
     assert kills >= 1
     subprocess.run(cmd, check=True, capture_output=True, timeout=300)
+    assert run_cli("validate", out).exit_code == 0
+    assert_same_arrays(reference, out)
+
+
+def _preprocess_args(world: Path, config: Path, out: Path, *extra: str) -> list[str | Path]:
+    return [
+        "preprocess",
+        world,
+        "--version",
+        SYNTH_VERSION,
+        "--out",
+        out,
+        "--config",
+        config,
+        *extra,
+    ]
+
+
+def test_worker_killed_mid_scene_is_rerun_and_the_store_is_identical(
+    reference: Path, world: Path, config: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "worker_killed.zarr"
+    proc = start_dogm(*_preprocess_args(world, config, out, "--workers", "2"))
+    try:
+        lines = read_until(proc, " started on tcp://")
+        # "<scene> started on tcp://127.0.0.1:PORT": that worker is filtering the scene now
+        parts = lines[-1].split()
+        scene, address = parts[0], parts[3]
+        victim = pid_listening_on(proc.pid, int(address.rsplit(":", 1)[1]))
+        os.kill(victim, signal.SIGKILL)
+        rest, _ = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    output = "".join(lines) + rest
+    assert proc.returncode == 0, output
+    # the run finished by itself and says which scene was rerun after its worker died
+    assert f"{scene} written on tcp://" in output and "rerun 1x: its worker died" in output, output
+    assert run_cli("validate", out).exit_code == 0
+    assert_same_arrays(reference, out)
+
+
+def test_client_killed_mid_run_then_rerun_gives_identical_arrays(
+    reference: Path, world: Path, config: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "client_killed.zarr"
+    proc = start_dogm(*_preprocess_args(world, config, out, "--workers", "2"))
+    try:
+        read_until(proc, " started on tcp://")
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        time.sleep(float(np.random.default_rng(5).uniform(0.0, 1.0)))
+        proc.send_signal(signal.SIGKILL)
+        proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    # its workers notice the lost parent and exit by themselves (none left to write into
+    # the rerun's store)
+    assert end_processes(workers) == []
+    result = run_cli(*_preprocess_args(world, config, out))
+    assert result.exit_code == 0, result.output
     assert run_cli("validate", out).exit_code == 0
     assert_same_arrays(reference, out)

@@ -102,6 +102,7 @@ def preprocess_cmd(
     Scenes run in this process, on local worker processes (--workers), on a running Dask
     cluster (--scheduler) or on SLURM / OAR jobs (--cluster); see the README."""
     from dogm_pipeline.preprocess import PreprocessConfig, ProgressHooks, preprocess
+    from dogm_pipeline.preprocess.execution import IN_PROCESS
 
     config = PreprocessConfig.load(
         config_file, semantics=semantics, flow_mode=flow, lidar_rate=lidar_rate
@@ -165,19 +166,16 @@ def preprocess_cmd(
         typer.echo(json.dumps(report, indent=2))
     else:
         table = Table(title=f"preprocess -> {summary.store} ({summary.seconds:.1f} s)")
-        for col in ("scene", "status", "windows", "sweeps", "seconds", "worker", "reason"):
+        # the worker column only where scenes ran on workers (not all in this process)
+        remote = any(r.worker not in ("", IN_PROCESS) for r in summary.results)
+        columns = ("scene", "status", "windows", "sweeps", "seconds", "worker", "reason")
+        for col in columns if remote else tuple(c for c in columns if c != "worker"):
             table.add_column(col)
         for r in summary.results:
             style = {"written": "green", "skipped": "yellow", "failed": "red"}[r.status]
-            table.add_row(
-                r.name,
-                f"[{style}]{r.status}[/]",
-                str(r.windows),
-                str(r.sweeps),
-                f"{r.seconds:.1f}",
-                r.worker,
-                r.reason + _retried(r.worker_deaths),
-            )
+            cells = [r.name, f"[{style}]{r.status}[/]", str(r.windows), str(r.sweeps)]
+            cells += [f"{r.seconds:.1f}"] + ([r.worker] if remote else [])
+            table.add_row(*cells, r.reason + _retried(r.worker_deaths))
         console.print(table)
         if report["seconds_per_scene_second"] is not None:
             console.print(

@@ -1,12 +1,14 @@
 """dogm preprocess and regen-flow on Dask, real processes over real TCP: a LocalCluster of two
 workers, and a ``dask scheduler`` with two ``dask worker`` processes joined through
---scheduler (shared by the tests of this module). Each gives arrays identical to the
-single-process run."""
+--scheduler (shared by the tests of this module), one of whose workers is SIGKILLed in the
+middle of a scene. Each gives arrays identical to the single-process run."""
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
+import signal
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -15,7 +17,13 @@ import pytest
 import zarr
 
 from tests.fixtures.cli import run_cli
-from tests.fixtures.processes import dask_cluster
+from tests.fixtures.processes import (
+    dask_cluster,
+    pid_listening_on,
+    read_until,
+    start_dogm,
+    wait_for_workers,
+)
 from tests.fixtures.stores import assert_same_arrays, store_arrays
 from tests.fixtures.worlds import SYNTH_VERSION
 
@@ -59,6 +67,31 @@ def test_an_existing_dask_cluster_gives_the_same_store(
     assert_same_arrays(reference, out)
 
 
+def test_worker_killed_mid_scene_is_rerun_and_the_store_is_identical(
+    reference: Path, world: Path, config: Path, scheduler: str, tmp_path: Path
+) -> None:
+    out = tmp_path / "worker_killed.zarr"
+    args = ("--version", SYNTH_VERSION, "--out", out, "--config", config)
+    proc = start_dogm("preprocess", world, *args, "--scheduler", scheduler)
+    try:
+        lines = read_until(proc, " started on tcp://")
+        # "<scene> started on tcp://127.0.0.1:PORT": that worker is filtering the scene now
+        parts = lines[-1].split()
+        scene, port = parts[0], int(parts[3].rsplit(":", 1)[1])
+        os.kill(pid_listening_on(os.getpid(), port), signal.SIGKILL)  # its nanny restarts it
+        rest, _ = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    output = "".join(lines) + rest
+    assert proc.returncode == 0, output
+    # the run finished by itself and says which scene was rerun after its worker died
+    assert f"{scene} written on tcp://" in output and "rerun 1x: its worker died" in output, output
+    assert run_cli("validate", out).exit_code == 0
+    assert_same_arrays(reference, out)
+
+
 def test_regen_flow_on_two_workers_gives_the_same_store_as_on_one(
     reference: Path, world: Path, scheduler: str, tmp_path: Path
 ) -> None:
@@ -70,6 +103,7 @@ def test_regen_flow_on_two_workers_gives_the_same_store_as_on_one(
         zarr.open_array(str(two / rel), mode="r+")[...] = 0  # regen must rewrite them all
     args = ("--dataroot", world, "--version", SYNTH_VERSION, "--flow", "rigid")
     assert run_cli("regen-flow", one, *args).exit_code == 0
+    wait_for_workers(scheduler, 2)  # a worker killed by the test before is back
     result = run_cli("regen-flow", two, *args, "--scheduler", scheduler)
     assert result.exit_code == 0, result.output
     assert f"scenes run on the Dask cluster at {scheduler}: 2 workers" in " ".join(

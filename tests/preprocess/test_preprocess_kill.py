@@ -1,6 +1,7 @@
-"""dogm preprocess survives SIGKILL: of the client at random moments (in process, and with
-its Dask workers), and of a Dask worker in the middle of a scene. Each gives arrays identical
-to an uninterrupted single-process run (the ``reference`` store)."""
+"""dogm preprocess survives a SIGKILL of the client: at random moments in process, and in the
+middle of a run on its local Dask workers. A rerun gives arrays identical to an uninterrupted
+single-process run (the ``reference`` store). The SIGKILL of a worker is tested in
+test_preprocess_dask.py, on the cluster that module starts."""
 
 from __future__ import annotations
 
@@ -15,12 +16,7 @@ import numpy as np
 import psutil
 
 from tests.fixtures.cli import run_cli
-from tests.fixtures.processes import (
-    end_processes,
-    pid_listening_on,
-    read_until,
-    start_dogm,
-)
+from tests.fixtures.processes import end_processes, read_until, start_dogm
 from tests.fixtures.stores import assert_same_arrays
 from tests.fixtures.worlds import SYNTH_VERSION
 
@@ -86,31 +82,6 @@ def _preprocess_args(world: Path, config: Path, out: Path, *extra: str) -> list[
         config,
         *extra,
     ]
-
-
-def test_worker_killed_mid_scene_is_rerun_and_the_store_is_identical(
-    reference: Path, world: Path, config: Path, tmp_path: Path
-) -> None:
-    out = tmp_path / "worker_killed.zarr"
-    proc = start_dogm(*_preprocess_args(world, config, out, "--workers", "2"))
-    try:
-        lines = read_until(proc, " started on tcp://")
-        # "<scene> started on tcp://127.0.0.1:PORT": that worker is filtering the scene now
-        parts = lines[-1].split()
-        scene, address = parts[0], parts[3]
-        victim = pid_listening_on(proc.pid, int(address.rsplit(":", 1)[1]))
-        os.kill(victim, signal.SIGKILL)
-        rest, _ = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    output = "".join(lines) + rest
-    assert proc.returncode == 0, output
-    # the run finished by itself and says which scene was rerun after its worker died
-    assert f"{scene} written on tcp://" in output and "rerun 1x: its worker died" in output, output
-    assert run_cli("validate", out).exit_code == 0
-    assert_same_arrays(reference, out)
 
 
 def test_client_killed_mid_run_then_rerun_gives_identical_arrays(

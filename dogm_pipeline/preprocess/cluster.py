@@ -150,6 +150,17 @@ class ClusterConfig:
         return self.kind == "local" and self.scheduler is None and self.workers == 1
 
 
+#: glibc malloc settings of a worker, read when its process starts. Dask's nanny sets
+#: MALLOC_TRIM_THRESHOLD_=65536, which also freezes the mmap threshold at 128 KiB: every
+#: array the filter allocates per cycle (a 2.5 MB grid) is then mmapped, page-faulted and
+#: unmapped (docs/scale-out.md). These keep such arrays on the heap, as glibc's default does;
+#: a nanny keeps a value its own environment already has (a job script exports them).
+MALLOC_ENVIRONMENT: dict[str, str] = {
+    "MALLOC_MMAP_THRESHOLD_": str(32 * 2**20),
+    "MALLOC_TRIM_THRESHOLD_": str(128 * 2**20),
+}
+
+
 def worker_environment(threads: int, numba_cache_dir: Path | None) -> dict[str, str]:
     """Environment variables of a worker process whose scene may use ``threads`` cores."""
     env = {
@@ -158,6 +169,7 @@ def worker_environment(threads: int, numba_cache_dir: Path | None) -> dict[str, 
         "OMP_NUM_THREADS": str(threads),
         "MKL_NUM_THREADS": str(threads),
         "OPENBLAS_NUM_THREADS": str(threads),
+        **MALLOC_ENVIRONMENT,
     }
     cache = numba_cache_dir if numba_cache_dir is not None else os.environ.get("NUMBA_CACHE_DIR")
     if cache:
@@ -347,17 +359,22 @@ def _threads(count: int) -> str:
 
 
 def _start_local(config: ClusterConfig) -> tuple[Client, Any, str]:
+    import dask
     from distributed import Client, LocalCluster
 
     threads = _local_threads(config.workers)
-    cluster = LocalCluster(
-        n_workers=config.workers,
-        threads_per_worker=1,
-        processes=True,
-        memory_limit=config.memory or "auto",
-        dashboard_address=config.dashboard_address,
-        env=worker_environment(threads, config.numba_cache_dir),
-    )
+    env = worker_environment(threads, config.numba_cache_dir)
+    # the nanny sets these before it spawns a worker, so they hold for whatever the worker
+    # imports first (numba and malloc read them once); env= would come too late
+    pre_spawn = {f"distributed.nanny.pre-spawn-environ.{k}": v for k, v in env.items()}
+    with dask.config.set(pre_spawn):
+        cluster = LocalCluster(
+            n_workers=config.workers,
+            threads_per_worker=1,
+            processes=True,
+            memory_limit=config.memory or "auto",
+            dashboard_address=config.dashboard_address,
+        )
     return (
         Client(cluster),
         cluster,
@@ -398,6 +415,7 @@ def open_cluster(
     import distributed  # noqa: F401  (its config is loaded on import: set it only after)
 
     cluster: Any = None
+    saved = dict(os.environ)  # local nannies write their workers' variables into it
     with dask.config.set(_scheduler_settings(config)):
         if config.scheduler is not None:
             client, text = _join(config.scheduler)
@@ -413,3 +431,5 @@ def open_cluster(
         client.close()
         if cluster is not None:
             cluster.close()
+        os.environ.clear()
+        os.environ.update(saved)

@@ -204,10 +204,14 @@ def scene_is_finished(
     if plan.num_windows == 0:
         return True
     try:
-        f = window_flags(path) if flags is None else flags
+        if flags is None:  # this scene's flags only (a scene task asks; one chunk a window)
+            arr = zarr.open_array(str(path / v1.WINDOWS_GROUP / "window_complete"), mode="r")
+            own = np.asarray(arr[plan.window_start : plan.window_stop], dtype=bool)
+        else:
+            own = flags[plan.window_start : plan.window_stop]
     except Exception:  # a chunk torn by a kill reads as not finished
         return False
-    return bool(f[plan.window_start : plan.window_stop].all())
+    return bool(own.all())
 
 
 def remove_stale_partials(path: Path) -> list[str]:

@@ -9,7 +9,13 @@ from pathlib import Path
 import pytest
 
 from dogm_pipeline.errors import ConfigError
-from dogm_pipeline.preprocess.cluster import ClusterConfig, job_script, worker_environment
+from dogm_pipeline.preprocess.cluster import (
+    MALLOC_ENVIRONMENT,
+    ClusterConfig,
+    job_script,
+    open_cluster,
+    worker_environment,
+)
 
 BAD = [
     ({"workers": 0}, "--workers must be >= 1"),
@@ -35,6 +41,30 @@ def test_worker_environment_sets_threads_and_the_numba_cache(tmp_path: Path) -> 
     env = worker_environment(4, tmp_path / "numba")
     assert env["NUMBA_NUM_THREADS"] == env["OMP_NUM_THREADS"] == "4"
     assert env["NUMBA_CACHE_DIR"] == str((tmp_path / "numba").resolve())
+
+
+def test_local_workers_start_with_their_numba_threads_cache_and_malloc(tmp_path: Path) -> None:
+    def settings() -> dict[str, object]:  # on the worker
+        import os
+
+        import numba
+
+        return {
+            "threads": numba.config.NUMBA_NUM_THREADS,
+            "cache": numba.config.CACHE_DIR,
+            "malloc": {k: os.environ.get(k) for k in MALLOC_ENVIRONMENT},
+        }
+
+    import os
+
+    before = dict(os.environ)
+    config = ClusterConfig(workers=2, numba_cache_dir=tmp_path, dashboard_address=None)
+    with open_cluster(config) as client:
+        assert client is not None
+        found = list(client.run(settings).values())
+    threads = max(1, len(os.sched_getaffinity(0)) // 2)
+    assert found == [{"threads": threads, "cache": str(tmp_path), "malloc": MALLOC_ENVIRONMENT}] * 2
+    assert dict(os.environ) == before  # the nannies' variables do not stay in this process
 
 
 def test_slurm_job_script_carries_the_job_and_the_worker_command(tmp_path: Path) -> None:

@@ -87,13 +87,16 @@ class WorkerProgress:
         except ValueError:  # not on a worker (called directly): nobody listens
             return
         kind, scene = event[0], event[1]
-        if kind in ("sweep", "window") and event[2] != event[3]:
+        if kind in ("sweep", "window"):
             key = (self.topic, kind, scene)
             now = time.monotonic()
             with _SENT_LOCK:
-                if now - _SENT.get(key, 0.0) < EVENT_INTERVAL_S:
+                if event[2] == event[3]:  # the last one always goes
+                    _SENT.pop(key, None)
+                elif now - _SENT.get(key, 0.0) < EVENT_INTERVAL_S:
                     return
-                _SENT[key] = now
+                else:
+                    _SENT[key] = now
         worker.log_event(self.topic, [worker.address, *event])
 
 

@@ -83,7 +83,11 @@ def test_a_failure_while_staging_leaves_the_store_as_it_was(
 
     monkeypatch.setattr(regen_module, "write_staged", full_disk)
     line = _error_line(_regen(store, world, "--flow", "rigid"))
-    assert f"error: No space left on device: {store}/regen.partial" in line
+    assert (
+        f"scene synth-0001 failed: writing the store {store} failed: No space left on device "
+        f"({store}/regen.partial)" in line
+    )
+    assert line.endswith("the store is unchanged")
     monkeypatch.undo()
     after = store_arrays(store)
     for key, value in before.items():

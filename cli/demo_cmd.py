@@ -11,6 +11,8 @@ from cli.common import console, handle_errors
 from dogm_pipeline.errors import DogmError
 
 SYNTH_VERSION = "v1.0-synthetic"
+#: Training steps of the demo's camera model (a few minutes on two CPU cores).
+DEMO_CAMERA_STEPS = 150
 
 
 class DemoStepError(DogmError):
@@ -39,17 +41,27 @@ def _run_step(app: typer.Typer, title: str, args: list[str]) -> float:
 
 def demo(
     out: Path = typer.Option(Path("demo_out"), "--out", help="Folder for everything written."),
-    scenes: int = typer.Option(2, "--scenes", help="Synthetic scenes."),
+    scenes: int = typer.Option(2, "--scenes", help="Synthetic training scenes."),
+    val_scenes: int = typer.Option(
+        1, "--val-scenes", min=1, help="Held-out validation scenes (evaluated and drawn)."
+    ),
     seconds: float = typer.Option(8.0, "--seconds", help="Length of each scene in seconds."),
     steps: int = typer.Option(300, "--steps", help="Training steps of the tiny predictor."),
+    camera_steps: int = typer.Option(
+        DEMO_CAMERA_STEPS, "--camera-steps", help="Training steps of the tiny camera model."
+    ),
     seed: int = typer.Option(0, "--seed", help="Seed of the world and of training."),
 ) -> None:
-    """Synthetic world -> DOGM pictures -> zarr store -> tiny predictor -> evaluation table."""
+    """Synthetic world -> DOGM pictures -> tiny camera model -> zarr store with its semantics
+    -> tiny predictor trained on the train scenes -> evaluation, report and pictures on the
+    held-out validation scene."""
     from cli.app import app
 
     out = out.expanduser().resolve()
     world, dogm_dir, store = out / "world", out / "dogm", out / "store.zarr"
     run_dir, report = out / "run-tiny", out / "evaluation.json"
+    report_dir, render_dir = out / "report", out / "render"
+    camera_run = out / "run-lss"
     timings: dict[str, float] = {}
     timings["synth"] = _run_step(
         app,
@@ -58,7 +70,9 @@ def demo(
             "synth",
             str(world),
             "--scenes",
-            str(scenes),
+            str(scenes + val_scenes),
+            "--val-scenes",
+            str(val_scenes),
             "--seconds",
             str(seconds),
             "--seed",
@@ -67,7 +81,8 @@ def demo(
     )
     from dogm_pipeline.sensors import NuScenesReader
 
-    first_scene = NuScenesReader(world, SYNTH_VERSION).scene_names()[0]
+    scene_names = NuScenesReader(world, SYNTH_VERSION).scene_names()
+    first_scene, val_scene = scene_names[0], scene_names[-1]
     timings["filter"] = _run_step(
         app,
         "DOGM filter on one scene",
@@ -82,9 +97,36 @@ def demo(
             str(dogm_dir),
         ],
     )
+    timings["camera"] = _run_step(
+        app,
+        "train the tiny camera model on the train scenes",
+        [
+            "lss",
+            "train",
+            str(world),
+            "--version",
+            SYNTH_VERSION,
+            "--out",
+            str(camera_run),
+            "--preset",
+            "tiny",
+            "--steps",
+            str(camera_steps),
+            "--split",
+            "train",
+            "--val-split",
+            "val",
+            "--seed",
+            str(seed),
+            "--checkpoint-every",
+            str(max(camera_steps // 2, 1)),
+            "--device",
+            "cpu",
+        ],
+    )
     timings["preprocess"] = _run_step(
         app,
-        "preprocess into a store",
+        "preprocess into a store, semantics from the camera model",
         [
             "preprocess",
             str(world),
@@ -93,7 +135,9 @@ def demo(
             "--out",
             str(store),
             "--semantics",
-            "gt",
+            "lss",
+            "--semantics-model",
+            str(camera_run),
         ],
     )
     timings["validate"] = _run_step(app, "validate the store", ["validate", str(store)])
@@ -113,7 +157,7 @@ def demo(
             "--steps",
             str(steps),
             "--split",
-            "all",
+            "train",
             "--seed",
             str(seed),
             "--checkpoint-every",
@@ -122,8 +166,23 @@ def demo(
     )
     timings["evaluate"] = _run_step(
         app,
-        "evaluate on the store",
-        ["evaluate", str(run_dir), str(store), "--split", "all", "--out", str(report)],
+        "evaluate on the held-out val scene",
+        [
+            "evaluate",
+            str(run_dir),
+            str(store),
+            "--split",
+            "val",
+            "--out",
+            str(report),
+            "--report",
+            str(report_dir),
+        ],
+    )
+    render = ["render", str(store), "--out", str(render_dir), "--scene", val_scene]
+    timings["render"] = _run_step(app, "draw a val window", render)
+    timings["render"] += _run_step(
+        app, "draw its prediction", [*render, "--run", str(run_dir), "--device", "cpu"]
     )
     console.rule("[bold green]demo done[/]")
     console.print(
@@ -133,11 +192,20 @@ def demo(
     for label, path in (
         ("synthetic world", world),
         ("DOGM grids and pictures", dogm_dir),
+        ("camera model", camera_run),
         ("store", store),
         ("training run", run_dir),
         ("evaluation (JSON)", report),
+        ("pictures of a val window", render_dir),
     ):
         console.print(f"  {label:<24} {path}", highlight=False)
+    from predictor.report import REPORT_PAGE
+
+    console.print(
+        f"open {report_dir / REPORT_PAGE} in a browser (no server needed) for the report, "
+        f"and the PNGs in {render_dir} for the window and its prediction",
+        highlight=False,
+    )
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:

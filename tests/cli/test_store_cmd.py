@@ -83,3 +83,24 @@ def test_job_script_is_printed_and_nothing_runs(world: Path, tmp_path: Path) -> 
     assert bad.exit_code == 1 and "--job-script needs --cluster slurm or oar" in bad.output
     both = run_cli(*args, "--scheduler", "tcp://127.0.0.1:1", "--workers", "2")
     assert both.exit_code == 1 and "drop --workers" in both.output
+
+
+def test_bench_preprocess_prints_every_stage(world: Path, config: Path) -> None:
+    from dogm_pipeline.preprocess.clock import STAGES
+
+    args = ["bench", "preprocess", "--dataroot", world, "--version", SYNTH_VERSION]
+    args += ["--scene", "synth-0002", "--config", config, "--repeats", "1"]
+    report = run_cli(*args, "--json")
+    assert report.exit_code == 0, report.output
+    doc = json.loads(report.stdout)
+    assert doc["scene"] == "synth-0002" and doc["windows"] == 3 and doc["scene_seconds"] > 0
+    assert list(doc["stages"]) == list(STAGES)
+    assert doc["stages"]["filter_cycle"]["calls"] > 0 and doc["stages"]["write"]["calls"] > 0
+    assert doc["total"]["wall_s"] == sum(s["wall_s"] for s in doc["stages"].values())
+    table = run_cli(*args)
+    assert table.exit_code == 0, table.output
+    for name in STAGES:
+        assert name in table.stdout
+    assert "total" in table.stdout and "first run in this process" in table.stdout
+    bad = run_cli("bench", "preprocess", "--dataroot", world)
+    assert bad.exit_code == 1 and "give both --dataroot and --version" in bad.output

@@ -76,7 +76,7 @@ def input_frame(
         "velocity_v": velocity[1],
         "semantics": semantics,
     }
-    return np.stack([channels[name] for name in v1.INPUT_CHANNELS]).astype(np.float32)
+    return np.stack([channels[name] for name in v1.INPUT_CHANNELS]).astype(np.float32, copy=False)
 
 
 def window_inputs(

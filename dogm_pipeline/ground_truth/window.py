@@ -87,6 +87,58 @@ def _instance_speeds(
     return out
 
 
+def _predecessors(boxes: FlatBoxes, prev: FlatBoxes) -> NDArray[np.int64]:
+    """(N,) int64 index in ``prev`` of each box's instance (the last box of that token),
+    -1 where the instance is not in ``prev``."""
+    prev_index = {t: i for i, t in enumerate(prev.instance_tokens)}
+    return np.array([prev_index.get(t, -1) for t in boxes.instance_tokens], np.int64)
+
+
+def _backward_flow(
+    boxes: FlatBoxes,
+    prev: FlatBoxes,
+    owner: NDArray[np.int32],
+    centers: NDArray[np.float64] | None,
+    resolution_m: float,
+    flow_mode: str,
+    out: NDArray[np.float32],
+    out_valid: NDArray[np.bool_],
+) -> None:
+    """Backward flow of the cells each box owns whose instance is in ``prev``: written into
+    ``out`` (2, H, W) float32, grid channels (col, row) in cells, and marked in ``out_valid``
+    (H, W) bool; every other cell is left alone.
+
+    Args:
+        boxes, prev: the boxes at t+k and t+k-1 in the window's frame.
+        owner: (H, W) int32 box index of each cell at t+k, -1 = none.
+        centers: (H, W, 2) float64 local (x, y) metres of the cell centres (rigid mode only).
+    """
+    j = _predecessors(boxes, prev)
+    cells = owner >= 0
+    cells[cells] = j[owner[cells]] >= 0
+    if not cells.any():
+        return
+    out_valid[cells] = True
+    i = owner[cells]  # owning box of each flowing cell
+    if flow_mode == "centroid":
+        d = prev.center_m[j[i]] - boxes.center_m[i]
+        dx, dy = d[:, 0], d[:, 1]
+    else:
+        assert centers is not None
+        # np.cos/np.sin of each box's numpy scalar angle (one call per box, not per cell)
+        angle = [prev.yaw_rad[j[b]] - boxes.yaw_rad[b] if j[b] >= 0 else 0.0 for b in range(len(j))]
+        ca = np.array([np.cos(a) for a in angle], np.float64)[i]
+        sa = np.array([np.sin(a) for a in angle], np.float64)[i]
+        p = centers[cells]
+        q = p - boxes.center_m[i]
+        moved = np.stack([ca * q[:, 0] - sa * q[:, 1], sa * q[:, 0] + ca * q[:, 1]], -1)
+        moved = moved + prev.center_m[j[i]]
+        dx, dy = moved[:, 0] - p[:, 0], moved[:, 1] - p[:, 1]
+    # local (dx, dy) metres -> grid channels (col, row) in cells: col along -y, row along -x
+    out[0][cells] = -dy / resolution_m
+    out[1][cells] = -dx / resolution_m
+
+
 def window_ground_truth(
     keyframes: Sequence[Keyframe], grid: GridSpec, config: GroundTruthConfig
 ) -> WindowTruth:
@@ -123,7 +175,7 @@ def window_ground_truth(
     instance = np.zeros((n_targets, h, w), np.int32)
     flow = np.zeros((n_targets - 1, 2, h, w), np.float32)
     flow_valid = np.zeros((n_targets - 1, h, w), bool)
-    centers = grid.cell_centers_local()
+    centers = grid.cell_centers_local() if config.flow_mode == "rigid" else None
     res = grid.resolution_m
     for k in range(n_targets):
         boxes = local[PRESENT_INDEX + k]
@@ -135,29 +187,9 @@ def window_ground_truth(
         if k == 0:
             continue
         prev = local[PRESENT_INDEX + k - 1]
-        prev_index = {t: i for i, t in enumerate(prev.instance_tokens)}
-        for i, tok in enumerate(boxes.instance_tokens):
-            j = prev_index.get(tok)
-            if j is None:
-                continue
-            cells = fp.owner == i
-            if not cells.any():
-                continue
-            if config.flow_mode == "centroid":
-                d = prev.center_m[j] - boxes.center_m[i]
-                dx, dy = np.full(cells.sum(), d[0]), np.full(cells.sum(), d[1])
-            else:
-                p = centers[cells]
-                q = p - boxes.center_m[i]
-                a = prev.yaw_rad[j] - boxes.yaw_rad[i]
-                ca, sa = np.cos(a), np.sin(a)
-                moved = np.stack([ca * q[:, 0] - sa * q[:, 1], sa * q[:, 0] + ca * q[:, 1]], -1)
-                moved = moved + prev.center_m[j]
-                dx, dy = moved[:, 0] - p[:, 0], moved[:, 1] - p[:, 1]
-            # local (dx, dy) metres -> grid channels (col, row) in cells: col along -y, row along -x
-            flow[k - 1, 0][cells] = -dy / res
-            flow[k - 1, 1][cells] = -dx / res
-            flow_valid[k - 1][cells] = True
+        _backward_flow(
+            boxes, prev, fp.owner, centers, res, config.flow_mode, flow[k - 1], flow_valid[k - 1]
+        )
 
     horizon = slice(PRESENT_INDEX, WINDOW_FRAMES)
     speeds = _instance_speeds(

@@ -38,6 +38,19 @@ def _object(values: Sequence[str]) -> NDArray[np.object_]:
     return out
 
 
+def stack_as(arrays: Sequence[NDArray[Any]], dtype: type[np.generic]) -> NDArray[Any]:
+    """(N, ...) ``arrays`` stacked and cast to ``dtype`` frame by frame: the values of
+    ``np.stack(arrays).astype(dtype)`` without the full-size intermediate of the source dtype."""
+    if not arrays:
+        return np.stack(arrays).astype(dtype)
+    out = np.empty((len(arrays), *np.shape(arrays[0])), dtype)
+    for i, a in enumerate(arrays):
+        if np.shape(a) != out.shape[1:]:
+            raise ValueError(f"frame {i} has shape {np.shape(a)}, frame 0 {out.shape[1:]}")
+        out[i] = a
+    return out
+
+
 def window_truth(
     scene: SceneRecord, window_in_scene: int, config: GroundTruthConfig
 ) -> WindowTruth:
@@ -114,7 +127,7 @@ def scene_truth_arrays(
     """The ground truth of a scene on its filter grids by its ``scenes/<name>/`` array names."""
     tokens, truths = scene_frame_truth(scene, grids, config)
     return {
-        "vehicle": np.stack([t.vehicle for t in truths]).astype(np.float16),
+        "vehicle": stack_as([t.vehicle for t in truths], np.float16),
         "instance": np.stack([t.instance for t in truths]),
         "instance_token": _object(tokens),
     }
@@ -129,9 +142,9 @@ def build_scene_arrays(
         truth = scene_truth_arrays(scene, grids, config.ground_truth)
     grid = frames[0].grid if frames else config.filter.grid
     return SceneArrays(
-        states=np.stack([f.states for f in frames]).astype(np.float16),
-        velocity=np.stack([f.velocity for f in frames]).astype(np.float16),
-        velocity_cov=np.stack([f.velocity_cov for f in frames]).astype(np.float16),
+        states=stack_as([f.states for f in frames], np.float16),
+        velocity=stack_as([f.velocity for f in frames], np.float16),
+        velocity_cov=stack_as([f.velocity_cov for f in frames], np.float16),
         velocity_valid=np.stack([f.velocity_valid for f in frames]),
         **truth,
         grid_pose=np.array([_pose_array(f.grid_pose) for f in frames], np.float64).reshape(

@@ -25,12 +25,12 @@ from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.semantics import SemanticsContext, make_semantics_source
 from dogm_pipeline.sensors import NuScenesReader, load_lidar_points
 from dogm_pipeline.storage import (
+    WindowWriter,
     begin_scene,
     commit_scene,
     open_windows,
     os_error_text,
     scene_is_finished,
-    write_window,
 )
 
 
@@ -161,11 +161,11 @@ def _process_scene(task: SceneTask) -> SceneResult:
         )
         with stage("write"):
             begin_scene(store, task.plan)
-            group = open_windows(store)
+            writer = WindowWriter(open_windows(store))
         for w in range(task.plan.num_windows):
             window = build_window(scene, frames, w, config, semantics)
             with stage("write"):
-                write_window(group, task.plan.window_start + w, window)
+                writer.write(task.plan.window_start + w, window)
             _emit(task, "window", name, w + 1, task.plan.num_windows)
         with stage("write"):
             commit_scene(store, task.plan, build_scene_arrays(scene, frames, config))

@@ -84,7 +84,8 @@ def as_stored(spec: v1.ArraySpec, value: Any) -> NDArray[Any]:
     """``value`` in the dtype the schema declares for ``spec`` (strings as an object array)."""
     if spec.dtype == "string":
         return np.asarray(value, dtype=object)
-    return np.asarray(value).astype(spec.dtype)
+    # no copy when the value already has the stored dtype (the scene arrays: hundreds of MB)
+    return np.asarray(value).astype(spec.dtype, copy=False)
 
 
 def _object(values: Sequence[str]) -> NDArray[np.object_]:
@@ -284,14 +285,30 @@ def open_windows(path: Path, mode: str = "r+") -> zarr.Group:
     return zarr.open_group(str(path / v1.WINDOWS_GROUP), mode=mode)  # type: ignore[arg-type]
 
 
+class WindowWriter:
+    """Step 2 for window after window: the ``windows`` arrays, each opened once (opening an
+    array reads its metadata) and written one whole chunk (one window) at a time."""
+
+    def __init__(self, group: zarr.Group) -> None:
+        self._group = group
+        self._arrays: dict[str, zarr.Array] = {}
+
+    def write(self, index: int, window: WindowArrays, fields: Sequence[str] | None = None) -> None:
+        """Write window ``index`` (every array, or only ``fields``)."""
+        values = window.fields()
+        for name in fields if fields is not None else values:
+            arr = self._arrays.get(name)
+            if arr is None:
+                arr = self._arrays[name] = writable_array(self._group, name)
+            arr[index : index + 1] = as_stored(v1.window_array(name), values[name])[None]
+
+
 def write_window(
     group: zarr.Group, index: int, window: WindowArrays, fields: Sequence[str] | None = None
 ) -> None:
-    """Step 2: write window ``index`` (every array, or only ``fields``)."""
-    values = window.fields()
-    for name in fields if fields is not None else values:
-        arr = writable_array(group, name)
-        arr[index : index + 1] = as_stored(v1.window_array(name), values[name])[None]
+    """Step 2: write window ``index`` (every array, or only ``fields``); a scene's windows
+    go through one :class:`WindowWriter`."""
+    WindowWriter(group).write(index, window, fields)
 
 
 def commit_scene(path: Path, plan: v1.SceneEntry, scene: SceneArrays) -> None:

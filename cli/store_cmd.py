@@ -415,6 +415,14 @@ def bench_preprocess_cmd(
         f"({first['wall_s'] - tot['wall_s']:+.2f} s against the last); load average before "
         f"{load[0]:.1f} on {report['cpu_count']} CPUs"
     )
+    nb = first["numba"]
+    console.print(
+        f"numba in the first run: {nb['kernels']} kernels, {nb['loaded_from_cache']} loaded from "
+        f"the cache, {nb['compiled']} compiled"
+        + (f" ({', '.join(nb['compiled_kernels'])})" if nb["compiled"] else "")
+        + f"; cache in {', '.join(nb['cache_dirs']) or '-'}",
+        highlight=False,
+    )
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:

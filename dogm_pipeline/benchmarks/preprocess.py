@@ -20,6 +20,7 @@ import numpy as np
 from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.preprocess import PreprocessConfig, preprocess
 from dogm_pipeline.preprocess.clock import STAGES, StageClock, measuring, stage
+from dogm_pipeline.preprocess.numba_cache import counts_since, kernel_cache_counts
 from dogm_pipeline.synthetic import VERSION, SynthConfig, write_world
 
 #: the world benchmarked when the user names no dataroot: one 8 s scene, 20 Hz LiDAR
@@ -102,7 +103,8 @@ def bench_preprocess(
 
     Returns:
         ``stages``: per stage wall and CPU seconds, both per second of scene, wall share and
-        calls; ``total`` and ``first_run`` (the same sums of the first run); ``filter_stages_ms``:
+        calls; ``total`` and ``first_run`` (the same sums of the first run, and its numba
+        kernels: loaded from the cache or compiled, see :mod:`.numba_cache`); ``filter_stages_ms``:
         the median per cycle of each stage of the filter's own cycle timing; the scene's
         seconds, sweeps, keyframes and windows; the load average before and after.
     """
@@ -124,13 +126,17 @@ def bench_preprocess(
         name = scene if scene is not None else names[0]
         runs: list[tuple[StageClock, Any]] = []
         cycle_ms: dict[str, list[float]] = {}
+        numba_first: dict[str, object] = {}
         for r in range(repeats):
             clock = StageClock()
             cycle_ms.clear()
+            kernels_before = kernel_cache_counts()
             with measuring(clock), _filter_stages(cycle_ms):
                 summary = preprocess(
                     dataroot, str(version), root / f"store-{r}.zarr", cfg, scenes=[name]
                 )
+            if r == 0:
+                numba_first = counts_since(kernels_before, kernel_cache_counts())
             result = summary.results[0]
             if result.status != "written":
                 raise ConfigError(f"scene {name} was not written: {result.reason}")
@@ -163,6 +169,7 @@ def bench_preprocess(
             "wall_s": sum(first_clock.wall_s.values()),
             "cpu_s": sum(first_clock.cpu_s.values()),
             "wall_s_per_scene_s": sum(first_clock.wall_s.values()) / first.scene_seconds,
+            "numba": numba_first,
         },
         "filter_stages_ms": {k: float(np.median(v)) for k, v in cycle_ms.items() if v},
         "cpu_count": os.cpu_count(),

@@ -88,7 +88,14 @@ def test_job_script_is_printed_and_nothing_runs(world: Path, tmp_path: Path) -> 
 def test_bench_preprocess_prints_every_stage(world: Path, config: Path) -> None:
     from dogm_pipeline.preprocess.clock import STAGES
 
-    args = ["bench", "preprocess", "--dataroot", world, "--version", SYNTH_VERSION]
+    args: list[str | Path] = [
+        "bench",
+        "preprocess",
+        "--dataroot",
+        world,
+        "--version",
+        SYNTH_VERSION,
+    ]
     args += ["--scene", "synth-0002", "--config", config, "--repeats", "1"]
     report = run_cli(*args, "--json")
     assert report.exit_code == 0, report.output
@@ -97,10 +104,21 @@ def test_bench_preprocess_prints_every_stage(world: Path, config: Path) -> None:
     assert list(doc["stages"]) == list(STAGES)
     assert doc["stages"]["filter_cycle"]["calls"] > 0 and doc["stages"]["write"]["calls"] > 0
     assert doc["total"]["wall_s"] == sum(s["wall_s"] for s in doc["stages"].values())
+    # the kernels the first run loaded or compiled (none when this process ran them before)
+    numba = doc["first_run"]["numba"]
+    assert set(numba) == {
+        "kernels",
+        "loaded_from_cache",
+        "compiled",
+        "compiled_kernels",
+        "cache_dirs",
+    }
+    assert numba["compiled"] == len(numba["compiled_kernels"]) or numba["compiled"] > 0
     table = run_cli(*args)
     assert table.exit_code == 0, table.output
     for name in STAGES:
         assert name in table.stdout
     assert "total" in table.stdout and "first run in this process" in table.stdout
+    assert "numba in the first run:" in table.stdout
     bad = run_cli("bench", "preprocess", "--dataroot", world)
     assert bad.exit_code == 1 and "give both --dataroot and --version" in bad.output

@@ -334,25 +334,51 @@ def bench_loader_cmd(
         None, "--store", help="Store to read (default: make one in a temp dir)."
     ),
     batch_size: int = typer.Option(4, "--batch-size"),
-    workers: int = typer.Option(
-        0, "--workers", help="DataLoader worker processes (0 is fastest on 2 cores)."
+    workers: list[int] = typer.Option(
+        [0, 1, 2], "--workers", help="DataLoader worker processes; repeat for several runs."
     ),
     epochs: int = typer.Option(2, "--epochs"),
+    train_preset: str = typer.Option(
+        "tiny",
+        "--train-preset",
+        help="Preset whose CPU training step the loader feeds ('none': no step).",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
-    """Windows per second read from a store on disk through a DataLoader."""
+    """Windows per second read from a store through a DataLoader: float32 and compact batches
+    with 0, 1, 2 workers, then the compact loader feeding a training step."""
     from dogm_pipeline.benchmarks.stores import benchmark_store
     from predictor.data.bench import bench_loader
 
+    step = None if train_preset == "none" else train_preset
     with tempfile.TemporaryDirectory() as tmp:
         path = store if store is not None else benchmark_store(Path(tmp))
-        report = bench_loader(path, batch_size=batch_size, num_workers=workers, epochs=epochs)
+        report = bench_loader(
+            path, batch_size=batch_size, workers=workers, epochs=epochs, train_preset=step
+        )
     if as_json:
         typer.echo(json.dumps(report, indent=2))
-    else:
+        return
+    table = Table(
+        title=f"loader: {report['windows_in_store']} windows of {report['store']}, "
+        f"batch {batch_size}, {epochs} epochs (first batch untimed)"
+    )
+    for col in ("workers", "batch", "step", "windows/s", "MB / window", "waiting s"):
+        table.add_column(col, justify="right")
+    for r in report["runs"]:
+        table.add_row(
+            str(r["workers"]),
+            "compact" if r["compact"] else "float32",
+            train_preset if r["train_step"] else "-",
+            f"{r['windows_per_s']:.1f}",
+            f"{r['bytes_per_window'] / 1e6:.2f}",
+            "-" if r["waiting_s"] is None else f"{r['waiting_s']:.2f}",
+        )
+    console.print(table)
+    if report["step_only_windows_per_s"] is not None:
         console.print(
-            f"{report['windows_per_s']:.1f} windows/s ({report['windows_read']} windows, batch {batch_size}, "
-            f"{workers} workers) from {report['store']}"
+            f"the {train_preset} step alone: {report['step_only_windows_per_s']:.1f} windows/s "
+            "(a loader feeding it slower starves it)"
         )
 
 

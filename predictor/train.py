@@ -94,7 +94,8 @@ class PredictorTask:
         )
 
     def to_device(self, batch: WindowBatch, device: torch.device) -> WindowBatch:
-        return batch.to(device)
+        # a pinned batch (pin_memory on CUDA) is copied while the host goes on
+        return batch.to(device, non_blocking=device.type == "cuda")
 
     def count(self, batch: WindowBatch) -> int:
         return int(batch.inputs.shape[0])
@@ -186,6 +187,7 @@ def train_on_store(
         store,
         splits=None if split is None else [split],
         channels=run.model.input_channels,
+        compact=True,  # converted exactly by WindowBatch.to on the training device
     )
     preview = None
     if config.tensorboard and config.image_every:

@@ -15,6 +15,28 @@ from data_schemas import v1
 #: Input channel names in the stored order (CONVENTIONS.md §3), as the schema declares them.
 INPUT_CHANNELS: tuple[str, ...] = v1.INPUT_CHANNELS
 
+#: The dtype of each field of a batch that the model and the losses consume.
+BATCH_DTYPES: dict[str, torch.dtype] = {
+    "inputs": torch.float32,
+    "vehicle": torch.float32,
+    "flow": torch.float32,
+    "flow_valid": torch.bool,
+    "instance": torch.int64,
+    "instance_dynamic": torch.bool,
+    "index": torch.int64,
+}
+
+#: The dtypes in which a loader may send a batch across processes and to the device: the
+#: store's own float16 (so the conversion to float32 is exact) and the smallest integer that
+#: holds every instance id (0 .. MAX_INSTANCES - 1).
+COMPACT_DTYPES: dict[str, torch.dtype] = {
+    **BATCH_DTYPES,
+    "inputs": torch.float16,
+    "vehicle": torch.float16,
+    "flow": torch.float16,
+    "instance": torch.uint8 if v1.MAX_INSTANCES <= 256 else torch.int16,
+}
+
 
 @dataclass
 class WindowBatch:
@@ -41,6 +63,26 @@ class WindowBatch:
     instance_dynamic: torch.Tensor
     index: torch.Tensor
 
-    def to(self, device: torch.device | str) -> WindowBatch:
-        """The same batch with every tensor on ``device``."""
-        return WindowBatch(**{f.name: getattr(self, f.name).to(device) for f in fields(self)})
+    def to(self, device: torch.device | str, *, non_blocking: bool = False) -> WindowBatch:
+        """The same batch with every tensor on ``device`` in the dtypes documented above: a
+        compact batch (:data:`COMPACT_DTYPES`, as a loader sends it) is converted after the
+        move, on the device, exactly (every stored value is representable in both)."""
+        return WindowBatch(
+            **{
+                f.name: getattr(self, f.name)
+                .to(device, non_blocking=non_blocking)
+                .to(BATCH_DTYPES[f.name])
+                for f in fields(self)
+            }
+        )
+
+    def pin_memory(self) -> WindowBatch:
+        """The same batch in page-locked memory (the DataLoader calls this when it pins)."""
+        return WindowBatch(**{f.name: getattr(self, f.name).pin_memory() for f in fields(self)})
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of all its tensors (what a DataLoader worker sends per batch)."""
+        return sum(
+            t.numel() * t.element_size() for t in (getattr(self, f.name) for f in fields(self))
+        )

@@ -16,9 +16,9 @@ import torch
 import zarr
 
 from data_schemas import v1
-from predictor.data.batch import INPUT_CHANNELS, WindowBatch
+from predictor.data.batch import BATCH_DTYPES, COMPACT_DTYPES, INPUT_CHANNELS, WindowBatch
 from predictor.data.chunks import WindowChunkReader
-from predictor.errors import ConfigError
+from predictor.errors import ConfigError, StoreError
 
 _READ = ("inputs", "vehicle", "flow", "flow_valid", "instance", "instance_dynamic")
 _FIELDS = (*_READ, "index")
@@ -32,10 +32,14 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
         splits: splits to serve (e.g. ``("train",)``); None = all.
         channels: input channel names to keep, in this order (default all of
             ``INPUT_CHANNELS``, e.g. drop ``velocity_u``/``velocity_v``).
+        compact: batches in :data:`~predictor.data.batch.COMPACT_DTYPES` (float16 as
+            stored, uint8 instance ids: less than half the bytes to cross from a DataLoader
+            worker and to the device); ``WindowBatch.to`` converts them exactly.
 
     Each item: ``inputs (3, C, H, W) float32``, ``vehicle (5, H, W) float32``,
     ``flow (4, 2, H, W) float32`` cells, ``flow_valid (4, H, W) bool``,
-    ``instance (5, H, W) int64``, ``instance_dynamic (K,) bool``, ``index () int64``.
+    ``instance (5, H, W) int64``, ``instance_dynamic (K,) bool``, ``index () int64``
+    (with ``compact``: float16, float16, float16, bool, uint8, bool, int64).
 
     Raises:
         StoreError: no store, another schema version or malformed attributes.
@@ -48,8 +52,11 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
         *,
         splits: Sequence[str] | None = None,
         channels: Sequence[str] | None = None,
+        compact: bool = False,
     ) -> None:
         opened = v1.open_store(store)
+        self.compact = compact
+        self._dtypes = COMPACT_DTYPES if compact else BATCH_DTYPES
         self.store = str(opened.path)
         #: the ground-truth settings of the store (state them with any result)
         self.ground_truth = opened.attributes.ground_truth
@@ -108,17 +115,17 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
         h = w = v1.GRID_CELLS
         t_in, t_out, t_flow = v1.INPUT_FRAMES, v1.TARGET_FRAMES, v1.FUTURE_FRAMES
 
-        def alloc(shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
-            return torch.empty(shape, dtype=dtype)
+        def alloc(name: str, shape: tuple[int, ...]) -> torch.Tensor:
+            return torch.empty(shape, dtype=self._dtypes[name])
 
         out = WindowBatch(
-            inputs=alloc((b, t_in, c, h, w), torch.float32),
-            vehicle=alloc((b, t_out, h, w), torch.float32),
-            flow=alloc((b, t_flow, len(v1.VECTOR_AXES), h, w), torch.float32),
-            flow_valid=alloc((b, t_flow, h, w), torch.bool),
-            instance=alloc((b, t_out, h, w), torch.int64),
-            instance_dynamic=alloc((b, v1.MAX_INSTANCES), torch.bool),
-            index=torch.empty(b, dtype=torch.int64),
+            inputs=alloc("inputs", (b, t_in, c, h, w)),
+            vehicle=alloc("vehicle", (b, t_out, h, w)),
+            flow=alloc("flow", (b, t_flow, len(v1.VECTOR_AXES), h, w)),
+            flow_valid=alloc("flow_valid", (b, t_flow, h, w)),
+            instance=alloc("instance", (b, t_out, h, w)),
+            instance_dynamic=alloc("instance_dynamic", (b, v1.MAX_INSTANCES)),
+            index=alloc("index", (b,)),
         )
         buffers = self._buffers()
         for j, item in enumerate(items):
@@ -128,8 +135,22 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
             # float16 -> float32 inside copy_: ~5x faster than numpy's astype
             out.inputs[j].copy_(inputs if self._all_channels else inputs[:, self._channel_index])
             for name in ("vehicle", "flow", "flow_valid", "instance", "instance_dynamic"):
-                getattr(out, name)[j].copy_(self._read(arrays, buffers, name, index))
+                chunk = self._read(arrays, buffers, name, index)
+                if name == "instance" and self.compact:
+                    self._check_instance_ids(chunk, index)
+                getattr(out, name)[j].copy_(chunk)
         return out
+
+    def _check_instance_ids(self, chunk: torch.Tensor, index: int) -> None:
+        """A compact batch holds ids 0 .. MAX_INSTANCES - 1 exactly; anything else in the
+        store would wrap around silently."""
+        low, high = int(chunk.min()), int(chunk.max())
+        if low < 0 or high >= v1.MAX_INSTANCES:
+            raise StoreError(
+                f"windows/instance of window {index} (scene {self._scene_of.get(index, '?')}) "
+                f"holds ids {low}..{high}, outside 0..{v1.MAX_INSTANCES - 1}; run dogm validate "
+                f"--deep {self.store}"
+            )
 
     def _read(
         self, arrays: dict[str, Any], buffers: dict[str, np.ndarray], name: str, index: int

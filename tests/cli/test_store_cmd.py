@@ -55,13 +55,30 @@ def test_regen_flow_reports_what_it_did(reference: Path, world: Path, tmp_path: 
 def test_bench_loader_and_store_summary(reference: Path) -> None:
     from cli.store_cmd import print_store_summary
 
-    result = run_cli(
-        "bench", "loader", "--store", reference, "--json", "--epochs", "1", "--batch-size", "1"
-    )
+    args = ["bench", "loader", "--store", reference, "--epochs", "1", "--batch-size", "2"]
+    result = run_cli(*args, "--workers", "0", "--workers", "1", "--json")
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
-    assert report["windows_in_store"] == 6 and report["windows_read"] == 5  # first batch untimed
-    assert report["windows_per_s"] > 0
+    assert report["windows_in_store"] == 6 and report["train_preset"] == "tiny"
+    runs = report["runs"]
+    # float32 and compact batches per worker count, then the compact loader feeding the step
+    assert [(r["workers"], r["compact"], r["train_step"]) for r in runs] == [
+        (0, False, False),
+        (0, True, False),
+        (1, False, False),
+        (1, True, False),
+        (0, True, True),
+        (1, True, True),
+    ]
+    for r in runs:
+        assert r["windows_read"] == 4 and r["windows_per_s"] > 0  # the first batch untimed
+        assert (r["waiting_s"] is not None) == r["train_step"]
+    assert runs[1]["bytes_per_window"] < 0.5 * runs[0]["bytes_per_window"]
+    assert report["step_only_windows_per_s"] > 0
+    table = run_cli(*args, "--workers", "0", "--train-preset", "none")
+    assert table.exit_code == 0, table.output
+    assert "compact" in table.stdout and "float32" in table.stdout
+    assert "step alone" not in table.stdout
     summary = print_store_summary(reference)
     assert summary["windows_complete"] == 6 and summary["bytes_per_window"] > 0
     assert summary["semantics"] == "gt" and summary["flow_mode"] == "centroid"

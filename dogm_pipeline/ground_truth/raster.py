@@ -78,20 +78,30 @@ def _footprint_kernel(
         cx, cy = center_m[i, 0], center_m[i, 1]
         co, si = cos_yaw[i], sin_yaw[i]
         hl, hw = half_length_m[i], half_width_m[i]
+        # the products with y of each column sub-sample, once per box (the same products
+        # the twin forms: along = co * x + si * y, across = -si * x + co * y)
+        m = (c1 - c0) * s
+        si_y = np.empty(m)
+        co_y = np.empty(m)
+        for k in range(m):
+            y = half_grid_m - ((c0 * s + k) + 0.5) / s * resolution_m - cy
+            si_y[k] = si * y
+            co_y[k] = co * y
+        counts = np.zeros(c1 - c0, np.int32)
         for r in range(r0, r1):
+            counts[:] = 0
+            for a in range(s):
+                x = half_grid_m - ((r * s + a) + 0.5) / s * resolution_m - cx
+                co_x = co * x
+                si_x = -si * x
+                row = r * s + a
+                for k in range(m):
+                    if abs(co_x + si_y[k]) <= hl and abs(si_x + co_y[k]) <= hw:
+                        counts[k // s] += 1
+                        union[row, c0 * s + k] = True
             for c in range(c0, c1):
-                count = 0
-                for a in range(s):
-                    x = half_grid_m - ((r * s + a) + 0.5) / s * resolution_m - cx
-                    for b in range(s):
-                        y = half_grid_m - ((c * s + b) + 0.5) / s * resolution_m - cy
-                        along = co * x + si * y
-                        across = -si * x + co * y
-                        if abs(along) <= hl and abs(across) <= hw:
-                            count += 1
-                            union[r * s + a, c * s + b] = True
-                if count > best[r, c]:
-                    best[r, c] = count
+                if counts[c - c0] > best[r, c]:
+                    best[r, c] = counts[c - c0]
                     owner[r, c] = i
     n = s * s
     for i in range(bounds.shape[0]):

@@ -144,7 +144,7 @@ class WindowDataset(torch.utils.data.Dataset[dict[str, torch.Tensor]]):
     def _check_instance_ids(self, chunk: torch.Tensor, index: int) -> None:
         """A compact batch holds ids 0 .. MAX_INSTANCES - 1 exactly; anything else in the
         store would wrap around silently."""
-        low, high = int(chunk.min()), int(chunk.max())
+        low, high = (int(v) for v in torch.aminmax(chunk))
         if low < 0 or high >= v1.MAX_INSTANCES:
             raise StoreError(
                 f"windows/instance of window {index} (scene {self._scene_of.get(index, '?')}) "

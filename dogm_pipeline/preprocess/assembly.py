@@ -40,14 +40,25 @@ def _object(values: Sequence[str]) -> NDArray[np.object_]:
 
 def stack_as(arrays: Sequence[NDArray[Any]], dtype: type[np.generic]) -> NDArray[Any]:
     """(N, ...) ``arrays`` stacked and cast to ``dtype`` frame by frame: the values of
-    ``np.stack(arrays).astype(dtype)`` without the full-size intermediate of the source dtype."""
+    ``np.stack(arrays).astype(dtype)`` without the full-size intermediate of the source dtype.
+
+    float32 -> float16 goes through torch's cast (vectorised; numpy 1.x converts element by
+    element in software, an order of magnitude slower): both round to nearest even, so the
+    bits are the same (tests/preprocess/test_assembly_cast.py).
+    """
     if not arrays:
         return np.stack(arrays).astype(dtype)
     out = np.empty((len(arrays), *np.shape(arrays[0])), dtype)
+    half = out.dtype == np.float16
+    if half:
+        import torch  # the camera stage imports it anyway; once per process
     for i, a in enumerate(arrays):
         if np.shape(a) != out.shape[1:]:
             raise ValueError(f"frame {i} has shape {np.shape(a)}, frame 0 {out.shape[1:]}")
-        out[i] = a
+        if half and a.dtype == np.float32:
+            torch.from_numpy(out[i]).copy_(torch.from_numpy(np.ascontiguousarray(a)))
+        else:
+            out[i] = a
     return out
 
 

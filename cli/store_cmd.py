@@ -1,4 +1,5 @@
-"""Store commands: ``dogm preprocess``, ``dogm validate``, ``dogm regen-flow``, ``dogm bench loader``.
+"""Store commands: ``dogm preprocess``, ``dogm validate``, ``dogm regen-flow``, ``dogm bench
+preprocess`` and ``dogm bench loader``.
 
 Exit codes: 0 success; 1 an error (bad input, refused store, a failed scene without
 --keep-going); 2 with --keep-going when some scenes failed and were skipped (the others are
@@ -333,26 +334,121 @@ def bench_loader_cmd(
         None, "--store", help="Store to read (default: make one in a temp dir)."
     ),
     batch_size: int = typer.Option(4, "--batch-size"),
-    workers: int = typer.Option(
-        0, "--workers", help="DataLoader worker processes (0 is fastest on 2 cores)."
+    workers: list[int] = typer.Option(
+        [0, 1, 2], "--workers", help="DataLoader worker processes; repeat for several runs."
     ),
     epochs: int = typer.Option(2, "--epochs"),
+    train_preset: str = typer.Option(
+        "tiny",
+        "--train-preset",
+        help="Preset whose CPU training step the loader feeds ('none': no step).",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ) -> None:
-    """Windows per second read from a store on disk through a DataLoader."""
+    """Windows per second read from a store through a DataLoader: float32 and compact batches
+    with 0, 1, 2 workers, then the compact loader feeding a training step."""
     from dogm_pipeline.benchmarks.stores import benchmark_store
     from predictor.data.bench import bench_loader
 
+    step = None if train_preset == "none" else train_preset
     with tempfile.TemporaryDirectory() as tmp:
         path = store if store is not None else benchmark_store(Path(tmp))
-        report = bench_loader(path, batch_size=batch_size, num_workers=workers, epochs=epochs)
+        report = bench_loader(
+            path, batch_size=batch_size, workers=workers, epochs=epochs, train_preset=step
+        )
     if as_json:
         typer.echo(json.dumps(report, indent=2))
-    else:
-        console.print(
-            f"{report['windows_per_s']:.1f} windows/s ({report['windows_read']} windows, batch {batch_size}, "
-            f"{workers} workers) from {report['store']}"
+        return
+    table = Table(
+        title=f"loader: {report['windows_in_store']} windows of {report['store']}, "
+        f"batch {batch_size}, {epochs} epochs (first batch untimed)"
+    )
+    for col in ("workers", "batch", "step", "windows/s", "MB / window", "waiting s"):
+        table.add_column(col, justify="right")
+    for r in report["runs"]:
+        table.add_row(
+            str(r["workers"]),
+            "compact" if r["compact"] else "float32",
+            train_preset if r["train_step"] else "-",
+            f"{r['windows_per_s']:.1f}",
+            f"{r['bytes_per_window'] / 1e6:.2f}",
+            "-" if r["waiting_s"] is None else f"{r['waiting_s']:.2f}",
         )
+    console.print(table)
+    if report["step_only_windows_per_s"] is not None:
+        console.print(
+            f"the {train_preset} step alone: {report['step_only_windows_per_s']:.1f} windows/s "
+            "(a loader feeding it slower starves it)"
+        )
+
+
+@handle_errors
+def bench_preprocess_cmd(
+    dataroot: Path | None = typer.Option(
+        None, "--dataroot", help="nuScenes dataroot (default: a synthetic 8 s scene)."
+    ),
+    version: str | None = typer.Option(None, "--version", help="Table folder of --dataroot."),
+    scene: str | None = typer.Option(None, "--scene", help="Scene name (default: the first)."),
+    config_file: Path | None = typer.Option(
+        None, "--config", help="JSON preprocess config (default: PreprocessConfig())."
+    ),
+    lidar_rate: str | None = typer.Option(None, "--lidar-rate", help="auto, sweeps or keyframes."),
+    semantics: str | None = typer.Option(None, "--semantics", help="Semantics source."),
+    repeats: int = typer.Option(
+        2, "--repeats", help="Runs of the scene in this process; the last one is reported."
+    ),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+) -> None:
+    """Seconds of processing per second of scene, stage by stage, for one scene."""
+    from dogm_pipeline.benchmarks.preprocess import bench_preprocess
+    from dogm_pipeline.preprocess import PreprocessConfig
+
+    config = PreprocessConfig.load(config_file, semantics=semantics, lidar_rate=lidar_rate)
+    if as_json:
+        report = bench_preprocess(dataroot, version, scene, config, repeats=repeats)
+        typer.echo(json.dumps(report, indent=2))
+        return
+    with err_console.status(f"preprocessing one scene {repeats} time(s)"):
+        report = bench_preprocess(dataroot, version, scene, config, repeats=repeats)
+    table = Table(
+        title=f"preprocess {report['scene']}: {report['scene_seconds']:.1f} s of scene, "
+        f"{report['sweeps']} LiDAR records ({report['lidar_rate']}), {report['windows']} windows, "
+        f"{report['particles']:,} particles"
+    )
+    for col in ("stage", "wall s", "wall s / scene s", "CPU s / scene s", "share"):
+        table.add_column(col, justify="left" if col == "stage" else "right")
+    for name, st in report["stages"].items():
+        table.add_row(
+            name,
+            f"{st['wall_s']:.2f}",
+            f"{st['wall_s_per_scene_s']:.3f}",
+            f"{st['cpu_s_per_scene_s']:.3f}",
+            f"{100 * st['wall_share']:.1f} %",
+        )
+    tot = report["total"]
+    table.add_row(
+        "[bold]total[/]",
+        f"[bold]{tot['wall_s']:.2f}[/]",
+        f"[bold]{tot['wall_s_per_scene_s']:.3f}[/]",
+        f"{tot['cpu_s_per_scene_s']:.3f}",
+        "100 %",
+    )
+    console.print(table)
+    first = report["first_run"]
+    load = report["load_average"]["before"]
+    console.print(
+        f"first run in this process: {first['wall_s_per_scene_s']:.3f} s / scene s "
+        f"({first['wall_s'] - tot['wall_s']:+.2f} s against the last); load average before "
+        f"{load[0]:.1f} on {report['cpu_count']} CPUs"
+    )
+    nb = first["numba"]
+    console.print(
+        f"numba in the first run: {nb['kernels']} kernels, {nb['loaded_from_cache']} loaded from "
+        f"the cache, {nb['compiled']} compiled"
+        + (f" ({', '.join(nb['compiled_kernels'])})" if nb["compiled"] else "")
+        + f"; cache in {', '.join(nb['cache_dirs']) or '-'}",
+        highlight=False,
+    )
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:
@@ -360,4 +456,5 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     app.command("preprocess")(preprocess_cmd)
     app.command("validate")(validate_cmd)
     app.command("regen-flow")(regen_flow_cmd)
+    bench_app.command("preprocess")(bench_preprocess_cmd)
     bench_app.command("loader")(bench_loader_cmd)

@@ -21,6 +21,7 @@ from dogm_pipeline.ground_truth import (
     vehicle_boxes,
     window_ground_truth,
 )
+from dogm_pipeline.preprocess.clock import stage
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.semantics import SemanticsSource
 from dogm_pipeline.sensors.records import SceneRecord
@@ -34,6 +35,30 @@ def _pose_array(p: FlatPose) -> list[float]:
 def _object(values: Sequence[str]) -> NDArray[np.object_]:
     out = np.empty(len(values), dtype=object)
     out[:] = list(values)
+    return out
+
+
+def stack_as(arrays: Sequence[NDArray[Any]], dtype: type[np.generic]) -> NDArray[Any]:
+    """(N, ...) ``arrays`` stacked and cast to ``dtype`` frame by frame: the values of
+    ``np.stack(arrays).astype(dtype)`` without the full-size intermediate of the source dtype.
+
+    float32 -> float16 goes through torch's cast (vectorised; numpy 1.x converts element by
+    element in software, an order of magnitude slower): both round to nearest even, so the
+    bits are the same (tests/preprocess/test_assembly_cast.py).
+    """
+    if not arrays:
+        return np.stack(arrays).astype(dtype)
+    out = np.empty((len(arrays), *np.shape(arrays[0])), dtype)
+    half = out.dtype == np.float16
+    if half:
+        import torch  # the camera stage imports it anyway; once per process
+    for i, a in enumerate(arrays):
+        if np.shape(a) != out.shape[1:]:
+            raise ValueError(f"frame {i} has shape {np.shape(a)}, frame 0 {out.shape[1:]}")
+        if half and a.dtype == np.float32:
+            torch.from_numpy(out[i]).copy_(torch.from_numpy(np.ascontiguousarray(a)))
+        else:
+            out[i] = a
     return out
 
 
@@ -69,11 +94,15 @@ def build_window(
     kf = [scene.keyframes[i] for i in indices]
     present = ego_flat_pose(kf[v1.PRESENT_INDEX])
     inputs_at = indices[: v1.INPUT_FRAMES]
-    sem = [semantics(scene, i, OUTPUT_GRID, present) for i in inputs_at]
-    inputs = window_inputs([frames[i] for i in inputs_at], present, sem, config.allocentric)
+    with stage("semantics"):
+        sem = [semantics(scene, i, OUTPUT_GRID, present) for i in inputs_at]
+    with stage("allocentric"):
+        inputs = window_inputs([frames[i] for i in inputs_at], present, sem, config.allocentric)
+    with stage("ground_truth"):
+        truth = window_ground_truth(kf, OUTPUT_GRID, config.ground_truth)
     return WindowArrays(
         inputs=inputs,
-        **window_truth_arrays(window_ground_truth(kf, OUTPUT_GRID, config.ground_truth)),
+        **window_truth_arrays(truth),
         sample_token=_object([k.sample_token for k in kf]),
         timestamp_us=np.array([k.timestamp_us for k in kf], np.int64),
         frame_pose=np.array([_pose_array(ego_flat_pose(k)) for k in kf], np.float64),
@@ -109,7 +138,7 @@ def scene_truth_arrays(
     """The ground truth of a scene on its filter grids by its ``scenes/<name>/`` array names."""
     tokens, truths = scene_frame_truth(scene, grids, config)
     return {
-        "vehicle": np.stack([t.vehicle for t in truths]).astype(np.float16),
+        "vehicle": stack_as([t.vehicle for t in truths], np.float16),
         "instance": np.stack([t.instance for t in truths]),
         "instance_token": _object(tokens),
     }
@@ -119,12 +148,14 @@ def build_scene_arrays(
     scene: SceneRecord, frames: Sequence[Any], config: PreprocessConfig
 ) -> SceneArrays:
     """Full-resolution per-keyframe arrays of a scene in the filter's frame."""
-    truth = scene_truth_arrays(scene, [(f.grid, f.grid_pose) for f in frames], config.ground_truth)
+    with stage("ground_truth"):
+        grids = [(f.grid, f.grid_pose) for f in frames]
+        truth = scene_truth_arrays(scene, grids, config.ground_truth)
     grid = frames[0].grid if frames else config.filter.grid
     return SceneArrays(
-        states=np.stack([f.states for f in frames]).astype(np.float16),
-        velocity=np.stack([f.velocity for f in frames]).astype(np.float16),
-        velocity_cov=np.stack([f.velocity_cov for f in frames]).astype(np.float16),
+        states=stack_as([f.states for f in frames], np.float16),
+        velocity=stack_as([f.velocity for f in frames], np.float16),
+        velocity_cov=stack_as([f.velocity_cov for f in frames], np.float16),
         velocity_valid=np.stack([f.velocity_valid for f in frames]),
         **truth,
         grid_pose=np.array([_pose_array(f.grid_pose) for f in frames], np.float64).reshape(

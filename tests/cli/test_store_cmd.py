@@ -55,13 +55,30 @@ def test_regen_flow_reports_what_it_did(reference: Path, world: Path, tmp_path: 
 def test_bench_loader_and_store_summary(reference: Path) -> None:
     from cli.store_cmd import print_store_summary
 
-    result = run_cli(
-        "bench", "loader", "--store", reference, "--json", "--epochs", "1", "--batch-size", "1"
-    )
+    args = ["bench", "loader", "--store", reference, "--epochs", "1", "--batch-size", "2"]
+    result = run_cli(*args, "--workers", "0", "--workers", "1", "--json")
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
-    assert report["windows_in_store"] == 6 and report["windows_read"] == 5  # first batch untimed
-    assert report["windows_per_s"] > 0
+    assert report["windows_in_store"] == 6 and report["train_preset"] == "tiny"
+    runs = report["runs"]
+    # float32 and compact batches per worker count, then the compact loader feeding the step
+    assert [(r["workers"], r["compact"], r["train_step"]) for r in runs] == [
+        (0, False, False),
+        (0, True, False),
+        (1, False, False),
+        (1, True, False),
+        (0, True, True),
+        (1, True, True),
+    ]
+    for r in runs:
+        assert r["windows_read"] == 4 and r["windows_per_s"] > 0  # the first batch untimed
+        assert (r["waiting_s"] is not None) == r["train_step"]
+    assert runs[1]["bytes_per_window"] < 0.5 * runs[0]["bytes_per_window"]
+    assert report["step_only_windows_per_s"] > 0
+    table = run_cli(*args, "--workers", "0", "--train-preset", "none")
+    assert table.exit_code == 0, table.output
+    assert "compact" in table.stdout and "float32" in table.stdout
+    assert "step alone" not in table.stdout
     summary = print_store_summary(reference)
     assert summary["windows_complete"] == 6 and summary["bytes_per_window"] > 0
     assert summary["semantics"] == "gt" and summary["flow_mode"] == "centroid"
@@ -83,3 +100,42 @@ def test_job_script_is_printed_and_nothing_runs(world: Path, tmp_path: Path) -> 
     assert bad.exit_code == 1 and "--job-script needs --cluster slurm or oar" in bad.output
     both = run_cli(*args, "--scheduler", "tcp://127.0.0.1:1", "--workers", "2")
     assert both.exit_code == 1 and "drop --workers" in both.output
+
+
+def test_bench_preprocess_prints_every_stage(world: Path, config: Path) -> None:
+    from dogm_pipeline.preprocess.clock import STAGES
+
+    args: list[str | Path] = [
+        "bench",
+        "preprocess",
+        "--dataroot",
+        world,
+        "--version",
+        SYNTH_VERSION,
+    ]
+    args += ["--scene", "synth-0002", "--config", config, "--repeats", "1"]
+    report = run_cli(*args, "--json")
+    assert report.exit_code == 0, report.output
+    doc = json.loads(report.stdout)
+    assert doc["scene"] == "synth-0002" and doc["windows"] == 3 and doc["scene_seconds"] > 0
+    assert list(doc["stages"]) == list(STAGES)
+    assert doc["stages"]["filter_cycle"]["calls"] > 0 and doc["stages"]["write"]["calls"] > 0
+    assert doc["total"]["wall_s"] == sum(s["wall_s"] for s in doc["stages"].values())
+    # the kernels the first run loaded or compiled (none when this process ran them before)
+    numba = doc["first_run"]["numba"]
+    assert set(numba) == {
+        "kernels",
+        "loaded_from_cache",
+        "compiled",
+        "compiled_kernels",
+        "cache_dirs",
+    }
+    assert numba["compiled"] == len(numba["compiled_kernels"]) or numba["compiled"] > 0
+    table = run_cli(*args)
+    assert table.exit_code == 0, table.output
+    for name in STAGES:
+        assert name in table.stdout
+    assert "total" in table.stdout and "first run in this process" in table.stdout
+    assert "numba in the first run:" in table.stdout
+    bad = run_cli("bench", "preprocess", "--dataroot", world)
+    assert bad.exit_code == 1 and "give both --dataroot and --version" in bad.output

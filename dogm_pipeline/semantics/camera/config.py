@@ -17,9 +17,11 @@ from dogm_pipeline.ground_truth import GroundTruthConfig
 Trunk = Literal["efficientnet-b0", "tiny"]
 BevEncoderKind = Literal["resnet18", "tiny"]
 SplatMethod = Literal["cumsum", "index_add"]
+LrSchedule = Literal["constant", "cosine"]
 TRUNKS: tuple[str, ...] = ("efficientnet-b0", "tiny")
 BEV_ENCODERS: tuple[str, ...] = ("resnet18", "tiny")
 SPLAT_METHODS: tuple[str, ...] = ("cumsum", "index_add")
+LR_SCHEDULES: tuple[str, ...] = ("constant", "cosine")
 
 #: How far a camera sits from the ego origin at most (nuScenes' rig: < 1.8 m); the BEV must
 #: reach this beyond the farthest depth bin so that every frustum point lands in it.
@@ -209,14 +211,23 @@ class AugmentConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class CameraOptimConfig:
-    """LSS's optimisation: Adam 1e-3, weight decay 1e-7, batch 4, gradient clip 5, BCE with
-    pos_weight 2.13."""
+    """LSS's optimisation: Adam 1e-3 at a constant rate, weight decay 1e-7, batch 4, gradient
+    clip 5, BCE with pos_weight 2.13.
+
+    Attributes:
+        lr_schedule: ``constant`` (LSS) or ``cosine`` (linear warm-up over ``warmup_steps``,
+            then a cosine decay to zero at the run's last step; see
+            :mod:`~dogm_pipeline.semantics.camera.optim`).
+        warmup_steps: steps of the linear warm-up of ``cosine``.
+    """
 
     learning_rate: float = 1e-3
     weight_decay: float = 1e-7
     batch_size: int = 4
     grad_clip_norm: float | None = 5.0
     pos_weight: float = 2.13
+    lr_schedule: LrSchedule = "constant"
+    warmup_steps: int = 0
 
     def __post_init__(self) -> None:
         if self.learning_rate <= 0:
@@ -231,6 +242,12 @@ class CameraOptimConfig:
             )
         if self.pos_weight <= 0:
             raise ConfigError(f"optim.pos_weight must be > 0, got {self.pos_weight}")
+        if self.lr_schedule not in LR_SCHEDULES:
+            raise ConfigError(
+                f"optim.lr_schedule must be one of {LR_SCHEDULES}, got {self.lr_schedule!r}"
+            )
+        if self.warmup_steps < 0:
+            raise ConfigError(f"optim.warmup_steps must be >= 0, got {self.warmup_steps}")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -18,10 +18,13 @@ from dogm_pipeline.semantics.camera.config import CameraRunConfig
 from dogm_pipeline.semantics.camera.data import CameraBatch, CameraKeyframes, collate_keyframes
 from dogm_pipeline.semantics.camera.metrics import IouCounter
 from dogm_pipeline.semantics.camera.network import LiftSplatShoot
+from dogm_pipeline.semantics.camera.optim import ScheduledAdam
 from dogm_pipeline.semantics.camera.runs import TRAIN_HINT, VALIDATION_NAME
 from dogm_pipeline.sensors import NuScenesReader
 from predictor.engine import TrainConfig, TrainResult, fit
 from predictor.engine.checkpoint import atomic_write_text
+from predictor.engine.distributed import init_distributed
+from predictor.engine.schedule import epoch_batches
 from predictor.engine.tensorboard import RunWriter
 
 #: Columns between the predicted and the true BEV of a TensorBoard panel.
@@ -50,10 +53,17 @@ def bev_panel(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 @dataclass(frozen=True)
 class CameraTask:
-    """The camera model's network, loss and logging for :func:`predictor.engine.loop.fit`."""
+    """The camera model's network, loss and logging for :func:`predictor.engine.loop.fit`.
+
+    Attributes:
+        run: the camera run.
+        total_steps: the run's optimiser steps in total, the horizon of a decaying learning
+            rate schedule (None: the schedule does not decay).
+    """
 
     run: CameraRunConfig
     sample_name: str = "keyframes"
+    total_steps: int | None = None
 
     @property
     def batch_size(self) -> int:
@@ -79,11 +89,7 @@ class CameraTask:
         return LiftSplatShoot(self.run.model, self.run.backbone_weights)
 
     def build_optimizer(self, model: nn.Module) -> torch.optim.Optimizer:
-        return torch.optim.Adam(
-            model.parameters(),
-            lr=self.run.optim.learning_rate,
-            weight_decay=self.run.optim.weight_decay,
-        )
+        return ScheduledAdam(model.parameters(), self.run.optim, self.total_steps)
 
     def to_device(self, batch: CameraBatch, device: torch.device) -> CameraBatch:
         return batch.to(device)
@@ -125,6 +131,20 @@ class CameraTask:
             )
 
 
+def run_steps(config: TrainConfig, num_samples: int, batch_size: int) -> int | None:
+    """The optimiser steps :func:`predictor.engine.loop.fit` runs in total (``steps``, or
+    ``epochs`` times this process's batches per epoch); None for an empty dataset."""
+    if config.steps is not None:
+        return config.steps
+    if num_samples < 1 or config.epochs is None:
+        return None
+    dist_info = init_distributed()
+    per_epoch = epoch_batches(
+        num_samples, batch_size, config.seed, 0, dist_info.rank, dist_info.world_size
+    )
+    return config.epochs * len(per_epoch)
+
+
 def train_camera(
     reader: NuScenesReader,
     run: CameraRunConfig,
@@ -152,7 +172,7 @@ def train_camera(
         max_keyframes=max_keyframes,
     )
     result = fit(
-        CameraTask(run),
+        CameraTask(run, total_steps=run_steps(config, len(dataset), run.optim.batch_size)),
         dataset,
         out_dir,
         config,

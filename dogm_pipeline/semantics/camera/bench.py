@@ -75,6 +75,9 @@ def rig_batch(
         ego_from_camera=stack([c.ego_from_sensor().tolist() for c in cams]),
         target=(torch.rand(batch_size, 1, cells, cells, generator=g) > 0.95).float(),
         index=torch.arange(batch_size),
+        depth=torch.randint(
+            0, lift.depth_bins, (batch_size, len(cams), *lift.feature_shape), generator=g
+        ),
     )
 
 

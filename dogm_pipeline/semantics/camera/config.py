@@ -41,6 +41,10 @@ class LiftConfig:
             1 m, 41 bins); distances along the camera's optical axis.
         context_channels: C, features lifted per depth bin (LSS: 64).
         trunk_channels: widths of the tiny trunk's stride-2 stages (one per halving).
+        ground_prior: give the depth head each feature pixel's ray geometry (an option
+            beyond LSS): the depth at which the ray meets the ground plane of the flat ego
+            frame, as input channels and as a gated prior on the depth logits peaked at that
+            depth (see :class:`~dogm_pipeline.semantics.camera.image_encoder.ImageEncoder`).
     """
 
     trunk: Trunk = "efficientnet-b0"
@@ -52,6 +56,7 @@ class LiftConfig:
     depth_step_m: float = 1.0
     context_channels: int = 64
     trunk_channels: tuple[int, ...] = ()
+    ground_prior: bool = False
 
     def __post_init__(self) -> None:
         if self.trunk not in TRUNKS:
@@ -219,6 +224,9 @@ class CameraOptimConfig:
             then a cosine decay to zero at the run's last step; see
             :mod:`~dogm_pipeline.semantics.camera.optim`).
         warmup_steps: steps of the linear warm-up of ``cosine``.
+        depth_weight: weight of the cross entropy between the lift's depth softmax and the
+            LiDAR depth bins of the feature pixels, added to the BCE (0: LSS, no depth
+            supervision; see :mod:`~dogm_pipeline.semantics.camera.depth_target`).
     """
 
     learning_rate: float = 1e-3
@@ -228,6 +236,7 @@ class CameraOptimConfig:
     pos_weight: float = 2.13
     lr_schedule: LrSchedule = "constant"
     warmup_steps: int = 0
+    depth_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.learning_rate <= 0:
@@ -248,6 +257,8 @@ class CameraOptimConfig:
             )
         if self.warmup_steps < 0:
             raise ConfigError(f"optim.warmup_steps must be >= 0, got {self.warmup_steps}")
+        if not self.depth_weight >= 0:
+            raise ConfigError(f"optim.depth_weight must be >= 0, got {self.depth_weight}")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -21,8 +21,14 @@ from dogm_pipeline.errors import DataRootError
 from dogm_pipeline.ground_truth import ego_flat_pose, vehicle_coverage
 from dogm_pipeline.semantics.camera.augment import ImageTransform, eval_transform, sample_transform
 from dogm_pipeline.semantics.camera.config import CameraRunConfig
+from dogm_pipeline.semantics.camera.depth_target import (
+    NO_DEPTH,
+    depth_bin_target,
+    lidar_world_points,
+)
 from dogm_pipeline.semantics.camera.geometry import flat_ego_from_camera
 from dogm_pipeline.sensors import CAMERA_CHANNELS, NuScenesReader
+from dogm_pipeline.sensors.points import load_lidar_points
 from dogm_pipeline.sensors.records import CameraFrame, Keyframe, SceneRecord
 
 #: ImageNet statistics of the EfficientNet trunk (LSS's normalisation), RGB.
@@ -41,6 +47,9 @@ class CameraBatch:
         ego_from_camera: (B, N, 4, 4) float32 camera -> the keyframe's flat ego frame.
         target: (B, 1, cells, cells) float32 in {0, 1}, vehicles on the BEV grid.
         index: (B,) int64 sample indices in the dataset.
+        depth: (B, N, fH, fW) int64 depth-bin targets of the feature pixels from the LiDAR
+            (:data:`~dogm_pipeline.semantics.camera.depth_target.NO_DEPTH` everywhere when the
+            dataset does not make them).
     """
 
     images: torch.Tensor
@@ -49,6 +58,7 @@ class CameraBatch:
     ego_from_camera: torch.Tensor
     target: torch.Tensor
     index: torch.Tensor
+    depth: torch.Tensor
 
     def to(self, device: torch.device | str) -> CameraBatch:
         return CameraBatch(
@@ -104,6 +114,8 @@ class CameraKeyframes(Dataset):
         augment: draw LSS's augmentation and drop cameras (training); else the fixed
             evaluation transform and all six cameras.
         max_keyframes: keep only the first N keyframes (in scene order).
+        depth_targets: also make the LiDAR depth-bin targets of the feature pixels
+            (training with ``optim.depth_weight > 0``); else they are all ``NO_DEPTH``.
 
     Training draws its augmentation from the global torch RNG (one seed per sample), which
     the training checkpoint holds: a resumed run draws the same augmentation (exact with
@@ -118,10 +130,12 @@ class CameraKeyframes(Dataset):
         splits: Sequence[str] | None = None,
         augment: bool = False,
         max_keyframes: int | None = None,
+        depth_targets: bool = False,
     ):
         self.reader = reader
         self.run = run
         self.augment = augment
+        self.depth_targets = depth_targets
         names = [
             n for n in reader.scene_names() if splits is None or reader.split_of_scene(n) in splits
         ]
@@ -163,6 +177,13 @@ class CameraKeyframes(Dataset):
         sample: dict[str, Any] = camera_inputs(images, cams, keyframe, transforms)
         sample["target"] = keyframe_target(keyframe, self.run)[None]
         sample["index"] = i
+        fh, fw = lift.feature_shape
+        depth = np.full((len(cams), fh, fw), NO_DEPTH, dtype=np.int64)
+        if self.depth_targets:
+            points = lidar_world_points(keyframe, load_lidar_points(keyframe.lidar))
+            for j, (cam, t) in enumerate(zip(cams, transforms, strict=True)):
+                depth[j] = depth_bin_target(points, cam, t.input_from_image(), lift)
+        sample["depth"] = depth
         return sample
 
 
@@ -175,4 +196,5 @@ def collate_keyframes(samples: Sequence[dict[str, Any]]) -> CameraBatch:
         ego_from_camera=torch.from_numpy(np.stack([s["ego_from_camera"] for s in samples])),
         target=torch.from_numpy(np.stack([s["target"] for s in samples])),
         index=torch.tensor([s["index"] for s in samples], dtype=torch.int64),
+        depth=torch.from_numpy(np.stack([s["depth"] for s in samples])),
     )

@@ -83,3 +83,29 @@ def ego_points(
     trans = ego_from_camera[..., :3, 3].to(dtype)
     out = torch.einsum("bnij,bndhwj->bndhwi", rot, cam) + trans[:, :, None, None, None, :]
     return out.float().reshape(b, n, *frustum_uvd.shape[:3], 3)
+
+
+def ground_depth(points: torch.Tensor, frustum_uvd: torch.Tensor) -> torch.Tensor:
+    """Depth along the optical axis at which each feature pixel's ray meets the ground plane
+    z = 0 of the flat ego frame (the ego pose's height).
+
+    A frustum point's ego z is affine in its depth, ``z(d) = z0 + k d``; the ray meets the
+    ground at ``-z0 / k`` when it points down (``k < 0``), else never (inf).
+
+    Args:
+        points: (B, N, D, fH, fW, 3) :func:`ego_points` of ``frustum_uvd``.
+        frustum_uvd: (D, fH, fW, 3) from :func:`frustum` (D >= 2).
+
+    Returns:
+        (B, N, fH, fW) float32 depths in metres, inf where the ray does not meet the ground
+        ahead of the camera.
+    """
+    d0 = float(frustum_uvd[0, 0, 0, 2])
+    d1 = float(frustum_uvd[-1, 0, 0, 2])
+    z0, z1 = points[:, :, 0, ..., 2], points[:, :, -1, ..., 2]
+    slope = (z1 - z0) / (d1 - d0)
+    at_zero = z0 - slope * d0
+    down = slope < -1e-6
+    safe = torch.where(down, slope, -torch.ones_like(slope))
+    depth = -at_zero / safe
+    return torch.where(down & (depth > 0), depth, torch.full_like(depth, math.inf)).float()

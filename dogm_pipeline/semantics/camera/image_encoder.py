@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from dogm_pipeline.errors import ConfigError
@@ -107,9 +108,25 @@ class TinyTrunk(nn.Module):
         return self.body(x)
 
 
+#: Ground depths are given to the depth head over ``depth_max_m`` and clipped to this.
+GROUND_DEPTH_CLIP = 2.0
+
+
 class ImageEncoder(nn.Module):
     """(B, 3, H, W) normalised images -> (B, D, fH, fW) depth probabilities and the lifted
-    (B, C, D, fH, fW) frustum features ``depth * context``."""
+    (B, C, D, fH, fW) frustum features ``depth * context``.
+
+    With ``lift.ground_prior`` the depth head also reads, per feature pixel, the depth ``g``
+    at which its ray meets the ground plane (two channels: ``g / depth_max_m`` clipped to
+    :data:`GROUND_DEPTH_CLIP`, and whether ``g`` lies within the bins) through a 3 x 3
+    conv-BN-ReLU, and adds ``softplus(gate) * -|d_k - g| / depth_step_m`` to the logit of
+    every bin centre ``d_k``, with ``gate`` one more output channel of the head. A
+    translation-equivariant trunk cannot know where the ground is in an image that the
+    augmentation crops, resizes and rotates; the calibration knows it.
+    """
+
+    #: (D,) depth-bin centres, metres (a buffer)
+    bin_centres_m: torch.Tensor
 
     def __init__(self, lift: LiftConfig, backbone_weights: str = ""):
         super().__init__()
@@ -122,13 +139,44 @@ class ImageEncoder(nn.Module):
                 raise ConfigError("--backbone-weights is for the efficientnet-b0 trunk only")
             trunk = TinyTrunk(lift.trunk_channels)
         self.trunk = trunk
-        self.depth_net = nn.Conv2d(
-            int(trunk.out_channels), lift.depth_bins + lift.context_channels, 1
-        )
+        cin = int(trunk.out_channels)
+        outputs = lift.depth_bins + lift.context_channels
+        self.depth_net: nn.Module
+        if lift.ground_prior:
+            self.depth_net = nn.Sequential(
+                _conv_bn_relu(cin + 2, cin), nn.Conv2d(cin, outputs + 1, 1)
+            )
+        else:
+            self.depth_net = nn.Conv2d(cin, outputs, 1)
+        centres = lift.depth_min_m + (torch.arange(lift.depth_bins) + 0.5) * lift.depth_step_m
+        self.register_buffer("bin_centres_m", centres.float(), persistent=False)
 
-    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        x = self.depth_net(self.trunk(images))
+    def forward(
+        self, images: torch.Tensor, ground_depth_m: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Depth probabilities and lifted features.
+
+        Args:
+            images: (B, 3, H, W) normalised network inputs.
+            ground_depth_m: (B, 1, fH, fW) float32 depth along the optical axis at which each
+                feature pixel's ray meets the ground plane (inf where it does not); required
+                with ``lift.ground_prior``, ignored without.
+        """
+        features = self.trunk(images)
         d = self.lift.depth_bins
-        depth = x[:, :d].softmax(dim=1)
-        context = x[:, d:]
+        if not self.lift.ground_prior:
+            x = self.depth_net(features)
+            logits = x[:, :d]
+        else:
+            if ground_depth_m is None:
+                raise ValueError("lift.ground_prior needs the ground depth of every pixel")
+            g = ground_depth_m.to(features.dtype)
+            g_in = (g / self.lift.depth_max_m).clamp(0.0, GROUND_DEPTH_CLIP)
+            hits = (g < self.lift.depth_max_m).to(features.dtype)
+            x = self.depth_net(torch.cat([features, g_in, hits], dim=1))
+            prior = -(self.bin_centres_m[None, :, None, None] - g).abs() / self.lift.depth_step_m
+            prior = prior.clamp_min(-float(d))  # rays above the horizon: g = inf
+            logits = x[:, :d] + F.softplus(x[:, -1:]) * prior
+        depth = logits.softmax(dim=1)
+        context = x[:, d : d + self.lift.context_channels]
         return depth, depth.unsqueeze(1) * context.unsqueeze(2)

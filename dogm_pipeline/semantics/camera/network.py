@@ -7,7 +7,7 @@ from torch import nn
 
 from dogm_pipeline.semantics.camera.bev_encoder import build_bev_encoder
 from dogm_pipeline.semantics.camera.config import CameraModelConfig
-from dogm_pipeline.semantics.camera.geometry import ego_points, frustum
+from dogm_pipeline.semantics.camera.geometry import ego_points, frustum, ground_depth
 from dogm_pipeline.semantics.camera.image_encoder import ImageEncoder
 from dogm_pipeline.semantics.camera.splat import splat
 
@@ -36,15 +36,21 @@ class LiftSplatShoot(nn.Module):
         input_from_image: torch.Tensor,
         intrinsics: torch.Tensor,
         ego_from_camera: torch.Tensor,
-    ) -> torch.Tensor:
-        """(B, C, cells, cells) float32 splatted features (arguments as in :meth:`forward`)."""
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, C, cells, cells) float32 splatted features and the (B, N, D, fH, fW) depth
+        probabilities of the lift (arguments as in :meth:`forward`)."""
         b, n = images.shape[:2]
-        _, lifted = self.encoder(images.flatten(0, 1))
+        with torch.autocast(images.device.type, enabled=False):
+            points = ego_points(self.frustum, input_from_image, intrinsics, ego_from_camera)
+        ground = ground_depth(points, self.frustum) if self.config.lift.ground_prior else None
+        depth, lifted = self.encoder(
+            images.flatten(0, 1), None if ground is None else ground.flatten(0, 1)[:, None]
+        )
         c = lifted.shape[1]
         feats = lifted.reshape(b, n, c, -1).permute(0, 1, 3, 2).reshape(b, -1, c)
         with torch.autocast(images.device.type, enabled=False):
-            points = ego_points(self.frustum, input_from_image, intrinsics, ego_from_camera)
-            return splat(points.reshape(b, -1, 3), feats, self.config.bev, self.config.splat)
+            bev = splat(points.reshape(b, -1, 3), feats, self.config.bev, self.config.splat)
+        return bev, depth.reshape(b, n, *depth.shape[1:])
 
     def forward(
         self,
@@ -52,8 +58,9 @@ class LiftSplatShoot(nn.Module):
         input_from_image: torch.Tensor,
         intrinsics: torch.Tensor,
         ego_from_camera: torch.Tensor,
-    ) -> torch.Tensor:
-        """Vehicle logits.
+        return_depth: bool = False,
+    ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+        """Vehicle logits (and the lift's depth probabilities when ``return_depth``).
 
         Args:
             images: (B, N, 3, H, W) float32, ImageNet-normalised RGB network inputs.
@@ -62,8 +69,9 @@ class LiftSplatShoot(nn.Module):
             ego_from_camera: (B, N, 4, 4) camera -> the keyframe's flat ego frame, metres.
 
         Returns:
-            (B, 1, cells, cells) logits on the BEV grid (rows back, columns right).
+            (B, 1, cells, cells) logits on the BEV grid (rows back, columns right); with
+            ``return_depth`` also (B, N, D, fH, fW) depth probabilities.
         """
-        return self.bev_encoder(
-            self.bev_features(images, input_from_image, intrinsics, ego_from_camera)
-        )
+        bev, depth = self.bev_features(images, input_from_image, intrinsics, ego_from_camera)
+        logits = self.bev_encoder(bev)
+        return (logits, depth) if return_depth else logits

@@ -16,6 +16,7 @@ from torch import nn
 
 from dogm_pipeline.semantics.camera.config import CameraRunConfig
 from dogm_pipeline.semantics.camera.data import CameraBatch, CameraKeyframes, collate_keyframes
+from dogm_pipeline.semantics.camera.depth_target import NO_DEPTH
 from dogm_pipeline.semantics.camera.metrics import IouCounter
 from dogm_pipeline.semantics.camera.network import LiftSplatShoot
 from dogm_pipeline.semantics.camera.optim import ScheduledAdam
@@ -32,14 +33,46 @@ _PANEL_GAP_PX = 2
 
 
 @dataclass(frozen=True)
+class CameraOutput:
+    """What the network returns in training: (B, 1, cells, cells) vehicle logits and, when
+    the depth loss is on, the lift's (B, N, D, fH, fW) depth probabilities."""
+
+    logits: torch.Tensor
+    depth: torch.Tensor | None = None
+
+
+@dataclass(frozen=True)
 class CameraLoss:
-    """BCE with logits and LSS's positive weight; the batch IoU for the logs."""
+    """BCE with logits and LSS's positive weight, plus ``depth_weight`` times the depth cross
+    entropy when that is on; the batch IoU for the logs."""
 
     total: torch.Tensor
+    bce: torch.Tensor
+    depth: torch.Tensor | None
     iou: float
 
     def scalars(self) -> dict[str, float]:
-        return {"bce": float(self.total.detach()), "batch_iou": self.iou}
+        out = {"bce": float(self.bce.detach()), "batch_iou": self.iou}
+        if self.depth is not None:
+            out["depth_ce"] = float(self.depth.detach())
+        return out
+
+
+def depth_cross_entropy(depth: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean negative log-probability of the target bin over the feature pixels that have one.
+
+    Args:
+        depth: (B, N, D, fH, fW) depth probabilities.
+        target: (B, N, fH, fW) int64 bins, ``NO_DEPTH`` where none.
+
+    Returns:
+        Scalar float32 (0 when no pixel has a target).
+    """
+    logp = torch.log(depth.float().clamp_min(1e-6)).flatten(0, 1)
+    flat = target.flatten(0, 1)
+    if not bool((flat != NO_DEPTH).any()):
+        return logp.sum() * 0.0
+    return F.nll_loss(logp, flat, ignore_index=NO_DEPTH)
 
 
 def bev_panel(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -100,18 +133,26 @@ class CameraTask:
     def describe(self, batch: CameraBatch) -> str:
         return f"keyframes {batch.index.tolist()} of the dataset"
 
-    def forward(self, model: nn.Module, batch: CameraBatch) -> torch.Tensor:
-        return model(*batch.geometry())
+    def forward(self, model: nn.Module, batch: CameraBatch) -> CameraOutput:
+        if self.run.optim.depth_weight > 0:
+            logits, depth = model(*batch.geometry(), return_depth=True)
+            return CameraOutput(logits, depth)
+        return CameraOutput(model(*batch.geometry()))
 
-    def loss(self, output: torch.Tensor, batch: CameraBatch) -> CameraLoss:
-        pos_weight = torch.tensor(self.run.optim.pos_weight, device=output.device)
+    def loss(self, output: CameraOutput, batch: CameraBatch) -> CameraLoss:
+        logits = output.logits
+        pos_weight = torch.tensor(self.run.optim.pos_weight, device=logits.device)
         bce = F.binary_cross_entropy_with_logits(
-            output.float(), batch.target, pos_weight=pos_weight
+            logits.float(), batch.target, pos_weight=pos_weight
         )
-        return CameraLoss(total=bce, iou=IouCounter.batch_iou(output, batch.target))
+        depth = None if output.depth is None else depth_cross_entropy(output.depth, batch.depth)
+        total = bce if depth is None else bce + self.run.optim.depth_weight * depth
+        return CameraLoss(
+            total=total, bce=bce, depth=depth, iou=IouCounter.batch_iou(logits, batch.target)
+        )
 
     def log_scalars(
-        self, writer: RunWriter, step: int, terms: CameraLoss, output: torch.Tensor
+        self, writer: RunWriter, step: int, terms: CameraLoss, output: CameraOutput
     ) -> None:
         return None
 
@@ -121,10 +162,11 @@ class CameraTask:
         step: int,
         model: nn.Module,
         batch: CameraBatch,
-        output: torch.Tensor,
+        output: CameraOutput,
     ) -> None:
-        for i in range(min(2, output.shape[0])):
-            writer.image(f"bev/{i}", bev_panel(output[i, 0], batch.target[i, 0]), step)
+        logits = output.logits
+        for i in range(min(2, logits.shape[0])):
+            writer.image(f"bev/{i}", bev_panel(logits[i, 0], batch.target[i, 0]), step)
             first = batch.images[i, 0].detach().float().cpu()
             writer.image(
                 f"camera/{i}", (first - first.min()) / (first.max() - first.min() + 1e-6), step
@@ -170,6 +212,7 @@ def train_camera(
         splits=None if split is None else [split],
         augment=True,
         max_keyframes=max_keyframes,
+        depth_targets=run.optim.depth_weight > 0,
     )
     result = fit(
         CameraTask(run, total_steps=run_steps(config, len(dataset), run.optim.batch_size)),

@@ -9,7 +9,12 @@ import torch
 from nuscenes.utils.geometry_utils import view_points
 
 from dogm_pipeline.semantics.camera.augment import eval_transform, sample_transform
-from dogm_pipeline.semantics.camera.geometry import ego_points, flat_ego_from_camera, frustum
+from dogm_pipeline.semantics.camera.geometry import (
+    ego_points,
+    flat_ego_from_camera,
+    frustum,
+    ground_depth,
+)
 from dogm_pipeline.semantics.camera.presets import camera_preset
 from dogm_pipeline.sensors import NuScenesReader
 from dogm_pipeline.synthetic import VERSION as SYNTH_VERSION
@@ -71,3 +76,32 @@ def test_the_warped_image_agrees_with_the_matrix() -> None:
         w = out[vv, uu]
         centroid = np.array([(uu + 0.5) @ w / w.sum(), (vv + 0.5) @ w / w.sum()])
         np.testing.assert_allclose(centroid, want[:2], atol=0.6)
+
+
+def test_ground_depth_is_where_the_ray_meets_the_ground(keyframe_and_cameras) -> None:
+    keyframe, cams = keyframe_and_cameras
+    fr = frustum(LIFT)
+    depths = fr[:, 0, 0, 2].double()
+    for cam in cams:
+        post = eval_transform((cam.width_px, cam.height_px), LIFT, AUG).input_from_image()
+        pts = ego_points(
+            fr,
+            torch.tensor(post)[None, None],
+            torch.tensor(cam.intrinsics)[None, None],
+            torch.tensor(flat_ego_from_camera(cam, keyframe))[None, None],
+        )
+        g = ground_depth(pts, fr)[0, 0].double()
+        z = pts[0, 0, ..., 2].double()  # (D, fH, fW)
+        # the lowest feature row looks down at the ground near the car, the top one above it
+        assert torch.isfinite(g[-1]).all() and (g[-1] < 20).all(), cam.channel
+        assert torch.isinf(g[0]).all(), cam.channel
+        inside = torch.isfinite(g) & (g > depths[0]) & (g < depths[-1])
+        assert inside.any()
+        # z is affine in depth along a ray: interpolated at g it is zero
+        slope = (z[-1] - z[0]) / (depths[-1] - depths[0])
+        z_at_g = z[0] + slope * (g - depths[0])
+        assert z_at_g[inside].abs().max() < 1e-3
+        # and it lies between the bins whose z change sign
+        i, j = torch.nonzero(inside)[0].tolist()
+        k = int(torch.searchsorted(depths, g[i, j]))
+        assert z[k - 1, i, j] >= 0 >= z[k, i, j]

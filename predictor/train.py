@@ -23,6 +23,7 @@ from predictor.config import FlowGuidedConfig, RunConfig
 from predictor.data.batch import WindowBatch
 from predictor.engine import DEFAULT_TRAIN_STEPS, TrainConfig, TrainResult, epoch_batches, fit
 from predictor.engine import resolve_device as resolve_device
+from predictor.engine.run_task import RunConfigTask
 from predictor.engine.tensorboard import RunWriter
 from predictor.losses import LossTerms, compute_losses
 from predictor.model import ModelOutput, build_model, future_gt_tensor
@@ -55,33 +56,13 @@ def forward_train(model: nn.Module, run: RunConfig, batch: WindowBatch) -> Model
 
 
 @dataclass(frozen=True)
-class PredictorTask:
+class PredictorTask(RunConfigTask):
     """The predictor's model, loss and logging for :func:`predictor.engine.loop.fit`."""
 
     run: RunConfig
     sample_name: str = "windows"
     #: a fixed window (its view and a batch of it) drawn with every set of images
     preview: tuple[WindowView, WindowBatch] | None = None
-
-    @property
-    def batch_size(self) -> int:
-        return self.run.optim.batch_size
-
-    @property
-    def grad_clip_norm(self) -> float | None:
-        return self.run.optim.grad_clip_norm
-
-    def config_json(self) -> str:
-        return self.run.to_json()
-
-    def resume_mismatch(self, saved_config_json: str) -> str | None:
-        saved = RunConfig.from_json(saved_config_json)
-        if saved == self.run:
-            return None
-        return (
-            f"preset {saved.preset!r}, batch {saved.optim.batch_size}; resume with the same "
-            "preset and batch size, or train into a new --out"
-        )
 
     def build_model(self) -> nn.Module:
         return build_model(self.run.model)

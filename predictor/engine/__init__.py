@@ -2,6 +2,7 @@
 
 - :mod:`~predictor.engine.config`: :class:`TrainConfig`, how long and how to train;
 - :mod:`~predictor.engine.loop`: :func:`fit` and the :class:`TrainTask` a stage implements;
+- :mod:`~predictor.engine.run_task`: the part of a task that follows from its run config;
 - :mod:`~predictor.engine.checkpoint`: run directories, atomic checkpoints, ``weights_only`` reads;
 - :mod:`~predictor.engine.distributed`: one process or DDP under torchrun, the device;
 - :mod:`~predictor.engine.schedule`: the data order, a pure function of (seed, epoch, rank);

@@ -25,6 +25,7 @@ from dogm_pipeline.sensors import NuScenesReader
 from predictor.engine import TrainConfig, TrainResult, fit
 from predictor.engine.checkpoint import atomic_write_text
 from predictor.engine.distributed import init_distributed
+from predictor.engine.run_task import RunConfigTask
 from predictor.engine.schedule import epoch_batches
 from predictor.engine.tensorboard import RunWriter
 
@@ -85,7 +86,7 @@ def bev_panel(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 
 @dataclass(frozen=True)
-class CameraTask:
+class CameraTask(RunConfigTask):
     """The camera model's network, loss and logging for :func:`predictor.engine.loop.fit`.
 
     Attributes:
@@ -97,26 +98,6 @@ class CameraTask:
     run: CameraRunConfig
     sample_name: str = "keyframes"
     total_steps: int | None = None
-
-    @property
-    def batch_size(self) -> int:
-        return self.run.optim.batch_size
-
-    @property
-    def grad_clip_norm(self) -> float | None:
-        return self.run.optim.grad_clip_norm
-
-    def config_json(self) -> str:
-        return self.run.to_json()
-
-    def resume_mismatch(self, saved_config_json: str) -> str | None:
-        saved = CameraRunConfig.from_json(saved_config_json)
-        if saved == self.run:
-            return None
-        return (
-            f"preset {saved.preset!r}, batch {saved.optim.batch_size}; resume with the same "
-            "preset and batch size, or train into a new --out"
-        )
 
     def build_model(self) -> nn.Module:
         return LiftSplatShoot(self.run.model, self.run.backbone_weights)

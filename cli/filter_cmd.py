@@ -35,6 +35,12 @@ CONFIG_OPT = typer.Option(
 SMALL_OPT = typer.Option(
     False, "--small", help="Start from FilterConfig.small() (0.2 m, 400 cells, 2e5 particles)."
 )
+LIDAR_RATE_OPT = typer.Option(
+    "auto",
+    "--lidar-rate",
+    help="LiDAR records to filter: auto (20 Hz sweeps where every file is present, else "
+    "keyframes), sweeps (20 Hz, all files required) or keyframes (2 Hz).",
+)
 
 
 @handle_errors
@@ -45,16 +51,18 @@ def filter_scene(
     out: Path = typer.Option(..., "--out", help="Output folder for the npz grids and PNGs."),
     config: Path | None = CONFIG_OPT,
     small: bool = SMALL_OPT,
+    lidar_rate: str = LIDAR_RATE_OPT,
 ) -> None:
     """Filter one scene; write its keyframe grids (npz) and pictures (states, velocity)."""
     from rich.progress import Progress
 
+    from dogm_pipeline.evaluation.dataset import check_lidar_rate
     from dogm_pipeline.filter import run_scene
     from dogm_pipeline.filter.export import write_frames
     from dogm_pipeline.sensors.nuscenes_reader import NuScenesReader
 
     cfg = _load_config(config, small)
-    record = NuScenesReader(dataroot, version).scene(scene)
+    record = NuScenesReader(dataroot, version).scene(scene, lidar_rate=check_lidar_rate(lidar_rate))
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task(
             f"filtering {scene} ({record.lidar_rate})", total=len(record.lidar)
@@ -120,14 +128,17 @@ def eval_filter(
     scenes: str = typer.Option("", "--scenes", help="Comma-separated scene names (default: all)."),
     config: Path | None = CONFIG_OPT,
     small: bool = SMALL_OPT,
+    lidar_rate: str = LIDAR_RATE_OPT,
 ) -> None:
     """Accuracy of the filter against the synthetic truth file or the annotations."""
-    from dogm_pipeline.evaluation import evaluate_dataset
+    from dogm_pipeline.evaluation.dataset import check_lidar_rate, evaluate_dataset
 
     cfg = _load_config(config, small)
     names = [s.strip() for s in scenes.split(",") if s.strip()] or None
     if as_json:
-        report = evaluate_dataset(dataroot, version, cfg, scenes=names)
+        report = evaluate_dataset(
+            dataroot, version, cfg, scenes=names, lidar_rate=check_lidar_rate(lidar_rate)
+        )
         # strict JSON: metrics that do not apply (e.g. free/occupied agreement on real data) are null
         clean = {
             k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in report.items()
@@ -140,6 +151,7 @@ def eval_filter(
             version,
             cfg,
             scenes=names,
+            lidar_rate=check_lidar_rate(lidar_rate),
             on_scene=lambda n, i, k: console.print(f"scored {n} ({i + 1}/{k})"),
         )
     table = Table(title=f"filter accuracy ({report['truth']}, {report['lidar_rate']})")

@@ -4,14 +4,32 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast, get_args
 
+from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.evaluation.annotations import score_annotations
 from dogm_pipeline.evaluation.counts import EvalCounts
 from dogm_pipeline.evaluation.synthetic_truth import score_synthetic
 from dogm_pipeline.filter.config import FilterConfig
 from dogm_pipeline.filter.frames import iter_scene
 from dogm_pipeline.synthetic.truth import TRUTH_DIR
+
+if TYPE_CHECKING:
+    from dogm_pipeline.sensors.nuscenes_reader import LidarRate
+
+
+def check_lidar_rate(value: str) -> LidarRate:
+    """``value`` as a LiDAR rate of ``NuScenesReader.scene`` (auto, sweeps, keyframes).
+
+    Raises:
+        ConfigError: any other value.
+    """
+    from dogm_pipeline.sensors import nuscenes_reader
+
+    rates = get_args(nuscenes_reader.LidarRate)
+    if value not in rates:
+        raise ConfigError(f"--lidar-rate must be one of {', '.join(rates)}, got {value!r}")
+    return cast("LidarRate", value)
 
 
 def evaluate_dataset(
@@ -20,18 +38,25 @@ def evaluate_dataset(
     config: FilterConfig,
     *,
     scenes: Sequence[str] | None = None,
+    lidar_rate: str = "auto",
     on_scene: Callable[[str, int, int], None] | None = None,
 ) -> dict[str, Any]:
-    """Run the filter on the scenes of a dataroot and score it; returns the report dict."""
+    """Run the filter on the scenes of a dataroot and score it; returns the report dict.
+
+    ``lidar_rate``: the LiDAR records the filter reads (``NuScenesReader.scene``):
+    ``"sweeps"`` (20 Hz, every file required), ``"keyframes"`` (2 Hz) or ``"auto"``
+    (sweeps where every file is present); the report's ``lidar_rate`` says what was read.
+    """
     from dogm_pipeline.sensors.nuscenes_reader import NuScenesReader
 
+    rate = check_lidar_rate(lidar_rate)
     reader = NuScenesReader(dataroot, version)
     names = list(scenes) if scenes else reader.scene_names()
     truth_dir = Path(dataroot) / TRUTH_DIR
     synthetic = truth_dir.is_dir()
     counts = EvalCounts()
     for i, name in enumerate(names):
-        scene = reader.scene(name)
+        scene = reader.scene(name, lidar_rate=rate)
         frames = iter_scene(scene, config)  # scored as they come, not kept
         if synthetic:
             score_synthetic(frames, truth_dir / f"{name}.npz", counts)

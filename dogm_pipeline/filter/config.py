@@ -46,6 +46,11 @@ class SensorModelConfig:
     #: occupied mass at the nearest obstacle return, spread by a Gaussian in range
     occupied_mass: float = 0.95
     occupied_sigma_m: float = 0.12
+    #: every obstacle return of an azimuth bin adds its Gaussian of occupied mass, not only
+    #: the nearest (free space still ends at the nearest): the 32 beams see over and past
+    #: low or thin obstacles (pedestrians, bicycles, bollards, low walls), which would
+    #: otherwise hide what stands behind them in the whole bin (docs/filter.md)
+    occupy_all_returns: bool = True
     #: free mass between the sensor and the first obstacle / the farthest ground return
     free_mass: float = 0.8
     #: observed masses are clipped to [mass_clip, 1 - mass_clip]
@@ -58,6 +63,12 @@ class SensorModelConfig:
     #: a coarse cell whose ground is more than this above its neighbourhood's lowest
     #: ground (plus ``ground_slope`` per metre) is replaced by the neighbourhood estimate
     ground_max_step_m: float = 0.4
+    #: a coarse cell more than ``ground_max_step_m`` below the median ground of its 3x3
+    #: neighbourhood takes that median first: real sweeps hold returns metres below the
+    #: ground (reflections off wet road, glass and car bodies), and one such cell would
+    #: become the "lowest" ground of its neighbours above, which turns their ground rings
+    #: into obstacles that move with the ego (docs/filter.md)
+    ground_reject_low: bool = True
     #: obstacles are points this far above the local ground; below ``-below_ground_m``
     #: points are dropped as noise / reflections
     obstacle_min_height_m: float = 0.25
@@ -126,6 +137,17 @@ class FilterConfig:
     #: no new-born mass in cells whose posterior occupied mass is below this: the clipped
     #: masses of free and unobserved cells (~1e-4) would otherwise draw most of the births
     birth_min_occ: float = 0.1
+    #: in cells seen for the first time the birth probability rises to 1: p_B + (1 - p_B) *
+    #: u, u = clip(1 - (m_occ_prev + m_free_prev + m_occ_pred) / first_sight_known_mass,
+    #: 0, 1) with the previous cycle's posterior masses and this cycle's predicted one (a
+    #: cell known or predicted at least that much keeps p_B). Particles that drift into
+    #: space nobody has seen meet no test; when that space comes into view occupied, the
+    #: plain split (p_B = 0.02) hands most of its mass to the few that landed there. Where
+    #: the grid knew and predicted (next to) nothing they keep m_O times what they
+    #: predicted; the cells a tracked object moves into keep its particles' mass
+    #: (docs/filter.md)
+    first_sight_birth: bool = True
+    first_sight_known_mass: float = 0.2
     #: white-acceleration process noise: spectral density q = accel_noise_mps2**2 * 0.1 s,
     #: i.e. a velocity random walk of accel_noise_mps2 * 0.1 m/s per 0.1 s (at any rate)
     accel_noise_mps2: float = 2.0
@@ -166,6 +188,14 @@ class FilterConfig:
     dynamic_mahalanobis_sq: float = 4.0
     #: added to the velocity covariance diagonal in the Mahalanobis gate, (m/s)^2
     velocity_cov_floor_mps2: float = 0.01
+    #: P_D counts only the mass with evidence of motion: rho_p * pi_dyn (the persistent
+    #: particles, which the measurements have tested; the new-born mass, velocities drawn
+    #: from the prior, counts as static), and all of m_occ in the regions the refutation
+    #: found moving (False: P_D = m_occ * pi_dyn). Where occupancy appears (a cell seen for
+    #: the first time, or one measured free before) the few particles predicted into it
+    #: hold a small share of its mass, and they are moving ones from elsewhere
+    #: (docs/filter.md)
+    persistent_dynamic: bool = True
     #: output velocity: "none" (each cell its particles' mean) or "rigid" (each 8-connected
     #: region of dynamic cells gets the information-weighted mean of its cells, the
     #: covariances floored by fusion_cov_floor_mps2 (>= 1e-4) on the diagonal; regions
@@ -183,10 +213,12 @@ class FilterConfig:
     #: measured occupied where the grid's free mass was >= refutation_free_mass, is matched
     #: against the newest measurement at least refutation_baseline_s old (at most
     #: refutation_max_age_s) over shifts up to refutation_max_speed_mps x age (at most
-    #: refutation_max_shift_cells). It moved when its best shift implies >=
-    #: refutation_min_speed_mps and lowers the zero shift's mismatch by >=
-    #: refutation_min_gain_cells coarse cells and to <= refutation_max_ratio of it; then its
-    #: cells' particles slower than dynamic_speed_mps give their weight to the faster ones
+    #: refutation_max_shift_cells; 50 cells reach 20 m/s at 2 Hz, and radii above 8 cells
+    #: are searched in two levels, so the search costs about the same at any rate). It
+    #: moved when its best shift implies >= refutation_min_speed_mps and lowers the zero
+    #: shift's mismatch by >= refutation_min_gain_cells coarse cells and to <=
+    #: refutation_max_ratio of it; then its cells' particles slower than dynamic_speed_mps
+    #: give their weight to the faster ones
     static_refutation: bool = True
     refutation_cell_m: float = 0.2
     refutation_occupied_mass: float = 0.5
@@ -194,13 +226,32 @@ class FilterConfig:
     refutation_max_age_s: float = 1.0
     refutation_min_speed_mps: float = 1.0
     refutation_max_speed_mps: float = 20.0
-    refutation_max_shift_cells: int = 16
+    refutation_max_shift_cells: int = 50
     refutation_min_cells: int = 6
     refutation_max_cells: int = 4000
     refutation_min_gain_cells: int = 6
     refutation_max_ratio: float = 0.4
     refutation_free_mass: float = 0.5
     refutation_min_entered_cells: int = 16
+    #: a region cell matches a reference cell (and back) within this many coarse cells (0
+    #: or 1), where the slowest motion the test must see (refutation_min_speed_mps x age)
+    #: moves a region by more than twice that (2 Hz keyframes, not 20 Hz sweeps): two
+    #: scans half a second apart sample a thin face at different places, and with exact
+    #: matching a face one cell wide overlaps its moved copy only where the sub-cell
+    #: offsets agree, which leaves half of a moving bus unmatched at its true shift. With
+    #: the tolerance a small region also matches clutter by chance, so its best shift must
+    #: lower the mismatch by refutation_min_gain_fraction of its cells: a parked car's zero
+    #: shift misses only a few of them, a moved object's most, and still about half when
+    #: it moves along a long visible side, which slides along itself (docs/filter.md)
+    refutation_tolerance_cells: int = 1
+    refutation_min_gain_fraction: float = 0.4
+    #: in moved regions also the particles far from the region's velocity (its best shift /
+    #: age) give their weight away, not only the slow ones: the gate is the shift's
+    #: resolution, (tolerance + 1) cells / age, plus max_accel_mps2 x age / 2. At 2 Hz the
+    #: shift measures a moving object's velocity to 0.8 m/s, while its particles, drawn from
+    #: the broad birth prior and tested by one thin face every 0.5 s, take seconds to find
+    #: it (the aperture problem; docs/filter.md)
+    refutation_velocity_gate: bool = True
     #: white-acceleration process noise of the particles in regions the refutation found
     #: moving (accel_noise_mps2 elsewhere): after resampling, their non-static particles
     #: get the extra velocity noise of the difference of the spectral densities. Objects
@@ -208,6 +259,12 @@ class FilterConfig:
     #: also shake static cells (docs/filter.md). No effect when it is <= accel_noise_mps2
     #: or without static_refutation
     manoeuvre_accel_noise_mps2: float = 10.0
+    #: the manoeuvre noise's velocity std per cycle is capped at this / dt: over one cycle
+    #: it may spread the particles by about the width of a face's occupied band
+    #: (occupied_sigma_m), no more. At 20 Hz the cap (3 m/s) is far above the noise
+    #: (0.7 m/s); at 2 Hz keyframes the white noise (2.2 m/s, 1.1 m over 0.5 s) would
+    #: throw most particles of a moving object off its faces at the next measurement
+    manoeuvre_max_spread_m: float = 0.15
     #: seed of the counter-based random numbers
     seed: int = 0
     sensor: SensorModelConfig = field(default_factory=SensorModelConfig)
@@ -226,6 +283,7 @@ class FilterConfig:
         _check_range("free_discount", self.free_discount, 0.0, 1.0)
         _check_range("birth_prob", self.birth_prob, 0.0, 1.0, open_lo=True)
         _check_range("birth_min_occ", self.birth_min_occ, 0.0, 1.0)
+        _check_range("first_sight_known_mass", self.first_sight_known_mass, 0.0, 1.0, open_lo=True)
         _check_range("accel_noise_mps2", self.accel_noise_mps2, 0.0, 100.0)
         _check_range("max_speed_mps", self.max_speed_mps, 0.0, 200.0, open_lo=True)
         if self.motion_model not in MOTION_MODELS:
@@ -268,13 +326,16 @@ class FilterConfig:
         )
         _check_range("refutation_max_ratio", self.refutation_max_ratio, 0.0, 1.0)
         _check_range("refutation_free_mass", self.refutation_free_mass, 0.0, 1.0)
+        _check_range("refutation_min_gain_fraction", self.refutation_min_gain_fraction, 0.0, 10.0)
         _check_range("manoeuvre_accel_noise_mps2", self.manoeuvre_accel_noise_mps2, 0.0, 100.0)
+        _check_range("manoeuvre_max_spread_m", self.manoeuvre_max_spread_m, 0.0, 100.0)
         for name, lo, hi in (
             ("refutation_max_shift_cells", 1, 256),
             ("refutation_min_cells", 1, 2**30),
             ("refutation_max_cells", 1, 2**30),
             ("refutation_min_gain_cells", 1, 2**30),
             ("refutation_min_entered_cells", 0, 2**30),
+            ("refutation_tolerance_cells", 0, 1),
         ):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:

@@ -1,9 +1,10 @@
 """DOGM output frames (CONVENTIONS.md §3) and the scene runner.
 
 Four states per cell (float32, sum 1): P_F = m_F, P_U = 1 - m_O - m_F,
-P_D = m_O * pi_dyn, P_S = m_O * (1 - pi_dyn). The velocity is the cells' particle mean,
-fused per rigid region of dynamic cells when FilterConfig.velocity_fusion is "rigid"
-(filter/fusion.py).
+P_D = rho_p * pi_dyn (m_O in the regions the refutation found moving;
+FilterConfig.persistent_dynamic) or m_O * pi_dyn, P_S = m_O - P_D. The velocity is the
+cells' particle mean, fused per rigid region of dynamic cells when
+FilterConfig.velocity_fusion is "rigid" (filter/fusion.py).
 """
 
 from __future__ import annotations
@@ -56,9 +57,14 @@ def frame_from_filter(pf: ParticleFilter, timestamp_us: int, sample_token: str) 
     velocity = np.empty((2, size, size), np.float32)
     velocity_cov = np.empty((3, size, size), np.float32)
     velocity_valid = np.empty((size, size), np.bool_)
+    # the cells of the regions the refutation found moving in this cycle
+    moving = np.zeros(0, np.uint8)
+    if cfg.persistent_dynamic and pf.refuter is not None and pf.refuter.moved:
+        moving = np.zeros(pf.ncells, np.uint8)
+        moving[pf.refuter.cells] = 1
     K.output_kernel(
         pf.m_occ, pf.m_free, mom.pi_dyn, mom.mean_world_mps, mom.cov_world_mps2, mom.count,
-        pf.rho_p, states.reshape(4, -1), velocity.reshape(2, -1), velocity_cov.reshape(3, -1),
+        pf.rho_p, moving, cfg.persistent_dynamic, states.reshape(4, -1), velocity.reshape(2, -1), velocity_cov.reshape(3, -1),
         velocity_valid.reshape(-1),
     )  # fmt: skip
     if cfg.velocity_fusion == "rigid":
@@ -94,6 +100,8 @@ def iter_scene(
     *,
     load_points: Callable[[LidarSweep], NDArray[np.float32]] | None = None,
     on_sweep: Callable[[int, int], None] | None = None,
+    on_measure: Callable[[LidarSweep, NDArray[np.float32], NDArray[np.float32]], None]
+    | None = None,
 ) -> Iterator[DogmFrame]:
     """Filter every LiDAR record of the scene in time order, yielding one DogmFrame per
     keyframe as soon as it is made (a caller that scores or writes frames one by one
@@ -105,6 +113,8 @@ def iter_scene(
         load_points: sweep -> (N, >=3) float32 sensor-frame points (default: the reader's
             ``load_lidar_points``, which raises SensorDataError on bad files).
         on_sweep: progress callback ``(i, n)`` after sweep ``i`` of ``n``.
+        on_measure: called with ``(sweep, z_occ, z_free)`` ((H, W) float32 masses of the
+            sweep's measurement) before the sweep's cycle, so before its frame is yielded.
     """
     load = load_points if load_points is not None else _load_default
     if not scene.lidar:
@@ -123,6 +133,8 @@ def iter_scene(
         z_occ, z_free = ism.measure(
             pts, sweep.world_from_ego, sweep.ego_from_lidar, (pose.x_m, pose.y_m)
         )
+        if on_measure is not None:
+            on_measure(sweep, z_occ, z_free)
         pf.step(z_occ, z_free, sweep.timestamp_us, compute_moments=sweep.is_key_frame)
         frame = (
             frame_from_filter(pf, sweep.timestamp_us, sweep.sample_token)

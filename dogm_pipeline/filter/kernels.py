@@ -286,7 +286,8 @@ def ds_combine(mo_p: float, mf_p: float, mo_z: float, mf_z: float) -> tuple[floa
 @njit(parallel=True, cache=True)
 def update_kernel(
     cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob, birth_min_occ,
-    m_occ_out, m_free_out, m_occ_pred_out, rho_b_out, rho_p_out, ratio_out,
+    m_occ_prev, known_mass, m_occ_out, m_free_out, m_occ_pred_out, rho_b_out, rho_p_out,
+    ratio_out,
 ):  # fmt: skip
     """Occupancy prediction, Dempster update and persistent/new-born split in every cell.
 
@@ -298,8 +299,15 @@ def update_kernel(
     new-born mass: their mass stays with the persistent particles, and a cell without any
     (rho_p = rho_b = 0) reports its m_occ for this cycle only. Grids are flat (ncells,)
     float32.
+
+    With ``m_occ_prev`` (the previous posterior m_occ on the current grid; empty: off) the
+    birth probability of a cell is p_B + (1 - p_B) u, u = clip(1 - (m_occ_prev +
+    m_free_prev + m_O,pred) / ``known_mass``, 0, 1): 0 where the previous posterior and the
+    prediction knew at least ``known_mass`` of the cell, 1 where they knew nothing, and
+    there the persistent particles keep m_O times the mass they predicted, no more.
     """
     ncells = m_free_prev.shape[0]
+    first_sight = m_occ_prev.shape[0] > 0
     for c in prange(ncells):
         lo = cell_start[c]
         hi = cell_start[c + 1]
@@ -311,7 +319,11 @@ def update_kernel(
         mo, mf = ds_combine(mo_p, mf_p, float(z_occ[c]), float(z_free[c]))
         rho_b = 0.0
         if mo >= birth_min_occ:  # free cells skip the division
-            rho_b = mo * birth_prob * (1.0 - mo_p) / (mo_p + birth_prob * (1.0 - mo_p))
+            pb = birth_prob
+            if first_sight:
+                known = float(m_occ_prev[c]) + float(m_free_prev[c]) + mo_p
+                pb = birth_prob + (1.0 - birth_prob) * min(max(1.0 - known / known_mass, 0.0), 1.0)
+            rho_b = mo * pb * (1.0 - mo_p) / (mo_p + pb * (1.0 - mo_p))
         # a cell without predicted particles carries only its new-born mass (none below
         # birth_min_occ: that little mass is reported in m_occ but no particle keeps it)
         rho_p = max(mo - rho_b, 0.0) if s > 0.0 else 0.0
@@ -499,23 +511,34 @@ def moments_kernel(
 
 @njit(parallel=True, cache=True)
 def output_kernel(
-    m_occ, m_free, pi_dyn, mean, cov, count, rho_p, states_out, vel_out, cov_out, valid_out,
+    m_occ, m_free, pi_dyn, mean, cov, count, rho_p, moving, persistent_dynamic, states_out,
+    vel_out, cov_out, valid_out,
 ):  # fmt: skip
     """The output grids of a cycle, per cell (CONVENTIONS.md §3), in float64 arithmetic.
 
-    states_out (4, ncells) float32 free, static, dynamic, unknown: m_F, m_O (1 - pi_dyn),
-    m_O pi_dyn, clip(1 - m_O - m_F, 0, 1); vel_out (2, ncells) float32 grid channels of a
-    yaw-0 grid, (along col, along row) = (-vy, -vx) of ``mean`` (2, ncells) world m/s;
-    cov_out (3, ncells) (var_u, var_v, cov_uv) = (var_y, var_x, cov_xy) of ``cov``;
-    valid_out (ncells,) bool: >= 2 persistent particles with weight (``rho_p`` > 0).
+    states_out (4, ncells) float32 free, static, dynamic, unknown: m_F, m_O - P_D, P_D,
+    clip(1 - m_O - m_F, 0, 1). P_D = m_O pi_dyn, or, with ``persistent_dynamic``, the
+    mass that has evidence of motion: min(rho_p, m_O) pi_dyn (the persistent particles,
+    which the measurements have tested; the new-born mass, with velocities drawn from the
+    prior, counts as static), and m_O in the cells where ``moving`` (ncells,) uint8 is 1
+    (regions the refutation found moving, an object-level test that supersedes the cell's
+    Mahalanobis gate; empty: none). vel_out (2, ncells) float32 grid channels of a yaw-0
+    grid, (along col, along row) = (-vy, -vx) of ``mean`` (2, ncells) world m/s; cov_out
+    (3, ncells) (var_u, var_v, cov_uv) = (var_y, var_x, cov_xy) of ``cov``; valid_out
+    (ncells,) bool: >= 2 persistent particles with weight (``rho_p`` > 0).
     """
+    has_moving = moving.shape[0] > 0
     for c in prange(m_occ.shape[0]):
         mo = np.float64(m_occ[c])
         mf = np.float64(m_free[c])
         pi = np.float64(pi_dyn[c])
+        if persistent_dynamic:
+            pd = mo if has_moving and moving[c] else min(np.float64(rho_p[c]), mo) * pi
+        else:
+            pd = mo * pi
         states_out[0, c] = np.float32(mf)
-        states_out[1, c] = np.float32(mo * (1.0 - pi))
-        states_out[2, c] = np.float32(mo * pi)
+        states_out[1, c] = np.float32(mo - pd)
+        states_out[2, c] = np.float32(pd)
         unknown = 1.0 - mo - mf
         states_out[3, c] = np.float32(0.0 if unknown < 0.0 else (1.0 if unknown > 1.0 else unknown))
         vel_out[0, c] = -mean[1, c]

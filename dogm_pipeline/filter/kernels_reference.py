@@ -137,8 +137,9 @@ def ds_combine_reference(mo_p, mf_p, mo_z, mf_z):
 
 
 def update_reference(
-    cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob, birth_min_occ=0.0
-):
+    cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob, birth_min_occ=0.0,
+    m_occ_prev=None, known_mass=0.5,
+):  # fmt: skip
     """Returns (ratio, m_occ, m_free, m_occ_pred, rho_b, rho_p): ratio (float64) = rho_p / sum
     of the cell's weights (0 without particles), the masses float32 like the kernel."""
     ncells = m_free_prev.shape[0]
@@ -148,7 +149,11 @@ def update_reference(
     mo_p = np.minimum(s, survival)
     mf_p = np.minimum(alpha * m_free_prev.astype(np.float64), 1.0 - mo_p)
     mo, mf = ds_combine_reference(mo_p, mf_p, z_occ.astype(np.float64), z_free.astype(np.float64))
-    rho_b = mo * birth_prob * (1.0 - mo_p) / (mo_p + birth_prob * (1.0 - mo_p))
+    pb = np.full(ncells, birth_prob)
+    if m_occ_prev is not None and m_occ_prev.size:
+        known = m_occ_prev.astype(np.float64) + m_free_prev.astype(np.float64) + mo_p
+        pb = birth_prob + (1.0 - birth_prob) * np.clip(1.0 - known / known_mass, 0.0, 1.0)
+    rho_b = mo * pb * (1.0 - mo_p) / (mo_p + pb * (1.0 - mo_p))
     rho_b = np.where(mo >= birth_min_occ, rho_b, 0.0)
     rho_p = np.where(s > 0, np.maximum(mo - rho_b, 0.0), 0.0)
     ratio = np.where(s > 0, rho_p / np.where(s > 0, s, 1.0), 0.0)
@@ -287,15 +292,23 @@ def resample_reference(
     return tuple(np.concatenate(o) for o in outs[:nres])
 
 
-def output_reference(m_occ, m_free, pi_dyn, mean, cov, count, rho_p):  # type: ignore[no-untyped-def]
+def output_reference(  # type: ignore[no-untyped-def]
+    m_occ, m_free, pi_dyn, mean, cov, count, rho_p, moving, persistent_dynamic
+):
     """(states (4, n), velocity (2, n), velocity_cov (3, n), valid (n,)) of output_kernel."""
     mo = m_occ.astype(np.float64)
     mf = m_free.astype(np.float64)
     pi = pi_dyn.astype(np.float64)
+    if persistent_dynamic:
+        pd = np.minimum(rho_p.astype(np.float64), mo) * pi
+        if moving.size:
+            pd = np.where(moving > 0, mo, pd)
+    else:
+        pd = mo * pi
     states = np.empty((4, mo.shape[0]), np.float32)
     states[0] = mf
-    states[1] = mo * (1.0 - pi)
-    states[2] = mo * pi
+    states[1] = mo - pd
+    states[2] = pd
     states[3] = np.clip(1.0 - mo - mf, 0.0, 1.0)
     velocity = np.stack([-mean[1], -mean[0]]).astype(np.float32)
     velocity_cov = np.stack([cov[1], cov[0], cov[2]]).astype(np.float32)

@@ -104,6 +104,7 @@ class ParticleFilter:
         na = cap if config.motion_model == "ca" else 0
         self._a = np.zeros(na, np.uint32)
         self._sa = np.zeros(na, np.uint32)
+
         self._s = [np.zeros(cap, f32) for _ in range(5)]  # sorted scratch
         self._b = [np.zeros(nb, f32) for _ in range(5)]  # new-born
         self._nchunks = max(1, numba.get_num_threads())
@@ -117,6 +118,7 @@ class ParticleFilter:
         self.m_occ = np.zeros(self.ncells, f32)
         self.m_free = np.zeros(self.ncells, f32)
         self.m_occ_pred = np.zeros(self.ncells, f32)
+        self._empty_grid = np.zeros(0, f32)
         self.rho_b = np.zeros(self.ncells, f32)
         self.rho_p = np.zeros(self.ncells, f32)
         self._res_mass = np.zeros(self.ncells, f32)
@@ -206,6 +208,11 @@ class ParticleFilter:
         pos_corr = 0.5 * dt * vel_std
         pos_std = math.sqrt(q * dt**3 / 12.0)
         m_free_prev = shift_grid(self.m_free.reshape(size, size), dkx, dky).reshape(-1)
+        m_occ_prev = (
+            shift_grid(self.m_occ.reshape(size, size), dkx, dky).reshape(-1)
+            if cfg.first_sight_birth
+            else self._empty_grid
+        )
         x, y, vx, vy, w = self._p
         # constant acceleration: an Ornstein-Uhlenbeck step over dt, exact, whose std over
         # 0.1 s is accel_walk_mps2 (the same stationary spread at 20 Hz and at 2 Hz)
@@ -236,7 +243,7 @@ class ParticleFilter:
         # occupancy prediction, Dempster update, birth/persistent split (every cell)
         K.update_kernel(
             self.cell_start, sw, m_free_prev, zo, zf, alpha, survival, cfg.birth_prob,
-            cfg.birth_min_occ,
+            cfg.birth_min_occ, m_occ_prev, cfg.first_sight_known_mass,
             self.m_occ, self.m_free, self.m_occ_pred, self.rho_b, self.rho_p, self.ratio,
         )  # fmt: skip
         t3 = time.perf_counter()
@@ -264,7 +271,8 @@ class ParticleFilter:
         ):
             R.refute_static_kernel(
                 self.refuter.cells, self.cell_start, svx, svy, sw, self.rho_p, self.born_start,
-                bvx, bvy, bw, self.rho_b, cfg.dynamic_speed_mps,
+                bvx, bvy, bw, self.rho_b, cfg.dynamic_speed_mps, self.refuter.cell_vx,
+                self.refuter.cell_vy, self.refuter.gate_mps,
             )  # fmt: skip
         t4r = time.perf_counter()
         t["refute"] = t4r - t4
@@ -296,11 +304,12 @@ class ParticleFilter:
 
         # the manoeuvre noise of the particles of moved regions (timed with the refutation)
         extra = cfg.manoeuvre_accel_noise_mps2**2 - cfg.accel_noise_mps2**2
-        if self.refuter is not None and self.refuter.moved and extra > 0.0:
+        if self.refuter is not None and self.refuter.moved and extra > 0.0 and dt > 0.0:
             R.manoeuvre_noise_kernel(
                 self.refuter.cells, self._out_start, vx, vy, self.normals,
                 K.stream_key(seed, cyc, STREAM_MANOEUVRE),
-                math.sqrt(extra * RATE_REFERENCE_S * dt), cfg.max_speed_mps,
+                min(math.sqrt(extra * RATE_REFERENCE_S * dt), cfg.manoeuvre_max_spread_m / dt),
+                cfg.max_speed_mps,
             )  # fmt: skip
         t["refute"] += time.perf_counter() - t6
         self.timings_ms = {k: v * 1e3 for k, v in t.items()}

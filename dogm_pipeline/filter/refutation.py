@@ -26,15 +26,18 @@ Each cycle, on a coarse grid (``refutation_cell_m``, OR-pooled occupied measurem
    slow to refute a 0.5 m/s threshold), lowers the zero shift's mismatch by at least
    ``refutation_min_gain_cells`` and to at most ``refutation_max_ratio`` of it;
 5. in the fine cells of moved regions, the persistent and the new-born particles slower
-   than ``dynamic_speed_mps`` lose their weight to the faster ones of the same cell (each
-   cell keeps its persistent mass rho_p and its new-born mass rho_b); a cell without faster
-   particles keeps its static ones.
+   than ``dynamic_speed_mps`` (and, with ``refutation_velocity_gate``, those farther from
+   the region's velocity, its best shift / age, than the shift's resolution plus
+   ``max_accel_mps2`` x age / 2) lose their weight to the others of the same cell (each
+   cell keeps its persistent mass rho_p and its new-born mass rho_b); a cell without
+   such particles keeps what it has.
 
 A region whose extent stays put (a parked car, a wall) keeps zero as its best shift however
 its cells flicker: shifting it uncovers its ends. A region touching the grid's border band
 (where the reference has no cells) is not tested.
-With 2 Hz keyframes the reference is the previous keyframe and the search radius of
-``refutation_max_shift_cells`` (16 x 0.2 m in 0.5 s) reaches 6.4 m/s.
+With 2 Hz keyframes the reference is the previous keyframe; the search radius of
+``refutation_max_shift_cells`` (50 x 0.2 m in 0.5 s) reaches 20 m/s, searched in two levels
+(the pooled grid first) above ``TWO_LEVEL_ABOVE`` cells.
 """
 
 from __future__ import annotations
@@ -145,27 +148,158 @@ def _box_sum(sat, r0, r1, c0, c1):  # type: ignore[no-untyped-def]
     return sat[r1 + 1, c1 + 1] - sat[r0, c1 + 1] - sat[r1 + 1, c0] + sat[r0, c0]
 
 
+@njit(cache=True)
+def _dilate3(grid):  # type: ignore[no-untyped-def]
+    """(h, w) uint8: 1 where ``grid`` (h, w) uint8 has a 1 in the 3 x 3 neighbourhood."""
+    h, w = grid.shape
+    out = np.zeros((h, w), np.uint8)
+    for r in range(h):
+        for c in range(w):
+            if grid[r, c]:
+                for a in range(max(r - 1, 0), min(r + 2, h)):
+                    for b in range(max(c - 1, 0), min(c + 2, w)):
+                        out[a, b] = 1
+    return out
+
+
+#: a search radius above this many coarse cells is searched in two levels: over every shift
+#: on the grid pooled by 2, then over the 5 x 5 shifts around the best of them
+TWO_LEVEL_ABOVE = 8
+
+
+@njit(cache=True)
+def _sat(grid):  # type: ignore[no-untyped-def]
+    """(h + 1, w + 1) int64 summed-area table of a (h, w) uint8 grid."""
+    h, w = grid.shape
+    sat = np.zeros((h + 1, w + 1), np.int64)
+    for r in range(h):
+        acc = 0
+        for c in range(w):
+            acc += grid[r, c]
+            sat[r + 1, c + 1] = sat[r, c + 1] + acc
+    return sat
+
+
+@njit(cache=True)
+def _pool2(grid):  # type: ignore[no-untyped-def]
+    """(ceil(h / 2), ceil(w / 2)) uint8 OR-pool of a (h, w) uint8 grid."""
+    h, w = grid.shape
+    out = np.zeros(((h + 1) // 2, (w + 1) // 2), np.uint8)
+    for r in range(h):
+        for c in range(w):
+            if grid[r, c]:
+                out[r // 2, c // 2] = 1
+    return out
+
+
+@njit(cache=True)
+def _near_cells(mask, r0, c0, h, w, tolerance):  # type: ignore[no-untyped-def]
+    """Flat indices (of an (h, w) grid) of the cells of a window of it within ``tolerance``
+    (0 or 1) cells of a True cell of ``mask`` (the window's (mh, mw) bool, its top-left
+    cell at (r0, c0); cells outside the grid are left out), in row-major order."""
+    mh, mw = mask.shape
+    out = np.empty(mh * mw, np.int64)
+    n = 0
+    for i in range(mh):
+        r = r0 + i
+        if r < 0 or r >= h:
+            continue
+        for j in range(mw):
+            c = c0 + j
+            if c < 0 or c >= w:
+                continue
+            hit = False
+            for a in range(max(i - tolerance, 0), min(i + tolerance + 1, mh)):
+                for b in range(max(j - tolerance, 0), min(j + tolerance + 1, mw)):
+                    if mask[a, b]:
+                        hit = True
+            if hit:
+                out[n] = r * w + c
+                n += 1
+    return out[:n]
+
+
+@njit(cache=True, inline="always")
+def _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance):  # type: ignore[no-untyped-def]
+    """(tolerant, exact) mismatch of shift (dr, dc) for the region ``cells`` (flat, of the
+    (h, w) grid of ``ref``), its ``near`` cells and its grown bounding box ``box`` (r0, r1,
+    c0, c1): region cells without a reference cell near (cell - s), plus reference cells of
+    the shifted box without a region cell near (cell + s)."""
+    h, w = ref.shape
+    n = cells.shape[0]
+    hits = 0
+    exact = 0
+    for k in range(n):
+        rr = cells[k] // w - dr
+        cc = cells[k] % w - dc
+        if 0 <= rr < h and 0 <= cc < w:
+            hits += ref_near[rr, cc]
+            exact += ref[rr, cc]
+    back = hits  # exact matching: the same cell pairs either way
+    if tolerance > 0:
+        back = 0
+        for k in range(near.shape[0]):
+            rr = near[k] // w - dr
+            cc = near[k] % w - dc
+            if 0 <= rr < h and 0 <= cc < w:
+                back += ref[rr, cc]
+    pc = _box_sum(sat, box[0] - dr, box[1] - dr, box[2] - dc, box[3] - dc)
+    return (n - hits) + (pc - back), (n - exact) + (pc - exact)
+
+
+@njit(cache=True)
+def _best_shift(cells, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, tolerance):  # type: ignore[no-untyped-def]
+    """(drow, dcol, tolerant, exact mismatch) of the best shift of rows lo_r..hi_r, cols
+    lo_c..hi_c: the lowest tolerant mismatch, ties to the lower exact one, then to the first
+    in row-major order."""
+    mb = 0
+    eb = 0
+    bdr = 0
+    bdc = 0
+    first = True
+    for dr in range(lo_r, hi_r + 1):
+        for dc in range(lo_c, hi_c + 1):
+            m, e = _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance)
+            if first or m < mb or (m == mb and e < eb):
+                mb = m
+                eb = e
+                bdr = dr
+                bdc = dc
+                first = False
+    return bdr, bdc, mb, eb
+
+
 @njit(parallel=True, cache=True)
 def region_motion_kernel(  # type: ignore[no-untyped-def]
     labels, nlab, ref, entered, max_shift, border, min_cells, max_cells, min_gain, max_ratio,
-    min_entered, min_shift2,
+    min_entered, min_shift2, tolerance, min_gain_fraction,
 ):  # fmt: skip
     """Which labelled regions of the current coarse measurement moved since ``ref``.
 
     ``labels`` (h, w) int32 (0: background), ``ref`` (h, w) uint8 reference occupancy in
     the current grid; ``min_shift2``: the smallest squared length of a moved shift, in
-    coarse cells. Returns (moved (nlab + 1,) bool, shift (nlab + 1, 2) int64 best
-    (drow, dcol), mismatch (nlab + 1, 2) int64 at zero / at the best shift). Ties keep the
-    first shift in row-major order of (drow, dcol) after zero; zero wins any tie with it.
+    coarse cells. With ``tolerance`` 1 a cell matches a cell of the other mask within one
+    coarse cell (its 3 x 3 neighbourhood), 0: only the same cell: the mismatch of shift s is
+    the region cells without a reference cell near (cell - s) plus the reference cells of
+    the shifted bounding box (grown by one cell) without a region cell near (cell + s).
+    Shifts up to ``max_shift`` are searched; above TWO_LEVEL_ABOVE in two levels (every
+    shift on the grid OR-pooled by 2, then the 5 x 5 shifts around twice the best of
+    them). A moved region's best shift lowers the zero shift's mismatch by at least
+    ``min_gain`` and at least ``min_gain_fraction`` times its cell count. Returns (moved
+    (nlab + 1,) bool, shift (nlab + 1, 2) int64 best (drow, dcol), mismatch (nlab + 1, 2)
+    int64 at zero / at the best shift). Ties of the mismatch go to the lower exact
+    (tolerance 0) mismatch, then to the first shift in row-major order of (drow, dcol);
+    zero wins any tie with it.
     """
     h, w = labels.shape
     start, cells, bbox = _region_cells(labels, nlab)
-    sat = np.zeros((h + 1, w + 1), np.int64)
-    for r in range(h):
-        acc = 0
-        for c in range(w):
-            acc += ref[r, c]
-            sat[r + 1, c + 1] = sat[r, c + 1] + acc
+    ref_near = _dilate3(ref) if tolerance > 0 else ref
+    sat = _sat(ref)
+    two_level = max_shift > TWO_LEVEL_ABOVE
+    ref2 = _pool2(ref)
+    ref2_near = _dilate3(ref2) if tolerance > 0 else ref2
+    sat2 = _sat(ref2)
+    h2, w2 = ref2.shape
     moved = np.zeros(nlab + 1, np.bool_)
     best_shift = np.zeros((nlab + 1, 2), np.int64)
     mism = np.zeros((nlab + 1, 2), np.int64)
@@ -180,37 +314,54 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
             ent += entered[cells[k] // w, cells[k] % w]
         if ent < min_entered:
             continue
-        r0 = bbox[lab, 0] - 1
-        r1 = bbox[lab, 1] + 1
-        c0 = bbox[lab, 2] - 1
-        c1 = bbox[lab, 3] + 1
-        if r0 < border or c0 < border or r1 >= h - border or c1 >= w - border:
+        box = np.empty(4, np.int64)
+        box[0] = bbox[lab, 0] - 1
+        box[1] = bbox[lab, 1] + 1
+        box[2] = bbox[lab, 2] - 1
+        box[3] = bbox[lab, 3] + 1
+        if box[0] < border or box[2] < border or box[1] >= h - border or box[3] >= w - border:
             continue
-        m0 = 0
-        mb = 0
-        bdr = 0
-        bdc = 0
-        first = True
-        for dr in range(-max_shift, max_shift + 1):
-            for dc in range(-max_shift, max_shift + 1):
-                hits = 0
-                for k in range(lo, hi):
-                    cell = cells[k]
-                    rr = cell // w - dr
-                    cc = cell % w - dc
-                    if 0 <= rr < h and 0 <= cc < w:
-                        hits += ref[rr, cc]
-                pc = _box_sum(sat, r0 - dr, r1 - dr, c0 - dc, c1 - dc)
-                m = (n - hits) + (pc - hits)
-                if dr == 0 and dc == 0:
-                    m0 = m
-                if first or m < mb:
-                    mb = m
-                    bdr = dr
-                    bdc = dc
-                    first = False
+        region = cells[lo:hi]
+        near = np.empty(0, np.int64)
+        if tolerance > 0:  # the region's cells in its grown box, and those near them
+            mask = np.zeros((box[1] - box[0] + 1, box[3] - box[2] + 1), np.bool_)
+            for k in range(n):
+                mask[region[k] // w - box[0], region[k] % w - box[2]] = True
+            near = _near_cells(mask, box[0], box[2], h, w, tolerance)
+        m0, e0 = _score(region, near, ref, ref_near, sat, box, 0, 0, tolerance)
+        if two_level:
+            # the region and its near cells on the grid pooled by 2, in the pooled
+            # region's bounding box grown by one pooled cell
+            box2 = np.empty(4, np.int64)
+            box2[0] = (box[0] + 1) // 2 - 1
+            box2[1] = (box[1] - 1) // 2 + 1
+            box2[2] = (box[2] + 1) // 2 - 1
+            box2[3] = (box[3] - 1) // 2 + 1
+            mask2 = np.zeros((box2[1] - box2[0] + 1, box2[3] - box2[2] + 1), np.bool_)
+            for k in range(n):
+                mask2[region[k] // w // 2 - box2[0], region[k] % w // 2 - box2[2]] = True
+            region2 = _near_cells(mask2, box2[0], box2[2], h2, w2, 0)
+            near2 = np.empty(0, np.int64)
+            if tolerance > 0:
+                near2 = _near_cells(mask2, box2[0], box2[2], h2, w2, tolerance)
+            s2 = -(-max_shift // 2)
+            cdr, cdc, _, _ = _best_shift(
+                region2, near2, ref2, ref2_near, sat2, box2, -s2, s2, -s2, s2, tolerance
+            )
+            lo_r = max(2 * cdr - 2, -max_shift)
+            hi_r = min(2 * cdr + 2, max_shift)
+            lo_c = max(2 * cdc - 2, -max_shift)
+            hi_c = min(2 * cdc + 2, max_shift)
+        else:
+            lo_r = -max_shift
+            hi_r = max_shift
+            lo_c = -max_shift
+            hi_c = max_shift
+        bdr, bdc, mb, eb = _best_shift(
+            region, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, tolerance
+        )
         # zero wins a tie with the best shift
-        if m0 <= mb:
+        if m0 < mb or (m0 == mb and e0 <= eb):
             mb = m0
             bdr = 0
             bdc = 0
@@ -222,7 +373,7 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
         if (
             (bdr != 0 or bdc != 0)
             and bdr * bdr + bdc * bdc >= min_shift2
-            and m0 - mb >= min_gain
+            and m0 - mb >= max(min_gain, min_gain_fraction * n)
             and mb <= max_ratio * m0
         ):
             moved[lab] = True
@@ -230,30 +381,47 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _drop_slow(lo, hi, vx, vy, w, v2, total):  # type: ignore[no-untyped-def]
-    """Zero the weights of particles lo..hi slower than sqrt(v2) and scale the others so
-    the weights sum to ``total`` (< 0: to their present sum, taken in index order);
-    returns the faster particles' weight before scaling (nothing changes when it is 0 or
-    when no particle is slower)."""
-    fast = 0.0
-    slow = 0.0
+def _consistent(vx, vy, v2, gx, gy, r2):  # type: ignore[no-untyped-def]
+    """A particle with velocity (vx, vy) agrees with a region's motion: at least sqrt(v2)
+    fast and, with r2 > 0, within sqrt(r2) of the region's velocity (gx, gy)."""
+    fast = vx * vx + vy * vy >= v2
+    if r2 <= 0.0:
+        return fast
+    dx = vx - gx
+    dy = vy - gy
+    return fast and dx * dx + dy * dy <= r2
+
+
+@njit(cache=True, inline="always")
+def _drop_slow(lo, hi, vx, vy, w, v2, total, gx, gy, r2):  # type: ignore[no-untyped-def]
+    """Zero the weights of particles lo..hi that disagree with the region's motion (slower
+    than sqrt(v2), or, with r2 > 0, farther than sqrt(r2) from its velocity (gx, gy): when
+    none within it is fast, the speed alone decides) and scale the others so the weights sum
+    to ``total`` (< 0: to their present sum, taken in index order); returns the kept
+    particles' weight before scaling (nothing changes when it is 0 or none is dropped)."""
     present = 0.0
+    kept_gated = 0.0
+    kept_fast = 0.0
     for k in range(lo, hi):
         wk = float(w[k])
+        a = float(vx[k])
+        b = float(vy[k])
         present += wk
-        if float(vx[k]) ** 2 + float(vy[k]) ** 2 >= v2:
-            fast += wk
-        else:
-            slow += wk
-    if fast <= 0.0 or slow <= 0.0:
-        return fast
-    s = (present if total < 0.0 else total) / fast
+        if _consistent(a, b, v2, gx, gy, r2):
+            kept_gated += wk
+        if a * a + b * b >= v2:
+            kept_fast += wk
+    gate = r2 if kept_gated > 0.0 else 0.0
+    kept = kept_gated if kept_gated > 0.0 else kept_fast
+    if kept <= 0.0 or kept >= present:
+        return kept
+    s = (present if total < 0.0 else total) / kept
     for k in range(lo, hi):
-        if float(vx[k]) ** 2 + float(vy[k]) ** 2 >= v2:
+        if _consistent(float(vx[k]), float(vy[k]), v2, gx, gy, gate):
             w[k] = np.float32(float(w[k]) * s)
         else:
             w[k] = np.float32(0.0)
-    return fast
+    return kept
 
 
 @njit(cache=True)
@@ -287,23 +455,30 @@ def moved_cells_kernel(labels, moved, size, factor):  # type: ignore[no-untyped-
 @njit(parallel=True, cache=True)
 def refute_static_kernel(  # type: ignore[no-untyped-def]
     cells, cell_start, svx, svy, sw, rho_p, born_start, bvx, bvy, bw, rho_b, v_static,
+    cell_vx, cell_vy, gate_mps,
 ):  # fmt: skip
     """In the fine ``cells`` of moved regions (:func:`moved_cells_kernel`), move the weight
-    of the particles slower than ``v_static`` to the faster ones of the same cell, for the
+    of the particles that disagree with the region's motion to those that agree, for the
     persistent particles (their weights keep their sum, which the update's ratio scales to
-    rho_p) and the new-born ones (scaled to sum to rho_b). Slow particles get weight 0. A
-    cell without a faster particle is left as is. The weights change in place."""
+    rho_p) and the new-born ones (scaled to sum to rho_b). A particle agrees when it is at
+    least ``v_static`` fast and, with ``gate_mps`` > 0, within ``gate_mps`` of the region's
+    velocity (``cell_vx``, ``cell_vy`` (n,) float32 per cell, world m/s, from its best
+    shift); a cell without such a particle falls back to the speed alone, one without a
+    fast particle is left as is. Dropped particles get weight 0; weights change in place."""
     v2 = v_static * v_static
+    r2 = gate_mps * gate_mps if gate_mps > 0.0 else 0.0
     for i in prange(cells.shape[0]):
         c = cells[i]
+        gx = float(cell_vx[i])
+        gy = float(cell_vy[i])
         lo = cell_start[c]
         hi = cell_start[c + 1]
         if hi > lo and rho_p[c] > 0.0:
-            _drop_slow(lo, hi, svx, svy, sw, v2, -1.0)  # keeps their sum
+            _drop_slow(lo, hi, svx, svy, sw, v2, -1.0, gx, gy, r2)  # keeps their sum
         blo = born_start[c]
         bhi = born_start[c + 1]
         if bhi > blo:
-            _drop_slow(blo, bhi, bvx, bvy, bw, v2, float(rho_b[c]))
+            _drop_slow(blo, bhi, bvx, bvy, bw, v2, float(rho_b[c]), gx, gy, r2)
 
 
 @njit(parallel=True, cache=True)
@@ -368,11 +543,17 @@ class StaticRefuter:
         self.best_shift = np.zeros((1, 2), np.int64)
         self.mismatch = np.zeros((1, 2), np.int64)
         self.entered = np.zeros((cs, cs), np.int32)
-        #: flat indices of the fine cells of the moved regions
+        #: flat indices of the fine cells of the moved regions, their region's velocity
+        #: (n,) float32 world m/s from its best shift, and the velocity gate (m/s, 0: off)
         self.cells = np.zeros(0, np.int64)
+        self.cell_vx = np.zeros(0, np.float32)
+        self.cell_vy = np.zeros(0, np.float32)
+        self.gate_mps = 0.0
         #: regions labelled / found moved in the last cycle
         self.regions = 0
         self.moved = 0
+        #: the matching tolerance (coarse cells) of the last cycle
+        self.tolerance = 0
 
     def reference(self, timestamp_us: int) -> int | None:
         """Index of the reference mask: the newest at least the baseline old, else the
@@ -403,6 +584,9 @@ class StaticRefuter:
         size, f, cs = self.size, self.factor, self.coarse_size
         self.regions = self.moved = 0
         self.cells = np.zeros(0, np.int64)
+        self.cell_vx = np.zeros(0, np.float32)
+        self.cell_vy = np.zeros(0, np.float32)
+        self.gate_mps = 0.0
         self.labels.fill(0)
         self.moved_regions = np.zeros(1, np.bool_)
         self.best_shift = np.zeros((1, 2), np.int64)
@@ -430,14 +614,35 @@ class StaticRefuter:
             # the reference has no cells in the band that entered the grid since
             border = shift + 1 + -(-max(abs(dkx), abs(dky)) // f)
             min_shift = cfg.refutation_min_speed_mps * age_s / self.coarse_m
+            # the tolerance (and the gain it needs) only where the slowest motion to see
+            # moves the region past it: with an old reference (2 Hz keyframes), not between
+            # 20 Hz sweeps, where it would swallow a slow object's displacement
+            tol = (
+                cfg.refutation_tolerance_cells
+                if min_shift > 2 * cfg.refutation_tolerance_cells
+                else 0
+            )
+            self.tolerance = tol
             self.moved_regions, self.best_shift, self.mismatch = region_motion_kernel(
                 self.labels, self.regions, ref, self.entered, shift, border,
                 cfg.refutation_min_cells, cfg.refutation_max_cells, cfg.refutation_min_gain_cells,
                 float(cfg.refutation_max_ratio), cfg.refutation_min_entered_cells,
-                float(min_shift * min_shift),
+                float(min_shift * min_shift), tol,
+                float(cfg.refutation_min_gain_fraction) if tol else 0.0,
             )  # fmt: skip
             self.moved = int(self.moved_regions.sum())
             if self.moved:
                 self.cells = moved_cells_kernel(self.labels, self.moved_regions, size, f)
+                # each moved cell's region velocity from its best shift (rows grow along
+                # -x, cols along -y), and how far a particle may be from it: the shift's
+                # resolution plus the change an acceleration brings over the age
+                region = self.labels[self.cells // size // f, self.cells % size // f]
+                shift = self.best_shift[region].astype(np.float64)
+                self.cell_vx = (-shift[:, 0] * self.coarse_m / age_s).astype(np.float32)
+                self.cell_vy = (-shift[:, 1] * self.coarse_m / age_s).astype(np.float32)
+                if cfg.refutation_velocity_gate:
+                    self.gate_mps = (tol + 1) * self.coarse_m / age_s + (
+                        0.5 * cfg.max_accel_mps2 * age_s
+                    )
         self.history.append((int(timestamp_us), int(kx), int(ky), mask))
         return self.moved > 0

@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 
 from dogm_pipeline.filter.kernels_reference import counter_hash
 from dogm_pipeline.filter.particle_filter import shift_grid
+from dogm_pipeline.filter.refutation import TWO_LEVEL_ABOVE
 from dogm_pipeline.filter.rng import NORMAL_TABLE_SIZE
 
 
@@ -45,6 +46,52 @@ def pool_reference_reference(
     return _pool(moved.astype(np.int64), factor, "max").astype(np.uint8)
 
 
+def _dilate3_reference(mask: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """(h, w) bool: True where ``mask`` has a True in the 3 x 3 neighbourhood."""
+    h, w = mask.shape
+    pad = np.zeros((h + 2, w + 2), bool)
+    pad[1:-1, 1:-1] = mask
+    return np.logical_or.reduce(
+        [pad[1 + a : 1 + a + h, 1 + b : 1 + b + w] for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    )
+
+
+def _pool2_reference(grid: NDArray[np.int64]) -> NDArray[np.int64]:
+    h, w = grid.shape
+    pad = np.zeros((h + h % 2, w + w % 2), np.int64)
+    pad[:h, :w] = grid
+    return pad.reshape(pad.shape[0] // 2, 2, pad.shape[1] // 2, 2).max(axis=(1, 3))
+
+
+def _score_reference(
+    rr: NDArray[np.int64], cc: NDArray[np.int64], nr_: NDArray[np.int64], nc_: NDArray[np.int64],
+    refi: NDArray[np.int64], near_ref: NDArray[np.int64], box: tuple[int, int, int, int],
+    dr: int, dc: int,
+) -> tuple[int, int]:  # fmt: skip
+    """(tolerant, exact) mismatch of shift (dr, dc); see the kernel's _score."""
+    h, w = refi.shape
+    sr, sc = rr - dr, cc - dc
+    ok = (sr >= 0) & (sr < h) & (sc >= 0) & (sc < w)
+    hits = int(near_ref[sr[ok], sc[ok]].sum())
+    exact = int(refi[sr[ok], sc[ok]].sum())
+    br, bc = nr_ - dr, nc_ - dc
+    ok = (br >= 0) & (br < h) & (bc >= 0) & (bc < w)
+    back = int(refi[br[ok], bc[ok]].sum())
+    r0, r1, c0, c1 = box
+    a0, a1 = max(r0 - dr, 0), min(r1 - dr, h - 1)
+    b0, b1 = max(c0 - dc, 0), min(c1 - dc, w - 1)
+    pc = int(refi[a0 : a1 + 1, b0 : b1 + 1].sum()) if a0 <= a1 and b0 <= b1 else 0
+    n = rr.size
+    return (n - hits) + (pc - back), (n - exact) + (pc - exact)
+
+
+def _best_reference(score, rows: range, cols: range) -> tuple[int, int, tuple[int, int]]:  # type: ignore[no-untyped-def]
+    """The shift with the lowest (tolerant, exact) mismatch, first in row-major order."""
+    scores = {(dr, dc): score(dr, dc) for dr in rows for dc in cols}
+    bdr, bdc = min(scores, key=lambda s: (scores[s], s))
+    return bdr, bdc, scores[(bdr, bdc)]
+
+
 def region_motion_reference(
     labels: NDArray[np.int32],
     nlab: int,
@@ -58,45 +105,64 @@ def region_motion_reference(
     max_ratio: float,
     min_entered: int,
     min_shift2: float,
+    tolerance: int,
+    min_gain_fraction: float,
 ) -> tuple[NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
     """(moved (nlab + 1,), best shift (nlab + 1, 2), mismatch at zero / best (nlab + 1, 2))."""
     h, w = labels.shape
     refi = np.asarray(ref, np.int64)
+    near_ref = _dilate3_reference(refi > 0).astype(np.int64) if tolerance else refi
+    ref2 = _pool2_reference(refi)
+    near_ref2 = _dilate3_reference(ref2 > 0).astype(np.int64) if tolerance else ref2
     moved = np.zeros(nlab + 1, bool)
     best = np.zeros((nlab + 1, 2), np.int64)
     mism = np.zeros((nlab + 1, 2), np.int64)
     for lab in range(1, nlab + 1):
-        rr, cc = np.nonzero(labels == lab)
+        region = labels == lab
+        rr, cc = np.nonzero(region)
         n = rr.size
         if n < min_cells or n > max_cells:
             continue
         if int(entered[rr, cc].sum()) < min_entered:
             continue
-        r0, r1, c0, c1 = rr.min() - 1, rr.max() + 1, cc.min() - 1, cc.max() + 1
-        if r0 < border or c0 < border or r1 >= h - border or c1 >= w - border:
+        box = (int(rr.min()) - 1, int(rr.max()) + 1, int(cc.min()) - 1, int(cc.max()) + 1)
+        if box[0] < border or box[2] < border or box[1] >= h - border or box[3] >= w - border:
             continue
-        scores = {}
-        for dr in range(-max_shift, max_shift + 1):
-            for dc in range(-max_shift, max_shift + 1):
-                sr, sc = rr - dr, cc - dc
-                ok = (sr >= 0) & (sr < h) & (sc >= 0) & (sc < w)
-                hits = int(refi[sr[ok], sc[ok]].sum())
-                a0, a1 = max(r0 - dr, 0), min(r1 - dr, h - 1)
-                b0, b1 = max(c0 - dc, 0), min(c1 - dc, w - 1)
-                pc = int(refi[a0 : a1 + 1, b0 : b1 + 1].sum()) if a0 <= a1 and b0 <= b1 else 0
-                scores[(dr, dc)] = (n - hits) + (pc - hits)
-        m0 = scores[(0, 0)]
-        # the first minimum in row-major order; zero wins a tie with it
-        bdr, bdc = min(scores, key=lambda s: (scores[s], s))
-        mb = scores[(bdr, bdc)]
-        if m0 <= mb:
-            bdr, bdc, mb = 0, 0, m0
+        nr_, nc_ = np.nonzero(_dilate3_reference(region)) if tolerance else (rr, cc)
+
+        def score(dr: int, dc: int) -> tuple[int, int]:
+            return _score_reference(rr, cc, nr_, nc_, refi, near_ref, box, dr, dc)  # noqa: B023
+
+        key0 = score(0, 0)
+        rows = cols = range(-max_shift, max_shift + 1)
+        if max_shift > TWO_LEVEL_ABOVE:
+            region2 = np.zeros(ref2.shape, bool)
+            region2[rr // 2, cc // 2] = True
+            r2, c2 = np.nonzero(region2)
+            box2 = (
+                (box[0] + 1) // 2 - 1, (box[1] - 1) // 2 + 1,
+                (box[2] + 1) // 2 - 1, (box[3] - 1) // 2 + 1,
+            )  # fmt: skip
+            n2r, n2c = np.nonzero(_dilate3_reference(region2)) if tolerance else (r2, c2)
+
+            def score2(dr: int, dc: int) -> tuple[int, int]:
+                return _score_reference(r2, c2, n2r, n2c, ref2, near_ref2, box2, dr, dc)  # noqa: B023
+
+            s2 = -(-max_shift // 2)
+            cdr, cdc, _ = _best_reference(score2, range(-s2, s2 + 1), range(-s2, s2 + 1))
+            rows = range(max(2 * cdr - 2, -max_shift), min(2 * cdr + 2, max_shift) + 1)
+            cols = range(max(2 * cdc - 2, -max_shift), min(2 * cdc + 2, max_shift) + 1)
+        bdr, bdc, keyb = _best_reference(score, rows, cols)
+        # zero wins a tie with the best shift
+        if key0 <= keyb:
+            bdr, bdc, keyb = 0, 0, key0
+        m0, mb = key0[0], keyb[0]
         best[lab] = (bdr, bdc)
         mism[lab] = (m0, mb)
         moved[lab] = (
             (bdr, bdc) != (0, 0)
             and bdr * bdr + bdc * bdc >= min_shift2
-            and m0 - mb >= min_gain
+            and m0 - mb >= max(min_gain, min_gain_fraction * n)
             and mb <= max_ratio * m0
         )
     return moved, best, mism
@@ -109,14 +175,16 @@ def _seq_sum(a: NDArray[np.float32]) -> float:
 
 def _drop_slow_reference(
     vx: NDArray[np.float32], vy: NDArray[np.float32], w: NDArray[np.float32], v_static: float,
-    total: float,
+    total: float, gx: float = 0.0, gy: float = 0.0, gate: float = 0.0,
 ) -> NDArray[np.float32]:  # fmt: skip
-    fast = (vx.astype(np.float64) ** 2 + vy.astype(np.float64) ** 2) >= v_static * v_static
-    wf = _seq_sum(w[fast])
-    ws = _seq_sum(w[~fast])
-    if wf <= 0.0 or ws <= 0.0:
+    a, b = vx.astype(np.float64), vy.astype(np.float64)
+    fast = (a**2 + b**2) >= v_static * v_static
+    near = fast & (((a - gx) ** 2 + (b - gy) ** 2) <= gate * gate) if gate > 0 else fast
+    keep = near if _seq_sum(w[near]) > 0.0 else fast
+    wk = _seq_sum(w[keep])
+    if wk <= 0.0 or keep.all():
         return w.copy()
-    return np.where(fast, (w.astype(np.float64) * (total / wf)).astype(np.float32), 0.0).astype(
+    return np.where(keep, (w.astype(np.float64) * (total / wk)).astype(np.float32), 0.0).astype(
         np.float32
     )
 
@@ -143,18 +211,24 @@ def refute_static_reference(
     bw: NDArray[np.float32],
     rho_b: NDArray[np.float32],
     v_static: float,
+    cell_vx: NDArray[np.float32] | None = None,
+    cell_vy: NDArray[np.float32] | None = None,
+    gate_mps: float = 0.0,
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """(persistent weights, new-born weights) after the refutation."""
     sw, bw = sw.copy(), bw.copy()
-    for c in cells:
+    for i, c in enumerate(cells):
+        g = (0.0, 0.0, 0.0)
+        if cell_vx is not None and cell_vy is not None:
+            g = (float(cell_vx[i]), float(cell_vy[i]), gate_mps)
         lo, hi = cell_start[c], cell_start[c + 1]
         if hi > lo and rho_p[c] > 0.0:
             total = _seq_sum(sw[lo:hi])
-            sw[lo:hi] = _drop_slow_reference(svx[lo:hi], svy[lo:hi], sw[lo:hi], v_static, total)
+            sw[lo:hi] = _drop_slow_reference(svx[lo:hi], svy[lo:hi], sw[lo:hi], v_static, total, *g)
         blo, bhi = born_start[c], born_start[c + 1]
         if bhi > blo:
             bw[blo:bhi] = _drop_slow_reference(
-                bvx[blo:bhi], bvy[blo:bhi], bw[blo:bhi], v_static, float(rho_b[c])
+                bvx[blo:bhi], bvy[blo:bhi], bw[blo:bhi], v_static, float(rho_b[c]), *g
             )
     return sw, bw
 

@@ -55,11 +55,13 @@ def points_kernel(points, ego_from_lidar, rel_from_lidar, ego_box, min_range_m, 
 
 
 @njit(cache=True)
-def ground_kernel(rel, keep, ng, cell_m, percentile, min_points, max_step_m, ground):
+def ground_kernel(rel, keep, ng, cell_m, percentile, min_points, max_step_m, reject_low, ground):
     """Coarse ground height (ng, ng) float64 around the virtual sensor (cell (i, j) covers
     x in [-ng/2 + i, ...) * cell_m, y likewise): the ``percentile`` of z per cell with at least
-    ``min_points`` points, cells far above their neighbourhood's lowest replaced by it,
-    empty cells filled from neighbours (0 where nothing is known), then a 3x3 mean."""
+    ``min_points`` points; with ``reject_low``, cells more than ``max_step_m`` below the median
+    of their 3x3 neighbourhood (below-ground returns: reflections) take that median; then
+    cells far above their neighbourhood's lowest are replaced by it, empty cells filled from
+    neighbours (0 where nothing is known), then a 3x3 mean."""
     n = rel.shape[0]
     half = 0.5 * ng * cell_m
     ncell = ng * ng
@@ -92,6 +94,27 @@ def ground_kernel(rel, keep, ng, cell_m, percentile, min_points, max_step_m, gro
             k = int(math.floor(percentile / 100.0 * (hi - lo - 1) + 0.5))
             raw[c] = zsorted[k]
     g = raw.reshape(ng, ng)
+    if reject_low:
+        # a low outlier would otherwise become the "lowest" of its 8 neighbours below
+        low = g.copy()
+        nb = np.empty(9, np.float64)
+        for i in range(ng):
+            for j in range(ng):
+                if math.isnan(g[i, j]):
+                    continue
+                m = 0
+                for di in range(-1, 2):
+                    for dj in range(-1, 2):
+                        a = i + di
+                        b = j + dj
+                        if 0 <= a < ng and 0 <= b < ng and not math.isnan(g[a, b]):
+                            nb[m] = g[a, b]
+                            m += 1
+                srt = np.sort(nb[:m])
+                med = 0.5 * (srt[(m - 1) // 2] + srt[m // 2])
+                if g[i, j] < med - max_step_m:
+                    low[i, j] = med
+        g = low
     clean = g.copy()
     for i in range(ng):
         for j in range(ng):
@@ -169,14 +192,26 @@ def _ground_at(ground, ng, cell_m, x, y):
 
 @njit(cache=True)
 def polar_extremes_kernel(
-    rel, keep, ground, cell_m, min_h, max_h, below_m, az_res_rad, fill_bins, r_obs, r_gnd
-):
+    rel, keep, ground, cell_m, min_h, max_h, below_m, az_res_rad, fill_bins, r_obs, r_gnd,
+    dr_m, occ_mass, sigma_m, occ_polar,
+):  # fmt: skip
     """Per azimuth bin (NA,) float64: nearest obstacle range r_obs (inf: none) and farthest
     ground range r_gnd (-1: none), horizontal metres from the virtual sensor. Obstacles are
     points ``min_h``..``max_h`` above the local ground; bins without any return borrow the
-    extremes of up to ``fill_bins`` neighbours on each side."""
+    extremes of up to ``fill_bins`` neighbours on each side.
+
+    ``occ_polar`` (NA, NR) float32, unless empty: the occupied mass of every obstacle return,
+    not only the nearest: range bin k (centre (k + 0.5) * ``dr_m``) of azimuth bin a gets
+    the largest ``occ_mass`` * exp(-d^2 / (2 ``sigma_m``^2)) over the returns of the bin at
+    a range distance |d| < 5 sigma (0 elsewhere)."""
     na = r_obs.shape[0]
     ng = ground.shape[0]
+    multi = occ_polar.shape[0] > 0
+    nr = occ_polar.shape[1]
+    if multi:
+        occ_polar[:] = 0.0
+    inv2s2 = 0.5 / (sigma_m * sigma_m)
+    reach = 5.0 * sigma_m
     r_obs[:] = math.inf
     r_gnd[:] = -1.0
     for i in range(rel.shape[0]):
@@ -192,6 +227,15 @@ def polar_extremes_kernel(
         if h >= min_h:
             if r < r_obs[a]:
                 r_obs[a] = r
+            if multi:
+                k0 = max(int(math.floor((r - reach) / dr_m)), 0)
+                k1 = min(int(math.floor((r + reach) / dr_m)), nr - 1)
+                for k in range(k0, k1 + 1):
+                    d = (k + 0.5) * dr_m - r
+                    if abs(d) < reach:
+                        m = np.float32(occ_mass * math.exp(-d * d * inv2s2))
+                        if m > occ_polar[a, k]:
+                            occ_polar[a, k] = m
         elif r > r_gnd[a]:
             r_gnd[a] = r
     if fill_bins > 0:
@@ -207,9 +251,11 @@ def polar_extremes_kernel(
 
 
 @njit(cache=True, inline="always")
-def _bin_masses(k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip):  # type: ignore[no-untyped-def]
+def _bin_masses(k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip, occ_polar):  # type: ignore[no-untyped-def]
     """(m_occ, m_free) of polar bin (range bin k, azimuth bin a): the Gaussian around the
-    nearest obstacle, free before it or up to the farthest ground return, clipped."""
+    nearest obstacle (with a non-empty ``occ_polar`` (NA, NR), the largest of it and
+    ``occ_polar[a, k]``), free before the nearest obstacle or up to the farthest ground
+    return, clipped."""
     r = (k + 0.5) * dr_m
     ro = r_obs[a]
     mo = 0.0
@@ -222,21 +268,29 @@ def _bin_masses(k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, cl
             mf = free_mass * (1.0 - g)
     elif r_gnd[a] >= 0.0 and r <= r_gnd[a]:
         mf = free_mass
+    if occ_polar.shape[0] > 0 and k < occ_polar.shape[1]:
+        mo = max(mo, float(occ_polar[a, k]))
     mo = min(max(mo, clip), 1.0 - clip)
     mf = max(clip, min(mf, 1.0 - mo - clip))
     return mo, mf
 
 
 @njit(parallel=True, cache=True)
-def polar_masses_kernel(r_obs, r_gnd, dr_m, occ_mass, sigma_m, free_mass, clip, out):
+def polar_masses_kernel(
+    r_obs, r_gnd, dr_m, occ_mass, sigma_m, free_mass, clip, occ_polar, out
+):  # fmt: skip
     """(NR, NA, 2) float32 (m_occ, m_free) of the polar bins; range bin k has its centre at
-    (k + 0.5) * dr_m. The Gaussian is evaluated within 5 sigma (exp(-12.5) ~ 4e-6 beyond)."""
+    (k + 0.5) * dr_m. The Gaussian is evaluated within 5 sigma (exp(-12.5) ~ 4e-6 beyond).
+    ``occ_polar``: the occupied masses of every obstacle return (polar_extremes_kernel) or
+    empty (the nearest obstacle only)."""
     nr, na, _ = out.shape
     inv2s2 = 0.5 / (sigma_m * sigma_m)
     reach = 5.0 * sigma_m
     for k in prange(nr):
         for a in range(na):
-            mo, mf = _bin_masses(k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip)
+            mo, mf = _bin_masses(
+                k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip, occ_polar
+            )
             out[k, a, 0] = mo
             out[k, a, 1] = mf
 
@@ -263,11 +317,12 @@ def cartesian_kernel(lut, off_r, off_c, polar, z_occ, z_free):
 @njit(parallel=True, cache=True)
 def polar_grid_kernel(
     lut_range, lut_az, off_r, off_c, r_obs, r_gnd, dr_m, occ_mass, sigma_m, free_mass, clip,
-    z_occ, z_free,
+    occ_polar, z_occ, z_free,
 ):  # fmt: skip
     """polar_masses_kernel + cartesian_kernel in one pass: each grid cell evaluates the
     masses of its polar bin (lookup tables lut_range / lut_az (S, S) int32, -1 out of range)
-    from the per-azimuth extremes, without materialising the polar grid."""
+    from the per-azimuth extremes (and ``occ_polar``, see polar_masses_kernel), without
+    materialising the polar grid of both masses."""
     h, w = z_occ.shape
     inv2s2 = 0.5 / (sigma_m * sigma_m)
     reach = 5.0 * sigma_m
@@ -277,7 +332,7 @@ def polar_grid_kernel(
             if k >= 0:
                 a = lut_az[r + off_r, c + off_c]
                 mo, mf = _bin_masses(
-                    k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip
+                    k, a, r_obs, r_gnd, dr_m, occ_mass, inv2s2, reach, free_mass, clip, occ_polar
                 )
                 z_occ[r, c] = mo
                 z_free[r, c] = mf

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
@@ -31,7 +32,7 @@ def _neighbourhood(g: np.ndarray) -> np.ndarray:
     )
 
 
-def ground_reference(rel, keep, ng, cell_m, percentile, min_points, max_step_m):
+def ground_reference(rel, keep, ng, cell_m, percentile, min_points, max_step_m, reject_low=False):
     """Returns the (ng, ng) float64 ground of ground_kernel."""
     half = 0.5 * ng * cell_m
     gi = np.floor((rel[:, 0] + half) / cell_m)
@@ -45,9 +46,12 @@ def ground_reference(rel, keep, ng, cell_m, percentile, min_points, max_step_m):
         if zs.size >= min_points:
             raw[c] = zs[int(math.floor(percentile / 100.0 * (zs.size - 1) + 0.5))]
     g = raw.reshape(ng, ng)
+    if reject_low:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(_neighbourhood(g), axis=0)
+        g = np.where(~np.isnan(g) & (g < med - max_step_m), med, g)
     with np.errstate(all="ignore"):
-        import warnings
-
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             lowest = np.nanmin(_neighbourhood(g), axis=0)
@@ -83,9 +87,11 @@ def ground_at_reference(ground, cell_m, x, y):
 
 
 def polar_extremes_reference(
-    rel, keep, ground, cell_m, min_h, max_h, below_m, az_res_rad, fill_bins, na
-):
-    """Returns (r_obs (na,), r_gnd (na,)) float64."""
+    rel, keep, ground, cell_m, min_h, max_h, below_m, az_res_rad, fill_bins, na,
+    dr_m=0.1, occ_mass=0.95, sigma_m=0.12, nr=0,
+):  # fmt: skip
+    """Returns (r_obs (na,), r_gnd (na,)) float64 and, with nr > 0, the (na, nr) float32
+    occupied masses of every obstacle return (``occ_polar`` of polar_extremes_kernel)."""
     x, y = rel[keep, 0], rel[keep, 1]
     h = rel[keep, 2] - ground_at_reference(ground, cell_m, x, y)
     a = np.floor((np.arctan2(y, x) + math.pi) / az_res_rad).astype(np.int64) % na
@@ -97,6 +103,15 @@ def polar_extremes_reference(
     np.minimum.at(r_obs, a[obs], r[obs])
     r_gnd = np.full(na, -1.0)
     np.maximum.at(r_gnd, a[gnd], r[gnd])
+    occ_polar = np.zeros((na, nr), np.float32)
+    if nr > 0:
+        reach = 5.0 * sigma_m
+        for ai, ri in zip(a[obs], r[obs], strict=True):
+            k = np.arange(max(int(np.floor((ri - reach) / dr_m)), 0), nr)
+            d = (k + 0.5) * dr_m - ri
+            k, d = k[np.abs(d) < reach], d[np.abs(d) < reach]
+            m = (occ_mass * np.exp(-d * d * (0.5 / sigma_m**2))).astype(np.float32)
+            occ_polar[ai, k] = np.maximum(occ_polar[ai, k], m)
     if fill_bins > 0:
         empty = ~np.isfinite(r_obs) & (r_gnd < 0)
         so, sg = r_obs.copy(), r_gnd.copy()
@@ -104,11 +119,15 @@ def polar_extremes_reference(
             for sh in (d, -d):
                 r_obs = np.where(empty, np.minimum(r_obs, np.roll(so, sh)), r_obs)
                 r_gnd = np.where(empty, np.maximum(r_gnd, np.roll(sg, sh)), r_gnd)
+    if nr > 0:
+        return r_obs, r_gnd, occ_polar
     return r_obs, r_gnd
 
 
-def polar_masses_reference(r_obs, r_gnd, nr, dr_m, occ_mass, sigma_m, free_mass, clip):
-    """Returns (NR, NA, 2) float32."""
+def polar_masses_reference(
+    r_obs, r_gnd, nr, dr_m, occ_mass, sigma_m, free_mass, clip, occ_polar=None
+):  # fmt: skip
+    """Returns (NR, NA, 2) float32; ``occ_polar`` (NA, NR) float32 or None (nearest only)."""
     r = ((np.arange(nr) + 0.5) * dr_m)[:, None]
     ro = r_obs[None, :]
     rg = r_gnd[None, :]
@@ -116,6 +135,11 @@ def polar_masses_reference(r_obs, r_gnd, nr, dr_m, occ_mass, sigma_m, free_mass,
     d = np.where(has_o, r - np.where(has_o, ro, 0.0), np.inf)
     g = np.where(np.abs(d) < 5 * sigma_m, np.exp(-d * d * (0.5 / sigma_m**2)), 0.0)
     mo = np.where(has_o, occ_mass * g, 0.0)
+    if occ_polar is not None and occ_polar.size:
+        extra = np.zeros((nr, r_obs.shape[0]))
+        n = min(nr, occ_polar.shape[1])
+        extra[:n] = occ_polar[:, :n].T.astype(np.float64)
+        mo = np.maximum(mo, extra)
     mf = np.where(
         has_o,
         np.where(d < 0, free_mass * (1 - g), 0.0),

@@ -4,8 +4,9 @@ Points go to the ego frame with the calibration (ego-vehicle and too-close retur
 then to the world-aligned frame of the filter grid. A coarse ground grid (low percentile of z,
 cleaned, filled, smoothed) separates ground from obstacles (``obstacle_min_height_m`` ..
 ``obstacle_max_height_m`` above the local ground); polar bins (azimuth x range) around the
-sensor get occupied mass as a Gaussian around the nearest obstacle, free mass before it (or
-up to the farthest ground return where no obstacle was seen), and stay unknown where nothing
+sensor get occupied mass as a Gaussian around the nearest obstacle (and around every other
+obstacle return of the bin, ``occupy_all_returns``), free mass before the nearest (or up to
+the farthest ground return where no obstacle was seen), and stay unknown where nothing
 returned. A precomputed lookup table maps grid cells to polar bins.
 """
 
@@ -65,6 +66,10 @@ class InverseSensorModel:
         self.ground_cells = int(math.ceil(2.0 * self.max_range_m / sc.ground_cell_m))
         self.r_obs = np.zeros(self.num_azimuth, np.float64)
         self.r_gnd = np.zeros(self.num_azimuth, np.float64)
+        #: (NA, NR) float32 occupied mass of every obstacle return (empty: nearest only)
+        self.occ_polar = np.zeros(
+            (self.num_azimuth, self.num_range) if sc.occupy_all_returns else (0, 0), np.float32
+        )
         self.ground = np.zeros((self.ground_cells, self.ground_cells), np.float64)
         half_w = 0.5 * sc.ego_width_m + sc.ego_margin_m
         half_l = 0.5 * sc.ego_length_m + sc.ego_margin_m
@@ -121,12 +126,13 @@ class InverseSensorModel:
         )  # fmt: skip
         S.ground_kernel(
             rel, keep, self.ground_cells, sc.ground_cell_m, sc.ground_percentile,
-            sc.ground_min_points, sc.ground_max_step_m, self.ground,
+            sc.ground_min_points, sc.ground_max_step_m, sc.ground_reject_low, self.ground,
         )  # fmt: skip
         S.polar_extremes_kernel(
             rel, keep, self.ground, sc.ground_cell_m, sc.obstacle_min_height_m,
             sc.obstacle_max_height_m, sc.below_ground_m, 2 * math.pi / self.num_azimuth,
-            sc.azimuth_fill_bins, self.r_obs, self.r_gnd,
+            sc.azimuth_fill_bins, self.r_obs, self.r_gnd, sc.range_resolution_m,
+            sc.occupied_mass, sc.occupied_sigma_m, self.occ_polar,
         )  # fmt: skip
         size = cfg.size_cells
         z_occ = np.empty((size, size), np.float32)
@@ -135,6 +141,6 @@ class InverseSensorModel:
         S.polar_grid_kernel(
             self.lut_range, self.lut_az, kx + self.pad_cells, ky + self.pad_cells, self.r_obs,
             self.r_gnd, sc.range_resolution_m, sc.occupied_mass, sc.occupied_sigma_m,
-            sc.free_mass, sc.mass_clip, z_occ, z_free,
+            sc.free_mass, sc.mass_clip, self.occ_polar, z_occ, z_free,
         )  # fmt: skip
         return z_occ, z_free

@@ -23,6 +23,7 @@ NCELLS = SIZE * SIZE
 
 #: the kernels' acceleration arguments for constant velocity: empty packed arrays
 EMPTY2 = tuple(np.zeros(0, np.uint32) for _ in range(2))
+
 NO_ACCEL = (EMPTY2[0], 1.0, 0.0, 1.0)
 
 
@@ -214,25 +215,31 @@ def _update_inputs(seed: int = 2):
 
 
 def _run_update(
-    w, cell_start, m_free_prev, z_occ, z_free, alpha=0.9, ps=0.99, pb=0.02, min_occ=0.0
+    w, cell_start, m_free_prev, z_occ, z_free, alpha=0.9, ps=0.99, pb=0.02, min_occ=0.0,
+    m_occ_prev=None,
 ):  # fmt: skip
     """Runs the update; returns the persistent weights with the per-cell factor applied."""
     outs = [np.zeros(NCELLS, np.float32) for _ in range(5)]
     ratio = np.zeros(NCELLS, np.float64)
     wk = w.copy()
+    prev = np.zeros(0, np.float32) if m_occ_prev is None else m_occ_prev
     K.update_kernel(
-        cell_start, wk, m_free_prev, z_occ, z_free, alpha, ps, pb, min_occ, *outs, ratio
-    )
+        cell_start, wk, m_free_prev, z_occ, z_free, alpha, ps, pb, min_occ, prev, 0.2, *outs,
+        ratio,
+    )  # fmt: skip
     np.testing.assert_array_equal(wk, w)  # the weights themselves are not rewritten
     cid = np.repeat(np.arange(NCELLS), np.diff(cell_start))
     return w.astype(np.float64) * ratio[cid], outs, ratio
 
 
-@pytest.mark.parametrize("min_occ", [0.0, 0.3])
-def test_update_kernel_matches_twin(min_occ):
+@pytest.mark.parametrize(("min_occ", "first_sight"), [(0.0, False), (0.3, False), (0.3, True)])
+def test_update_kernel_matches_twin(min_occ, first_sight):
     (_, _, _, _, w), cs, mfp, zo, zf = _update_inputs()
-    _, outs, ratio = _run_update(w, cs, mfp, zo, zf, min_occ=min_occ)
-    ref = R.update_reference(cs, w, mfp, zo, zf, 0.9, 0.99, 0.02, min_occ)
+    rng = np.random.default_rng(8)
+    mop = (rng.uniform(0, 0.3, NCELLS) * (1 - mfp)).astype(np.float32) if first_sight else None
+    mfp_fs = (mfp * (rng.random(NCELLS) < 0.2)).astype(np.float32) if first_sight else mfp
+    _, outs, ratio = _run_update(w, cs, mfp_fs, zo, zf, min_occ=min_occ, m_occ_prev=mop)
+    ref = R.update_reference(cs, w, mfp_fs, zo, zf, 0.9, 0.99, 0.02, min_occ, mop, 0.2)
     np.testing.assert_allclose(ratio, ref[0], rtol=1e-6, atol=1e-9)
     for got, want in zip(outs, ref[1:], strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-7)
@@ -309,13 +316,38 @@ def test_birth_persistent_split_identities(m_o, m_pred, p_b):
     outs = [np.zeros(1, np.float32) for _ in range(5)]
     # a measurement that gives m_O exactly m_o when nothing else is known
     K.update_kernel(cs, w, np.zeros(1, np.float32), np.array([m_o], np.float32),
-                    np.zeros(1, np.float32), 1.0, 0.99, p_b, 0.0, *outs, np.zeros(1))  # fmt: skip
+                    np.zeros(1, np.float32), 1.0, 0.99, p_b, 0.0, np.zeros(0, np.float32),
+                    0.2, *outs, np.zeros(1))  # fmt: skip
     mo, _, mo_pred, rho_b, rho_p = (float(o[0]) for o in outs)
     assert math.isclose(rho_b + rho_p, mo, abs_tol=1e-6)
     want_b = mo * p_b * (1 - mo_pred) / (mo_pred + p_b * (1 - mo_pred))
     assert math.isclose(rho_b, want_b, rel_tol=1e-5, abs_tol=1e-7)
     if m_pred == 0:
         assert math.isclose(rho_b, mo, abs_tol=1e-7)
+
+
+@given(st.floats(0.01, 1), st.floats(0, 0.99), st.floats(1e-3, 0.5), st.floats(0, 1))
+@settings(max_examples=200, deadline=None)
+def test_first_sight_birth_keeps_the_persistent_mass_to_what_it_predicted(m_o, m_pred, p_b, known):
+    # a cell the grid knew and predicted nothing of: the persistent particles keep about
+    # m_O * m_pred; one it knew or predicted (previous m_occ + m_free + m_pred >= known_mass,
+    # 0.2 here): the plain split; in between, in between
+    w = np.array([m_pred], np.float32) if m_pred > 0 else np.zeros(0, np.float32)
+    cs = np.array([0, w.size], np.int64)
+    outs = [np.zeros(1, np.float32) for _ in range(5)]
+    prev = np.array([known], np.float32)  # previous m_occ, no free mass
+    K.update_kernel(cs, w, np.zeros(1, np.float32), np.array([m_o], np.float32),
+                    np.zeros(1, np.float32), 1.0, 0.99, p_b, 0.0, prev, 0.2, *outs,
+                    np.zeros(1))  # fmt: skip
+    mo, _, mo_pred, rho_b, rho_p = (float(o[0]) for o in outs)
+    pb = p_b + (1 - p_b) * min(max(1 - (float(prev[0]) + mo_pred) / 0.2, 0.0), 1.0)
+    want_p = mo * mo_pred / (mo_pred + pb * (1 - mo_pred)) if m_pred > 0 else 0.0
+    assert math.isclose(rho_p, want_p, rel_tol=1e-5, abs_tol=1e-6)
+    if known == 0.0 and mo_pred < 0.002:  # (nearly) nothing known or predicted
+        assert rho_p <= 1.02 * mo * mo_pred + 1e-6
+    if (known >= 0.2 or mo_pred >= 0.2) and m_pred > 0:
+        plain = mo * mo_pred / (mo_pred + p_b * (1 - mo_pred))
+        assert math.isclose(rho_p, plain, rel_tol=1e-5, abs_tol=1e-6)
 
 
 def test_allocate_kernel_exact_totals_and_twin():
@@ -447,7 +479,7 @@ def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
     outa = [np.zeros(15000, np.float32) for _ in range(5)] + [np.zeros(15000, np.uint32)]
     K.resample_kernel(
         cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, *outa[:5], sacc, outa[5]
-    )
+    )  # fmt: skip
     refa = R.resample_reference(cs, x, y, vx, vy, w, ratio, bs, *born, m_occ, out_start, key, sacc)
     for g, r in zip(outa, refa, strict=True):
         np.testing.assert_array_equal(g, r)
@@ -455,6 +487,7 @@ def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):
         np.testing.assert_array_equal(g, r)
     newborn = np.isin(outa[0], born[0])
     assert newborn.any() and not outa[5][newborn].any() and outa[5][~newborn].any()
+
     # a cell whose persistent particles carry no weight resamples its new-born ones only
     zero = np.flatnonzero((ratio == 0) & (counts > 0) & (np.diff(bs) > 0))
     assert zero.size
@@ -508,7 +541,7 @@ def test_birth_in_a_cell_where_no_particle_was_predicted():
 @pytest.mark.parametrize("dt_us", [50_000, 500_000])
 def test_birth_probability_is_per_cycle_and_static_births_stay(dt_us):
     # static births only, default process noise: static particles get none and stay in
-    # their cell, so m_O,pred is known
+    # their cell, so m_O,pred is known (the cell was occupied before: the plain split)
     cfg = FilterConfig.small(
         size_cells=16, num_persistent=1000, num_birth=100, birth_narrow_weight=1.0,
         birth_min_occ=0.0,
@@ -674,7 +707,10 @@ def test_set_particles_zeroes_the_packed_accelerations():
         K.unpack_accel(np.zeros(3, np.int32), 4.0)
 
 
-def test_output_kernel_matches_twin():
+@pytest.mark.parametrize(
+    ("persistent_dynamic", "with_moving"), [(False, False), (True, False), (True, True)]
+)
+def test_output_kernel_matches_twin(persistent_dynamic, with_moving):
     rng = np.random.default_rng(31)
     n = 5000
     f32 = np.float32
@@ -685,11 +721,20 @@ def test_output_kernel_matches_twin():
     mean = rng.normal(0, 5, (2, n)).astype(f32)
     cov = rng.uniform(0, 3, (3, n)).astype(f32)
     count = rng.integers(0, 4, n).astype(np.int32)
-    rho_p = np.where(rng.random(n) < 0.2, 0.0, rng.uniform(0, 1, n)).astype(f32)
+    rho_p = np.where(rng.random(n) < 0.2, 0.0, rng.uniform(0, 1, n) * m_occ).astype(f32)
+    moving = (rng.random(n) < 0.3).astype(np.uint8) if with_moving else np.zeros(0, np.uint8)
     outs = (np.empty((4, n), f32), np.empty((2, n), f32), np.empty((3, n), f32),
             np.empty(n, np.bool_))  # fmt: skip
-    K.output_kernel(m_occ, m_free, pi, mean, cov, count, rho_p, *outs)
-    ref = R.output_reference(m_occ, m_free, pi, mean, cov, count, rho_p)
+    args = (m_occ, m_free, pi, mean, cov, count, rho_p, moving, persistent_dynamic)
+    K.output_kernel(*args, *outs)
+    ref = R.output_reference(*args)
     for got, want in zip(outs, ref, strict=True):
         np.testing.assert_array_equal(got, want)
     assert (outs[0][3] >= 0).all() and outs[3].any() and not outs[3].all()
+    # P_D: the dynamic share of the persistent mass (or of all of m_O), all of m_O in the
+    # cells found moving; P_S the rest
+    want_pd = (rho_p if persistent_dynamic else m_occ) * pi
+    if with_moving:
+        want_pd = np.where(moving > 0, m_occ, want_pd)
+    np.testing.assert_allclose(outs[0][2], want_pd, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(outs[0][1] + outs[0][2], m_occ, rtol=1e-5, atol=1e-7)

@@ -13,8 +13,9 @@ from dogm_pipeline.filter import refutation_reference as RR
 from dogm_pipeline.filter.perfect_sensor import perfect_measurement
 
 #: region_motion_kernel arguments after (labels, n, ref, entered): max_shift, border,
-#: min_cells, max_cells, min_gain, max_ratio, min_entered, min_shift2
-MOTION_ARGS = (4, 1, 6, 4000, 6, 0.4, 4, 0.0)
+#: min_cells, max_cells, min_gain, max_ratio, min_entered, min_shift2, tolerance,
+#: min_gain_fraction
+MOTION_ARGS = (4, 1, 6, 4000, 6, 0.4, 4, 0.0, 0, 0.0)
 
 
 def _motion(cur: np.ndarray, ref: np.ndarray, entered: np.ndarray | None = None, args=MOTION_ARGS):  # type: ignore[no-untyped-def]
@@ -33,18 +34,20 @@ def _rect(shape, r0, r1, c0, c1):  # type: ignore[no-untyped-def]
     return g
 
 
-def test_translated_box_moved_with_its_shift():
+@pytest.mark.parametrize("tol", [0, 1])
+def test_translated_box_moved_with_its_shift(tol):
     ref = _rect((60, 60), 20, 30, 20, 25)
     cur = _rect((60, 60), 22, 32, 23, 28)  # moved by (+2, +3)
-    _, n, (moved, best, mism) = _motion(cur, ref)
+    _, n, (moved, best, mism) = _motion(cur, ref, args=(*MOTION_ARGS[:-2], tol, 0.0))
     assert n == 1 and moved[1]
     assert tuple(best[1]) == (2, 3) and mism[1, 1] == 0 and mism[1, 0] > 0
 
 
-def test_unmoved_box_and_flicker_do_not_move():
-    rng = np.random.default_rng(0)
+@pytest.mark.parametrize("tol", [0, 1])
+def test_unmoved_box_and_flicker_do_not_move(tol):
+    args = (*MOTION_ARGS[:-2], tol, 0.0)
     ref = _rect((60, 60), 20, 30, 20, 25)
-    _, _, (moved, best, _) = _motion(ref.copy(), ref)
+    _, _, (moved, best, _) = _motion(ref.copy(), ref, args=args)
     assert not moved[1] and tuple(best[1]) == (0, 0)
     # edge flicker: cells of the outline toggled at random
     for seed in range(5):
@@ -53,18 +56,19 @@ def test_unmoved_box_and_flicker_do_not_move():
         edge = np.argwhere(ref.astype(bool) & ~np.pad(ref[1:-1, 1:-1].astype(bool), 1))
         drop = edge[rng.random(len(edge)) < 0.3]
         cur[drop[:, 0], drop[:, 1]] = 0
-        _, _, (moved, _, _) = _motion(cur, ref)
+        _, _, (moved, _, _) = _motion(cur, ref, args=args)
         assert not moved[1:].any(), seed
 
 
-def test_flickering_wall_with_fixed_ends_does_not_move():
+@pytest.mark.parametrize("tol", [0, 1])
+def test_flickering_wall_with_fixed_ends_does_not_move(tol):
     # a wall whose visible extent stays put while its cells flicker (sampling): shifts
     # along it uncover its ends, so zero stays the best shift
     for seed in range(5):
         rng = np.random.default_rng(seed)
         ref = _rect((80, 80), 10, 12, 5, 75) & (rng.random((80, 80)) < 0.8)
         cur = _rect((80, 80), 10, 12, 5, 75) & (rng.random((80, 80)) < 0.8)
-        _, n, (moved, _, _) = _motion(cur, ref, args=(4, 0, 6, 4000, 6, 0.4, 4, 0.0))
+        _, n, (moved, _, _) = _motion(cur, ref, args=(4, 0, 6, 4000, 6, 0.4, 4, 0.0, tol, 0.0))
         assert not moved[1:].any(), seed
 
 
@@ -74,22 +78,68 @@ def test_regions_need_entered_cells_size_and_room_from_the_border():
     no_entry = np.zeros((60, 60), np.int32)
     _, _, (moved, _, _) = _motion(cur, ref, entered=no_entry)
     assert not moved[1]
-    small = (4, 1, 60, 4000, 6, 0.4, 4, 0.0)  # needs 60 cells, the box has 50
+    small = (4, 1, 60, 4000, 6, 0.4, 4, 0.0, 0, 0.0)  # needs 60 cells, the box has 50
     _, _, (moved, _, _) = _motion(cur, ref, args=small)
     assert not moved[1]
-    wide_border = (4, 30, 6, 4000, 6, 0.4, 4, 0.0)
+    wide_border = (4, 30, 6, 4000, 6, 0.4, 4, 0.0, 0, 0.0)
     _, _, (moved, _, _) = _motion(cur, ref, args=wide_border)
     assert not moved[1]
 
 
-def test_a_shift_too_short_for_the_speed_threshold_does_not_move():
+@pytest.mark.parametrize("tol", [0, 1])
+def test_a_shift_too_short_for_the_speed_threshold_does_not_move(tol):
     # min_shift2 = 6.25: at 2 Hz and 0.2 m cells a 1 m/s minimum speed is 2.5 cells
     ref = _rect((60, 60), 20, 30, 20, 25)
-    args = (4, 1, 6, 4000, 3, 0.4, 4, 6.25)
+    args = (4, 1, 6, 4000, 3, 0.4, 4, 6.25, tol, 0.0)
     _, _, (moved, best, _) = _motion(_rect((60, 60), 21, 31, 20, 25), ref, args=args)
     assert tuple(best[1]) == (1, 0) and not moved[1]
     _, _, (moved, best, _) = _motion(_rect((60, 60), 22, 32, 22, 27), ref, args=args)
     assert tuple(best[1]) == (2, 2) and moved[1]  # 8 >= 6.25
+
+
+def _thin_l(shape, r, c, length, offset, extra):  # type: ignore[no-untyped-def]
+    """A one-cell-wide L: a long diagonal side drawn ``offset`` rows off its line (plus the
+    cells of the other line where ``extra`` says so) and a short front: two scans sample a
+    face at different places."""
+    g = np.zeros(shape, np.uint8)
+    for i in range(length):
+        g[r - i + offset, c + i] = 1
+        if extra[i]:
+            g[r - i + 1 - offset, c + i] = 1
+    for j in range(1, 14):  # the front, 2.8 m at 0.2 m cells
+        g[r - length + 1 + j, c + length - 1 + j] = 1
+    return g
+
+
+def test_tolerance_matches_a_thin_face_sampled_differently():
+    # a bus-like L moved by (-5, +5) along its long side; the two scans sample the side on
+    # neighbouring lines: exact matching leaves most of it unmatched at the true shift
+    rng = np.random.default_rng(4)
+    ref = _thin_l((100, 100), 70, 15, 40, 0, rng.random(40) < 0.3)
+    cur = _thin_l((100, 100), 65, 20, 40, 1, rng.random(40) < 0.3)
+    args = (8, 1, 6, 4000, 6, 0.4, 4, 0.0)
+    _, n0, (moved0, _, mism0) = _motion(cur, ref, args=(*args, 0, 0.0))
+    _, n1, (moved1, best1, mism1) = _motion(cur, ref, args=(*args, 1, 0.4))
+    assert n0 == n1 == 1
+    assert not moved0[1] and mism0[1, 1] > 0.4 * mism0[1, 0]
+    assert moved1[1] and abs(best1[1, 0] + 5) <= 1 and abs(best1[1, 1] - 5) <= 1
+    assert mism1[1, 1] < 0.2 * mism1[1, 0]
+
+
+def test_with_tolerance_a_small_region_must_explain_enough_of_its_cells():
+    # a parked car's outline that matches itself at zero but for a newly seen part (6 cells
+    # beyond the tolerance), beside an identical car 8 rows away: that shift fits perfectly
+    # by chance, but its gain is far below 0.4 of the region's cells
+    def car(r):  # type: ignore[no-untyped-def]
+        return _rect((60, 60), r, r + 3, 20, 30) | _rect((60, 60), r + 3, r + 6, 24, 27)
+
+    cur = car(20)
+    ref = _rect((60, 60), 20, 23, 20, 30) | car(28)
+    args = (8, 1, 6, 4000, 1, 0.4, 0, 0.0, 1)
+    _, n, (moved, best, mism) = _motion(cur, ref, args=(*args, 0.0))
+    _, _, (moved_frac, _, _) = _motion(cur, ref, args=(*args, 0.4))
+    assert n == 1 and tuple(best[1]) == (-8, 0) and tuple(mism[1]) == (6, 0)
+    assert moved[1] and not moved_frac[1]
 
 
 def test_separate_regions_are_judged_apart():
@@ -132,7 +182,31 @@ def test_region_motion_kernel_matches_twin_on_random_scenes():
             ref[r : r + rng.integers(2, 8), c : c + rng.integers(2, 8)] = 1
         cur = np.roll(ref, (1, 2), axis=(0, 1)) | (rng.random((50, 50)) < 0.03)
         ent = rng.integers(0, 3, (50, 50)).astype(np.int32)
-        _motion(cur, ref, entered=ent, args=(3, 2, 3, 200, 3, 0.6, 2, 2.0))  # asserts parity
+        for tol in (0, 1):
+            _motion(cur, ref, entered=ent, args=(3, 2, 3, 200, 3, 0.6, 2, 2.0, tol, 0.3 * tol))
+
+
+def test_two_level_search_finds_a_fast_box_and_matches_twin():
+    # a box that moved 20 rows and -14 cols (20 m/s at 2 Hz and 0.2 m cells) and one that
+    # stood still; searched in two levels (max_shift 25 > TWO_LEVEL_ABOVE)
+    ref = _rect((120, 120), 30, 38, 40, 45) | _rect((120, 120), 80, 86, 80, 92)
+    cur = _rect((120, 120), 50, 58, 26, 31) | _rect((120, 120), 80, 86, 80, 92)
+    for tol in (0, 1):
+        labels, n, (moved, best, mism) = _motion(
+            cur, ref, args=(25, 1, 6, 4000, 6, 0.4, 0, 0.0, tol, 0.4 * tol)
+        )
+        fast, still = labels[54, 28], labels[83, 85]
+        assert moved[fast] and tuple(best[fast]) == (20, -14) and mism[fast, 1] == 0
+        assert not moved[still] and tuple(best[still]) == (0, 0)
+    rng = np.random.default_rng(9)
+    ref = (rng.random((80, 80)) < 0.05).astype(np.uint8)
+    for _ in range(8):
+        r, c = rng.integers(12, 60, 2)
+        ref[r : r + rng.integers(2, 8), c : c + rng.integers(2, 8)] = 1
+    cur = np.roll(ref, (7, -9), axis=(0, 1)) | (rng.random((80, 80)) < 0.02)
+    ent = np.full((80, 80), 2, np.int32)
+    for tol in (0, 1):
+        _motion(cur, ref, entered=ent, args=(12, 2, 3, 400, 3, 0.6, 2, 2.0, tol, 0.2 * tol))
 
 
 def _cells_with_particles(rng, ncells, per_cell):  # type: ignore[no-untyped-def]
@@ -174,11 +248,14 @@ def test_refute_static_kernel_matches_twin_and_keeps_cell_masses():
     rho_p[::5] = 0.0
     rho_b = np.array([bw[bs[c] : bs[c + 1]].sum() for c in range(ncells)], np.float32)
     cells = R.moved_cells_kernel(labels, moved, size, factor)
+    no_gate = (np.zeros(cells.size, np.float32), np.zeros(cells.size, np.float32), 0.0)
     want_sw, want_bw = RR.refute_static_reference(
-        cells, cs, svx, svy, sw, rho_p, bs, bvx, bvy, bw, rho_b, 0.5
+        cells, cs, svx, svy, sw, rho_p, bs, bvx, bvy, bw, rho_b, 0.5, *no_gate
     )
     got_sw, got_bw = sw.copy(), bw.copy()
-    R.refute_static_kernel(cells, cs, svx, svy, got_sw, rho_p, bs, bvx, bvy, got_bw, rho_b, 0.5)
+    R.refute_static_kernel(
+        cells, cs, svx, svy, got_sw, rho_p, bs, bvx, bvy, got_bw, rho_b, 0.5, *no_gate
+    )
     np.testing.assert_array_equal(got_sw, want_sw)
     np.testing.assert_array_equal(got_bw, want_bw)
     fine_lab = labels[np.arange(size)[:, None] // factor, np.arange(size)[None, :] // factor]
@@ -203,6 +280,41 @@ def test_refute_static_kernel_matches_twin_and_keeps_cell_masses():
         if fast_b.any() and (~fast_b).any():
             assert (got_bw[b][~fast_b] == 0).all()
     assert changed > 5
+
+
+def test_velocity_gate_keeps_the_particles_that_agree_with_the_region():
+    rng = np.random.default_rng(12)
+    size, factor = 12, 2
+    ncells = size * size
+    labels = rng.integers(0, 4, (6, 6)).astype(np.int32)
+    moved = np.array([False, True, False, True])
+    cs, svx, svy, sw = _cells_with_particles(rng, ncells, 40)
+    bs, bvx, bvy, bw = _cells_with_particles(rng, ncells, 12)
+    rho_p = rng.random(ncells).astype(np.float32)
+    rho_b = np.array([bw[bs[c] : bs[c + 1]].sum() for c in range(ncells)], np.float32)
+    cells = R.moved_cells_kernel(labels, moved, size, factor)
+    gvx = rng.uniform(-6, 6, cells.size).astype(np.float32)
+    gvy = rng.uniform(-6, 6, cells.size).astype(np.float32)
+    gate = 3.0
+    args = (cells, cs, svx, svy, sw, rho_p, bs, bvx, bvy, bw, rho_b, 0.5, gvx, gvy, gate)
+    want_sw, want_bw = RR.refute_static_reference(*args)
+    got_sw, got_bw = sw.copy(), bw.copy()
+    R.refute_static_kernel(
+        cells, cs, svx, svy, got_sw, rho_p, bs, bvx, bvy, got_bw, rho_b, 0.5, gvx, gvy, gate
+    )
+    np.testing.assert_array_equal(got_sw, want_sw)
+    np.testing.assert_array_equal(got_bw, want_bw)
+    gated = 0
+    for i, c in enumerate(cells):
+        p = slice(cs[c], cs[c + 1])
+        assert got_sw[p].sum() == pytest.approx(sw[p].sum(), rel=1e-5, abs=1e-7)
+        fast = np.hypot(svx[p], svy[p]) >= 0.5
+        near = fast & (np.hypot(svx[p] - gvx[i], svy[p] - gvy[i]) <= gate)
+        if rho_p[c] > 0 and near.any() and not near.all():
+            # only the fast particles near the region's velocity keep weight
+            assert (got_sw[p][~near] == 0).all() and (got_sw[p][near] > 0).all()
+            gated += 1
+    assert gated > 5
 
 
 def test_manoeuvre_noise_kernel_matches_twin_and_spares_static_and_unmoved_cells():

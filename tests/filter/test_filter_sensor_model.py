@@ -10,6 +10,7 @@ import pytest
 from dogm_pipeline.filter import FilterConfig, FilterError, InverseSensorModel
 from dogm_pipeline.filter import sensor_kernels as S
 from dogm_pipeline.filter import sensor_kernels_reference as SR
+from dogm_pipeline.filter.config import SensorModelConfig
 
 LIDAR_Z = 1.84
 
@@ -91,6 +92,26 @@ def test_wall_is_occupied_free_before_unknown_behind(model, slope):
     assert z_occ[far].max() < 0.5
 
 
+@pytest.mark.parametrize("all_returns", [False, True])
+def test_an_obstacle_behind_a_low_one_is_occupied_with_every_return(all_returns):
+    """A low kerb-high box at 6 m in front of the wall: the wall's higher returns in the
+    same azimuth bins are seen past it; only the nearest-return model loses them."""
+    cfg = FilterConfig.small(sensor=SensorModelConfig(occupy_all_returns=all_returns))
+    model = InverseSensorModel(cfg)
+    yy, zz = np.meshgrid(np.linspace(-1.0, 1.0, 200), np.linspace(0.3, 0.6, 3))
+    low = np.stack([np.full(yy.size, 6.0), yy.ravel(), zz.ravel() - LIDAR_Z], 1)
+    pts = np.concatenate([_sweep(), low.astype(np.float32)])
+    wfe = _pose(0.0, 0.0, 0.0)
+    z_occ, z_free = model.measure(pts, wfe, _ego_from_lidar(), (0.0, 0.0))
+    r, c = _cell(cfg, (0.0, 0.0), 0.94 + 6.0, 0.0)
+    assert z_occ[r - 1 : r + 2, c - 1 : c + 2].max() > 0.8  # the low box
+    r, c = _cell(cfg, (0.0, 0.0), 0.94 + 10.0, 0.0)
+    wall = z_occ[r - 1 : r + 2, c - 1 : c + 2].max()
+    assert (wall > 0.8) if all_returns else (wall < 0.01)
+    r, c = _cell(cfg, (0.0, 0.0), 0.94 + 8.0, 0.0)
+    assert z_free[r, c] < 0.01  # free space still ends at the nearest obstacle
+
+
 def test_ego_vehicle_returns_are_dropped(model):
     efl = _ego_from_lidar()
     pts = _sweep()
@@ -148,26 +169,22 @@ def test_sensor_kernels_match_twins(model):
     np.testing.assert_array_equal(keep, r_keep)
     ng = model.ground_cells
     ground = np.zeros((ng, ng))
-    S.ground_kernel(
-        rel,
-        keep,
-        ng,
-        sc.ground_cell_m,
-        sc.ground_percentile,
-        sc.ground_min_points,
-        sc.ground_max_step_m,
-        ground,
-    )
-    r_ground = SR.ground_reference(
-        rel,
-        keep,
-        ng,
-        sc.ground_cell_m,
-        sc.ground_percentile,
-        sc.ground_min_points,
-        sc.ground_max_step_m,
-    )
-    np.testing.assert_allclose(ground, r_ground, atol=1e-9)
+    gargs = (sc.ground_cell_m, sc.ground_percentile, sc.ground_min_points, sc.ground_max_step_m)
+    # a nest of below-ground returns (reflections) in one coarse cell ahead
+    low = np.array([[8.0 + 0.02 * i, 0.3, -7.0] for i in range(40)])
+    rel_low = np.concatenate([rel, low])
+    keep_low = np.concatenate([keep, np.ones(len(low), bool)])
+    S.ground_kernel(rel, keep, ng, *gargs, True, ground)
+    at = (np.array([8.0, 10.0, 8.0]), np.array([0.3, 0.3, 2.3]))  # the nest and around it
+    clean = SR.ground_at_reference(ground, sc.ground_cell_m, *at)
+    for reject in (False, True):
+        S.ground_kernel(rel_low, keep_low, ng, *gargs, reject, ground)
+        r_ground = SR.ground_reference(rel_low, keep_low, ng, *gargs, reject)
+        np.testing.assert_allclose(ground, r_ground, atol=1e-9)
+        # rejected, the ground under and around the nest stays where the ground is
+        near = SR.ground_at_reference(ground, sc.ground_cell_m, *at)
+        assert (np.abs(near - clean).max() < 0.05) == reject, near - clean
+    S.ground_kernel(rel, keep, ng, *gargs, True, ground)
     na = model.num_azimuth
     r_obs = np.zeros(na)
     r_gnd = np.zeros(na)
@@ -179,10 +196,20 @@ def test_sensor_kernels_match_twins(model):
         2 * math.pi / na,
         2,
     )
-    S.polar_extremes_kernel(rel, keep, ground, *args, r_obs, r_gnd)
-    ro, rg = SR.polar_extremes_reference(rel, keep, ground, *args, na)
+    nr = model.num_range
+    gauss = (sc.range_resolution_m, sc.occupied_mass, sc.occupied_sigma_m)
+    occ_polar = np.zeros((na, nr), np.float32)
+    S.polar_extremes_kernel(rel, keep, ground, *args, r_obs, r_gnd, *gauss, occ_polar)
+    ro, rg, op = SR.polar_extremes_reference(rel, keep, ground, *args, na, *gauss, nr)
     np.testing.assert_allclose(r_obs, ro, atol=1e-9)
     np.testing.assert_allclose(r_gnd, rg, atol=1e-9)
+    np.testing.assert_allclose(occ_polar, op, atol=1e-6)
+    assert occ_polar.max() > 0.9
+    # without the every-return grid the extremes are the same
+    S.polar_extremes_kernel(
+        rel, keep, ground, *args, r_obs, r_gnd, *gauss, np.zeros((0, 0), np.float32)
+    )
+    np.testing.assert_array_equal(r_obs, ro)
     polar = np.zeros((model.num_range, na, 2), np.float32)
     margs = (
         sc.range_resolution_m,
@@ -191,10 +218,10 @@ def test_sensor_kernels_match_twins(model):
         sc.free_mass,
         sc.mass_clip,
     )
-    S.polar_masses_kernel(r_obs, r_gnd, *margs, polar)
-    np.testing.assert_allclose(
-        polar, SR.polar_masses_reference(r_obs, r_gnd, model.num_range, *margs), atol=1e-6
-    )
+    for extra in (np.zeros((0, 0), np.float32), occ_polar):
+        S.polar_masses_kernel(r_obs, r_gnd, *margs, extra, polar)
+        want = SR.polar_masses_reference(r_obs, r_gnd, nr, *margs, extra if extra.size else None)
+        np.testing.assert_allclose(polar, want, atol=1e-6)
     size = cfg.size_cells
     zo = np.zeros((size, size), np.float32)
     zf = np.zeros((size, size), np.float32)
@@ -217,11 +244,19 @@ def test_fused_polar_grid_kernel_matches_polar_then_cartesian(model):
         sc.free_mass,
         sc.mass_clip,
     )
-    polar = SR.polar_masses_reference(r_obs, r_gnd, model.num_range, *margs)
+    occ_polar = np.where(
+        rng.random((na, model.num_range)) < 0.01, rng.uniform(0, 0.95, (na, model.num_range)), 0
+    ).astype(np.float32)
     size = model.config.size_cells
-    want = SR.cartesian_reference(model.lut, 5, 2, polar.reshape(-1, 2), size, size)
-    zo = np.zeros((size, size), np.float32)
-    zf = np.zeros((size, size), np.float32)
-    S.polar_grid_kernel(model.lut_range, model.lut_az, 5, 2, r_obs, r_gnd, *margs, zo, zf)
-    np.testing.assert_allclose(zo, want[0], atol=1e-6)
-    np.testing.assert_allclose(zf, want[1], atol=1e-6)
+    for extra in (np.zeros((0, 0), np.float32), occ_polar):
+        polar = SR.polar_masses_reference(
+            r_obs, r_gnd, model.num_range, *margs, extra if extra.size else None
+        )
+        want = SR.cartesian_reference(model.lut, 5, 2, polar.reshape(-1, 2), size, size)
+        zo = np.zeros((size, size), np.float32)
+        zf = np.zeros((size, size), np.float32)
+        S.polar_grid_kernel(
+            model.lut_range, model.lut_az, 5, 2, r_obs, r_gnd, *margs, extra, zo, zf
+        )
+        np.testing.assert_allclose(zo, want[0], atol=1e-6)
+        np.testing.assert_allclose(zf, want[1], atol=1e-6)

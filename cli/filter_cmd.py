@@ -5,12 +5,13 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.table import Table
 
 from cli.common import console, handle_errors
+from dogm_pipeline.errors import ConfigError
 
 if TYPE_CHECKING:
     from dogm_pipeline.filter import FilterConfig
@@ -20,6 +21,7 @@ def register(app: typer.Typer, bench_app: typer.Typer) -> None:
     """Add this module's commands to the app."""
     app.command(name="filter")(filter_scene)
     app.command(name="eval-filter")(eval_filter)
+    app.command(name="lidar-stats")(lidar_stats)
     bench_app.command(name="filter")(bench_filter)
 
 
@@ -120,6 +122,23 @@ def bench_filter(
     )
 
 
+def _strict_json(value: Any) -> Any:
+    """``value`` with every NaN float (a metric that does not apply) as None, recursively."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _strict_json(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_strict_json(v) for v in value]
+    return value
+
+
+def _cell(val: Any) -> str:
+    if isinstance(val, float):
+        return "n/a" if math.isnan(val) else f"{val:.4f}"
+    return str(val)
+
+
 @handle_errors
 def eval_filter(
     dataroot: Path = typer.Argument(..., help="nuScenes-format dataroot (synthetic or real)."),
@@ -129,21 +148,31 @@ def eval_filter(
     config: Path | None = CONFIG_OPT,
     small: bool = SMALL_OPT,
     lidar_rate: str = LIDAR_RATE_OPT,
+    pictures: Path | None = typer.Option(
+        None,
+        "--pictures",
+        help="Folder for PNGs of the worst keyframes (false-dynamic static cells, missed movers).",
+    ),
+    pictures_count: int = typer.Option(6, "--pictures-count", help="How many worst keyframes."),
 ) -> None:
     """Accuracy of the filter against the synthetic truth file or the annotations."""
     from dogm_pipeline.evaluation.dataset import check_lidar_rate, evaluate_dataset
+    from dogm_pipeline.evaluation.pictures import KeyframePictures
 
     cfg = _load_config(config, small)
     names = [s.strip() for s in scenes.split(",") if s.strip()] or None
+    rate = check_lidar_rate(lidar_rate)
+    if pictures_count < 1:
+        raise ConfigError(f"--pictures-count must be >= 1, got {pictures_count}")
+    worst = KeyframePictures(pictures_count) if pictures is not None else None
     if as_json:
         report = evaluate_dataset(
-            dataroot, version, cfg, scenes=names, lidar_rate=check_lidar_rate(lidar_rate)
+            dataroot, version, cfg, scenes=names, lidar_rate=rate, pictures=worst
         )
+        if worst is not None and pictures is not None:
+            worst.write(pictures)
         # strict JSON: metrics that do not apply (e.g. free/occupied agreement on real data) are null
-        clean = {
-            k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in report.items()
-        }
-        print(json.dumps(clean))
+        print(json.dumps(_strict_json(report)))
         return
     with console.status("filtering and scoring"):
         report = evaluate_dataset(
@@ -151,19 +180,58 @@ def eval_filter(
             version,
             cfg,
             scenes=names,
-            lidar_rate=check_lidar_rate(lidar_rate),
+            lidar_rate=rate,
             on_scene=lambda n, i, k: console.print(f"scored {n} ({i + 1}/{k})"),
+            pictures=worst,
         )
     table = Table(title=f"filter accuracy ({report['truth']}, {report['lidar_rate']})")
     table.add_column("metric")
     table.add_column("value", justify="right")
+    breakdowns = {}
     for key, val in report.items():
         if key in ("scenes", "truth", "lidar_rate"):
             continue
-        text = (
-            "n/a"
-            if isinstance(val, float) and math.isnan(val)
-            else (f"{val:.4f}" if isinstance(val, float) else str(val))
-        )
-        table.add_row(key, text)
+        if isinstance(val, dict):
+            breakdowns[key] = val
+            continue
+        table.add_row(key, _cell(val))
     console.print(table)
+    for key, rows in breakdowns.items():  # one table per breakdown, one row per label
+        sub = Table(title=key)
+        sub.add_column("label")
+        columns = next((list(r) for r in rows.values() if isinstance(r, dict)), ["count"])
+        for col in columns:
+            sub.add_column(col, justify="right")
+        for label, row in rows.items():
+            cells = [row[c] for c in columns] if isinstance(row, dict) else [row]
+            sub.add_row(label, *(_cell(c) for c in cells))
+        console.print(sub)
+    if worst is not None and pictures is not None:
+        paths = worst.write(pictures)
+        console.print(f"{len(paths)} pictures of the worst keyframes -> {pictures}")
+
+
+@handle_errors
+def lidar_stats(
+    dataroot: Path = typer.Argument(..., help="nuScenes-format dataroot (synthetic or real)."),
+    version: str = typer.Option(..., "--version", help="Table version."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+    scenes: str = typer.Option("", "--scenes", help="Comma-separated scene names (default: all)."),
+    config: Path | None = CONFIG_OPT,
+) -> None:
+    """What the keyframe sweeps look like to the filter's sensor model (missing beams,
+    below-ground returns, ground spread, depth jumps, scan-to-scan consistency)."""
+    from dogm_pipeline.evaluation.lidar_stats import dataset_lidar_stats
+
+    names = [s.strip() for s in scenes.split(",") if s.strip()] or None
+    stats = dataset_lidar_stats(dataroot, version, _load_config(config, False), names)
+    if as_json:
+        print(json.dumps(_strict_json(stats)))
+        return
+    for name, row in stats.items():
+        table = Table(title=f"LiDAR of {name}")
+        table.add_column("figure")
+        table.add_column("value", justify="right")
+        for key, val in row.items():
+            table.add_row(key, _cell(val))
+        console.print(table)

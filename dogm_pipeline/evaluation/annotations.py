@@ -3,34 +3,47 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 import numpy as np
+from numpy.typing import NDArray
 
 from data_schemas import v1
 from dogm_pipeline.categories import VEHICLE_CATEGORIES
 from dogm_pipeline.evaluation.counts import EvalCounts
 from dogm_pipeline.evaluation.frame import (
     FIRST_SECOND_US,
+    FrameContext,
     TruthObject,
-    grown_boxes,
     score_frame,
     speed_rate_mps2,
 )
+from dogm_pipeline.evaluation.pictures import KeyframePictures
 from dogm_pipeline.filter.errors import FilterError
 from dogm_pipeline.filter.frames import DogmFrame
-from dogm_pipeline.filter.perfect_sensor import box_mask
 from dogm_pipeline.sensors.records import SceneRecord
 
 #: a vehicle annotation is scored from this many LiDAR points on
 MIN_LIDAR_POINTS = 20
 
 
+#: the real static world: occupied cells outside every annotation box grown by this much
+STATIC_OUTSIDE_M = 1.0
+
+
 def score_annotations(
-    frames: Iterable[DogmFrame], scene: SceneRecord, counts: EvalCounts, margin_m: float = 0.3
+    frames: Iterable[DogmFrame],
+    scene: SceneRecord,
+    counts: EvalCounts,
+    margin_m: float = 0.3,
+    *,
+    measured: Mapping[int, NDArray[np.bool_]] | None = None,
+    pictures: KeyframePictures | None = None,
 ) -> None:
     """Add one real scene's frames (any iterable, read once) to ``counts`` (keyframe
-    annotations)."""
+    annotations). ``measured``: timestamp -> (H, W) bool occupied measurement cells of the
+    keyframes (for the breakdown; read when its frame is scored); ``pictures`` is offered
+    every frame."""
     by_token = {kf.sample_token: kf for kf in scene.keyframes}
     first_us: dict[str, int] = {}
     track: dict[str, list[tuple[float, float]]] = {}  # instance -> (t s, speed) where known
@@ -44,12 +57,12 @@ def score_annotations(
                 track.setdefault(b.instance_token, []).append(
                     ((key_frame.timestamp_us - t_first) * 1e-6, math.hypot(*v2))
                 )
+    previous: DogmFrame | None = None
     for fr in frames:
         kf = by_token.get(fr.sample_token)
         if kf is None:
             raise FilterError(f"scene {scene.name}: no keyframe for sample {fr.sample_token}")
         objs = []
-        every = []
         for b in kf.boxes:
             box = np.array(
                 [
@@ -60,11 +73,9 @@ def score_annotations(
                     b.size_wlh_m[0],
                 ]
             )
-            every.append(box)
             v = np.asarray(b.velocity_world_mps, dtype=np.float64)[:2]
-            old = (
-                fr.timestamp_us - first_us.get(b.instance_token, fr.timestamp_us) >= FIRST_SECOND_US
-            )
+            in_view_us = fr.timestamp_us - first_us.get(b.instance_token, fr.timestamp_us)
+            old = in_view_us >= FIRST_SECOND_US
             is_vehicle = b.category_name in VEHICLE_CATEGORIES
             kind = "other"
             if is_vehicle and old and b.num_lidar_pts >= MIN_LIDAR_POINTS:
@@ -83,15 +94,17 @@ def score_annotations(
                     kind=kind,
                     key=b.instance_token,
                     accel_mps2=accel,
+                    in_view_s=in_view_us * 1e-6,
                 )
             )
-        score_frame(fr, objs, None, counts, margin_m, truth_free=False)
-        # static world: occupied cells outside every (grown by 1 m) annotation box
-        grid = fr.grid
-        center = (fr.grid_pose.x_m, fr.grid_pose.y_m)
-        st = fr.states
-        occ = (st[1] + st[2]) >= 0.5
-        boxes = grown_boxes(np.array(every).reshape(-1, 5), 1.0) if every else np.zeros((0, 5))
-        outside = occ & ~box_mask(grid, center, boxes)
-        counts.static_cells += int(outside.sum())
-        counts.static_dynamic += int((outside & (st[2] > st[1])).sum())
+        context = FrameContext(
+            previous=previous,
+            measured=None if measured is None else measured.get(fr.timestamp_us),
+            scene=scene.name,
+        )
+        # static world: occupied cells outside every annotation box grown by 1 m
+        score_frame(
+            fr, objs, None, counts, margin_m, truth_free=False,
+            static_outside_m=STATIC_OUTSIDE_M, context=context, pictures=pictures,
+        )  # fmt: skip
+        previous = fr

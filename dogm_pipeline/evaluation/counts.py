@@ -25,7 +25,14 @@ since LiDAR evidence spreads past the box edge):
     static_false_dynamic_rate: dynamic fraction of occupied static-world cells (synthetic:
         inside static boxes; real: outside every annotation box grown by 1 m);
     occupied_agreement / free_agreement (synthetic): fraction of occupied cells inside a
-        (grown) truth footprint / of free cells (P_F >= 0.5) outside every truth footprint.
+        (grown) truth footprint / of free cells (P_F >= 0.5) outside every truth footprint;
+    static_false_dynamic_by_{range,previous_state,situation}: the static cells and their
+        dynamic ones per band of range from the ego, per state of the same place at the
+        previous keyframe and per situation (:mod:`.breakdown`), each row
+        ``{"total", "dynamic", "rate", "share"}`` (share: of all false-dynamic cells);
+    moving_missed_by_{range,speed,support}: the observed moving-vehicle keyframes and the
+        missed ones per band, each row ``{"total", "missed", "rate", "share"}``;
+        moving_missed_by_cause: the missed ones per first cause that applies.
 """
 
 from __future__ import annotations
@@ -35,6 +42,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from dogm_pipeline.evaluation.breakdown import Breakdown
 
 PHASES = ("steady", "accelerating", "braking")
 
@@ -63,6 +72,7 @@ class EvalCounts:
     free_outside_truth: int = 0
     keyframes: int = 0
     scenes: list[str] = field(default_factory=list)
+    breakdown: Breakdown = field(default_factory=Breakdown)
 
     def report(self) -> dict[str, Any]:
         def rate(a: int, b: int) -> float:
@@ -97,4 +107,5 @@ class EvalCounts:
             "static_cells": self.static_cells,
             "keyframes": self.keyframes,
             "scenes": list(self.scenes),
+            **self.breakdown.report(),
         }

@@ -6,12 +6,17 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast, get_args
 
+import numpy as np
+from numpy.typing import NDArray
+
 from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.evaluation.annotations import score_annotations
 from dogm_pipeline.evaluation.counts import EvalCounts
+from dogm_pipeline.evaluation.pictures import KeyframePictures
 from dogm_pipeline.evaluation.synthetic_truth import score_synthetic
 from dogm_pipeline.filter.config import FilterConfig
 from dogm_pipeline.filter.frames import iter_scene
+from dogm_pipeline.sensors.records import LidarSweep
 from dogm_pipeline.synthetic.truth import TRUTH_DIR
 
 if TYPE_CHECKING:
@@ -40,12 +45,14 @@ def evaluate_dataset(
     scenes: Sequence[str] | None = None,
     lidar_rate: str = "auto",
     on_scene: Callable[[str, int, int], None] | None = None,
+    pictures: KeyframePictures | None = None,
 ) -> dict[str, Any]:
     """Run the filter on the scenes of a dataroot and score it; returns the report dict.
 
     ``lidar_rate``: the LiDAR records the filter reads (``NuScenesReader.scene``):
     ``"sweeps"`` (20 Hz, every file required), ``"keyframes"`` (2 Hz) or ``"auto"``
     (sweeps where every file is present); the report's ``lidar_rate`` says what was read.
+    ``pictures``: offered every scored keyframe (write them afterwards).
     """
     from dogm_pipeline.sensors.nuscenes_reader import NuScenesReader
 
@@ -55,13 +62,24 @@ def evaluate_dataset(
     truth_dir = Path(dataroot) / TRUTH_DIR
     synthetic = truth_dir.is_dir()
     counts = EvalCounts()
+    # the occupied measurement cells of the newest keyframe, for the breakdown: written
+    # before its frame is yielded (iter_scene's on_measure), read when it is scored
+    measured: dict[int, NDArray[np.bool_]] = {}
+
+    def keep(sweep: LidarSweep, z_occ: NDArray[np.float32], _: NDArray[np.float32]) -> None:
+        if sweep.is_key_frame:
+            measured.clear()
+            measured[sweep.timestamp_us] = z_occ >= 0.5
+
     for i, name in enumerate(names):
         scene = reader.scene(name, lidar_rate=rate)
-        frames = iter_scene(scene, config)  # scored as they come, not kept
+        frames = iter_scene(scene, config, on_measure=keep)  # scored as they come, not kept
         if synthetic:
-            score_synthetic(frames, truth_dir / f"{name}.npz", counts)
+            score_synthetic(
+                frames, truth_dir / f"{name}.npz", counts, measured=measured, pictures=pictures
+            )
         else:
-            score_annotations(frames, scene, counts)
+            score_annotations(frames, scene, counts, measured=measured, pictures=pictures)
         counts.scenes.append(name)
         if on_scene is not None:
             on_scene(name, i, len(names))

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from dogm_pipeline.evaluation.breakdown import NEAR_OBJECT_M
 from dogm_pipeline.evaluation.counts import EvalCounts
+from dogm_pipeline.evaluation.pictures import KeyframePictures
 from dogm_pipeline.filter.frames import DogmFrame
 from dogm_pipeline.filter.perfect_sensor import box_mask
 from dogm_pipeline.geometry import grid_channels_to_world_vectors
@@ -68,6 +70,20 @@ class TruthObject:
     key: str
     #: d speed / dt of the truth, m/s^2 (NaN: unknown)
     accel_mps2: float = float("nan")
+    #: time since the object came into view, seconds (NaN: unknown)
+    in_view_s: float = float("nan")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrameContext:
+    """What the breakdown of one frame needs beside the frame (all optional)."""
+
+    #: the previous keyframe's frame of the same scene (None: the first keyframe)
+    previous: DogmFrame | None = None
+    #: (H, W) bool, occupied in this sweep's measurement (z_occ >= 0.5); None: unknown
+    measured: NDArray[np.bool_] | None = None
+    #: scene name, for the pictures
+    scene: str = ""
 
 
 def score_frame(
@@ -78,10 +94,17 @@ def score_frame(
     margin_m: float,
     *,
     truth_free: bool,
+    static_outside_m: float | None = None,
+    context: FrameContext | None = None,
+    pictures: KeyframePictures | None = None,
 ) -> None:
     """Add one frame to ``counts``: the moving and parked ``objects`` whose centre lies in
-    the grid, the occupied cells of ``static_boxes`` (N, 5) world boxes (None: not known),
-    and, when ``truth_free`` (the truth lists every object), the occupied / free agreement."""
+    the grid, the static-world cells (the occupied cells of ``static_boxes`` (N, 5) world
+    boxes; or, with ``static_outside_m``, the occupied cells outside every object's box
+    grown by that much; neither: not scored), their breakdown (:mod:`.breakdown`, with
+    ``context``), and, when ``truth_free`` (the truth lists every object), the occupied /
+    free agreement. ``pictures`` is offered the frame."""
+    ctx = context if context is not None else FrameContext()
     grid = frame.grid
     center = (frame.grid_pose.x_m, frame.grid_pose.y_m)
     st = frame.states
@@ -90,6 +113,7 @@ def score_frame(
     v_world = grid_channels_to_world_vectors(np.moveaxis(frame.velocity, 0, -1), 0.0)
     counts.keyframes += 1
     half = 0.5 * grid.length_m
+    missed: list[TruthObject] = []
     for ob in objects:
         if ob.kind == "other":
             continue
@@ -102,7 +126,17 @@ def score_frame(
                 counts.moving_unobserved += 1
                 continue
             share = st[2][m].sum() / max(float((st[1] + st[2])[m].sum()), 1e-12)
-            counts.moving_detected += int(share >= 0.5)
+            detected = bool(share >= 0.5)
+            counts.moving_detected += int(detected)
+            counts.breakdown.add_mover(
+                detected=detected,
+                range_m=float(np.hypot(ob.box[0] - center[0], ob.box[1] - center[1])),
+                speed_mps=float(np.hypot(*ob.velocity)),
+                area_m2=float(m.sum()) * grid.resolution_m**2,
+                in_view_s=ob.in_view_s,
+            )
+            if not detected:
+                missed.append(ob)
             mv = m & frame.velocity_valid
             if mv.any():
                 d = v_world[mv] - ob.velocity
@@ -119,10 +153,20 @@ def score_frame(
         else:
             counts.parked_cells += int(m.sum())
             counts.parked_dynamic += int((m & dyn).sum())
+    object_boxes = np.array([o.box for o in objects]).reshape(-1, 5)
+    static = None
     if static_boxes is not None:
-        sm = box_mask(grid, center, grown_boxes(static_boxes, margin_m)) & occ
-        counts.static_cells += int(sm.sum())
-        counts.static_dynamic += int((sm & dyn).sum())
+        static = box_mask(grid, center, grown_boxes(static_boxes, margin_m)) & occ
+    elif static_outside_m is not None:
+        static = occ & ~box_mask(grid, center, grown_boxes(object_boxes, static_outside_m))
+    if static is not None:
+        counts.static_cells += int(static.sum())
+        counts.static_dynamic += int((static & dyn).sum())
+        near = box_mask(grid, center, grown_boxes(object_boxes, NEAR_OBJECT_M))
+        counts.breakdown.add_static(frame, static, ctx.previous, near, ctx.measured)
+    if pictures is not None:
+        false_dynamic = static & dyn if static is not None else np.zeros(grid.shape, bool)
+        pictures.offer(ctx.scene, frame, objects, missed, false_dynamic)
     if truth_free:
         every = [o.box for o in objects]
         if static_boxes is not None and len(static_boxes):

@@ -3,31 +3,41 @@ of :mod:`dogm_pipeline.synthetic.writer`)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from data_schemas import v1
 from dogm_pipeline.categories import VEHICLE_CATEGORIES
 from dogm_pipeline.evaluation.counts import EvalCounts
 from dogm_pipeline.evaluation.frame import (
     FIRST_SECOND_US,
+    FrameContext,
     TruthObject,
     grown_boxes,
     score_frame,
     speed_rate_mps2,
 )
+from dogm_pipeline.evaluation.pictures import KeyframePictures
 from dogm_pipeline.filter.errors import FilterError
 from dogm_pipeline.filter.frames import DogmFrame
 from dogm_pipeline.filter.perfect_sensor import box_mask
 
 
 def score_synthetic(
-    frames: Iterable[DogmFrame], truth_path: Path, counts: EvalCounts, margin_m: float = 0.3
+    frames: Iterable[DogmFrame],
+    truth_path: Path,
+    counts: EvalCounts,
+    margin_m: float = 0.3,
+    *,
+    measured: Mapping[int, NDArray[np.bool_]] | None = None,
+    pictures: KeyframePictures | None = None,
 ) -> None:
     """Add one synthetic scene's frames (in time order; any iterable, read once) to
-    ``counts`` (truth file of synthetic/writer)."""
+    ``counts`` (truth file of synthetic/writer). ``measured`` and ``pictures`` as in
+    :func:`.annotations.score_annotations`."""
     if not truth_path.exists():
         raise FilterError(f"synthetic truth file {truth_path} is missing")
     t = np.load(truth_path)
@@ -51,6 +61,7 @@ def score_synthetic(
     times_s = (stamps - stamps[0]) * 1e-6
     speeds = np.hypot(vel[..., 0], vel[..., 1])
     last_us: int | None = None
+    previous: DogmFrame | None = None
     for fr in frames:
         if last_us is not None and fr.timestamp_us <= last_us:
             raise FilterError(
@@ -92,6 +103,18 @@ def score_synthetic(
                     kind=kind,
                     key=str(j),
                     accel_mps2=accel,
+                    in_view_s=(fr.timestamp_us - first_us[j]) * 1e-6
+                    if first_us[j] != never
+                    else float("nan"),
                 )
             )
-        score_frame(fr, objs, static_boxes, counts, margin_m, truth_free=True)
+        context = FrameContext(
+            previous=previous,
+            measured=None if measured is None else measured.get(fr.timestamp_us),
+            scene=truth_path.stem,
+        )
+        score_frame(
+            fr, objs, static_boxes, counts, margin_m, truth_free=True, context=context,
+            pictures=pictures,
+        )  # fmt: skip
+        previous = fr

@@ -87,6 +87,15 @@ def test_scores_of_a_perfect_and_a_wrong_filter(tmp_path):
     assert rep["dynamic_detection_rate"] == 0.0 and rep["parked_false_dynamic_rate"] == 1.0
 
 
+def _without_nan(value):  # type: ignore[no-untyped-def]
+    """``value`` with NaN floats as None, recursively (NaN != NaN)."""
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _without_nan(v) for k, v in value.items()}
+    return value
+
+
 def test_frames_scored_from_a_generator_as_from_a_list_and_in_time_order(tmp_path):
     # eval-filter scores frames as the filter yields them (iter_scene), keeping none
     stamps = [i * 500_000 for i in range(5)]
@@ -97,7 +106,7 @@ def test_frames_scored_from_a_generator_as_from_a_list_and_in_time_order(tmp_pat
     score_synthetic((f for f in frames), tmp_path / "t.npz", streamed, margin_m=0.0)
     a, b = listed.report(), streamed.report()
     assert a["moving_vehicle_keyframes"] == 3 and a["dynamic_detection_rate"] == 2 / 3
-    assert {k: v for k, v in a.items() if v == v} == {k: v for k, v in b.items() if v == v}
+    assert _without_nan(a) == _without_nan(b)
     with pytest.raises(FilterError, match="time order"):
         score_synthetic(frames[::-1], tmp_path / "t.npz", EvalCounts(), margin_m=0.0)
 

@@ -30,10 +30,12 @@ def _config(
     camera_scale: float | None,
     cameras: bool,
     instance_masks: bool = False,
+    realistic_lidar: bool = False,
 ) -> SynthConfig:
     from dogm_pipeline.synthetic import SynthConfig
 
-    config = SynthConfig(
+    make = SynthConfig.realistic if realistic_lidar else SynthConfig
+    config = make(
         num_scenes=scenes,
         duration_s=seconds,
         seed=seed,
@@ -60,11 +62,17 @@ def synth(
     instance_masks: bool = typer.Option(
         False, "--instance-masks", help="Also write a uint16 PNG instance mask per keyframe image."
     ),
+    realistic_lidar: bool = typer.Option(
+        False,
+        "--realistic-lidar",
+        help="The real-LiDAR effects at their measured values (SynthConfig.realistic: runs of "
+        "missing beams, below-ground reflections, porous vegetation, street clutter).",
+    ),
 ) -> None:
     """Write a synthetic world that NuScenes(version="v1.0-synthetic", dataroot=OUT) loads."""
     from dogm_pipeline.synthetic import TRUTH_DIR, VERSION, write_world
 
-    cfg = _config(scenes, seconds, seed, camera_scale, cameras, instance_masks)
+    cfg = _config(scenes, seconds, seed, camera_scale, cameras, instance_masks, realistic_lidar)
     start = time.perf_counter()
     with console.status(f"writing {scenes} synthetic scene(s) to {out}"):
         names = write_world(out, cfg)

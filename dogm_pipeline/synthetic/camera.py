@@ -47,6 +47,8 @@ MATERIAL_RGB: dict[int, tuple[int, int, int]] = {
     0: (175, 165, 150),  # building
     1: (130, 120, 110),  # wall
     2: (85, 85, 90),  # pole
+    3: (60, 120, 50),  # vegetation
+    4: (120, 110, 60),  # clutter
 }
 
 

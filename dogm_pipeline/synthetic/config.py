@@ -26,6 +26,18 @@ class SynthConfig:
         num_cyclists: bicycles with riders on the road edge.
         lidar_range_noise_m: standard deviation of the Gaussian LiDAR range noise.
         lidar_dropout: probability that a return is lost.
+        lidar_dropout_run_beams: mean length, in firing steps, of a run of lost returns
+            along a beam (1: each return lost on its own).
+        lidar_reflection_fraction: fraction of returns that come back by a detour
+            (multipath off wet road, glass, car bodies): their range grows by
+            U(1, ``lidar_reflection_max_m``) m, so ground returns land below the ground.
+        lidar_reflection_max_m: the longest detour, metres.
+        vegetation_spacing_m: mean distance between hedges or trees along every sidewalk
+            side (0: none); porous for the LiDAR (``vegetation_extinction_per_m``).
+        vegetation_extinction_per_m: a ray that enters vegetation stops after an
+            exponential depth of this rate (1/m), or passes through.
+        clutter_spacing_m: mean distance between bollards, bins and bicycle racks along every
+            sidewalk side (0: none).
         jpeg_quality: OpenCV JPEG quality of the camera images (1..100).
         start_timestamp_us: timestamp of the first keyframe of the first scene.
         instance_masks: also write, for every keyframe camera image, a uint16 PNG instance
@@ -44,6 +56,12 @@ class SynthConfig:
     num_cyclists: int = 2
     lidar_range_noise_m: float = 0.02
     lidar_dropout: float = 0.01
+    lidar_dropout_run_beams: float = 1.0
+    lidar_reflection_fraction: float = 0.0
+    lidar_reflection_max_m: float = 12.0
+    vegetation_spacing_m: float = 0.0
+    vegetation_extinction_per_m: float = 1.5
+    clutter_spacing_m: float = 0.0
     jpeg_quality: int = 90
     start_timestamp_us: int = 1_532_402_927_647_951
     instance_masks: bool = False
@@ -100,6 +118,29 @@ class SynthConfig:
             self.lidar_dropout,
             "a probability in [0, 0.5)",
         )
+        for name, lo, hi, what in (
+            ("lidar_dropout_run_beams", 1.0, 1000.0, "a mean run length in 1..1000 steps"),
+            ("lidar_reflection_fraction", 0.0, 0.5, "a fraction in 0..0.5"),
+            ("lidar_reflection_max_m", 1.0, 100.0, "a detour in 1..100 m"),
+            ("vegetation_extinction_per_m", 0.01, 100.0, "a rate in 0.01..100 per metre"),
+        ):
+            value = getattr(self, name)
+            _require(
+                isinstance(value, int | float) and math.isfinite(value) and lo <= value <= hi,
+                name,
+                value,
+                what,
+            )
+        for name in ("vegetation_spacing_m", "clutter_spacing_m"):
+            value = getattr(self, name)
+            _require(
+                isinstance(value, int | float)
+                and math.isfinite(value)
+                and (value == 0.0 or 2.0 <= value <= 1000.0),
+                name,
+                value,
+                "0 (none) or a spacing in 2..1000 m",
+            )
         _require(
             isinstance(self.jpeg_quality, int) and 1 <= self.jpeg_quality <= 100,
             "jpeg_quality",
@@ -131,6 +172,31 @@ class SynthConfig:
     def to_dict(self) -> dict[str, Any]:
         """Plain dict of every field (JSON-serialisable)."""
         return asdict(self)
+
+    @property
+    def realistic_lidar(self) -> bool:
+        """Any of the real-LiDAR effects of :data:`REALISTIC_LIDAR` is on."""
+        return any(getattr(self, k) != getattr(SynthConfig, k) for k in REALISTIC_LIDAR)
+
+    @staticmethod
+    def realistic(**overrides: Any) -> SynthConfig:
+        """The defaults with the real-LiDAR effects of :data:`REALISTIC_LIDAR` on (their
+        values measured on real nuScenes with ``dogm lidar-stats``, docs/synthetic.md),
+        updated with ``overrides``."""
+        return SynthConfig(**{**REALISTIC_LIDAR, **overrides})
+
+
+#: The real-LiDAR effects at the values measured on scene-0916 with ``dogm lidar-stats``
+#: (docs/synthetic.md): missing beams of the ground-facing rings and their run length,
+#: returns below the ground, and the vegetation and clutter that bring the synthetic
+#: obstacle depth jumps and scan-to-scan consistency toward the real ones.
+REALISTIC_LIDAR: dict[str, Any] = {
+    "lidar_dropout": 0.05,
+    "lidar_dropout_run_beams": 3.0,
+    "lidar_reflection_fraction": 0.012,
+    "vegetation_spacing_m": 12.0,
+    "clutter_spacing_m": 15.0,
+}
 
 
 def _require(ok: bool, name: str, value: object, what: str) -> None:

@@ -153,6 +153,33 @@ def assemble_points_numpy(
     return out, pts_world, hit
 
 
+@numba.njit(cache=True)
+def dropout_runs_kernel(u: np.ndarray, p: float, run: float, out: np.ndarray) -> None:
+    """Dropouts in runs along each beam's azimuth steps: ``out`` (A, B) bool, True where a
+    return is lost, from uniforms ``u`` (A, B): a two-state chain per beam whose lost state
+    holds a fraction ``p`` of the steps in runs of ``run`` steps on average (run > 1).
+    The first step is lost with probability p; a lost step stays lost with probability
+    1 - 1 / run, a kept one starts a run with p / (run (1 - p))."""
+    stay = 1.0 - 1.0 / run
+    start = p / (run * (1.0 - p))
+    for b in range(u.shape[1]):
+        lost = u[0, b] < p
+        out[0, b] = lost
+        for a in range(1, u.shape[0]):
+            lost = u[a, b] < (stay if lost else start)
+            out[a, b] = lost
+
+
+def dropout_runs_numpy(u: NDArray[np.float64], p: float, run: float) -> NDArray[np.bool_]:
+    """Plain-numpy twin of :func:`dropout_runs_kernel`; returns ``out``."""
+    out = np.empty(u.shape, dtype=bool)
+    stay, start = 1.0 - 1.0 / run, p / (run * (1.0 - p))
+    out[0] = u[0] < p
+    for a in range(1, u.shape[0]):
+        out[a] = u[a] < np.where(out[a - 1], stay, start)
+    return out
+
+
 def cast_sweep(
     *,
     world_from_lidar_steps: NDArray[np.float64],
@@ -164,6 +191,10 @@ def cast_sweep(
     rng: np.random.Generator,
     range_noise_m: float,
     dropout: float,
+    box_porosity_per_m: NDArray[np.float64] | None = None,
+    dropout_run_beams: float = 1.0,
+    reflection_fraction: float = 0.0,
+    reflection_max_m: float = 12.0,
 ) -> SweepReturns:
     """One motion-compensated sweep.
 
@@ -177,6 +208,17 @@ def cast_sweep(
         rng: seeded generator of the noise of this sweep.
         range_noise_m: standard deviation of the Gaussian range noise.
         dropout: probability that a return is lost.
+        box_porosity_per_m: (K,) float64 extinction of porous boxes (vegetation), 1/m; None
+            or 0: solid (see :func:`dogm_pipeline.synthetic.raycast.cast_sweep_kernel`).
+        dropout_run_beams: mean length of a run of lost returns along a beam's azimuth
+            steps; 1: each return is lost on its own (:func:`dropout_runs_kernel`).
+        reflection_fraction: fraction of returns that come back by a detour (multipath off
+            wet road, glass, car bodies): their range grows by U(1, reflection_max_m) m, so
+            a ground return lands below the ground.
+
+    The random draws keep their order (range noise, dropout, intensity, then the porous
+    depths and the reflections only where those are on), so a sweep without the last
+    three is the same as before they existed.
     """
     num_boxes = len(boxes)
     _check_shape("world_from_lidar_steps", world_from_lidar_steps, (rig.AZIMUTH_STEPS, 4, 4))
@@ -197,6 +239,24 @@ def cast_sweep(
     out_cos = np.empty((num_steps, num_beams))
     expected = np.zeros(len(boxes), dtype=np.int64)
     cull_beam = int(np.argmin(np.abs(rig.BEAM_ELEVATION_RAD)))
+    shape = (num_steps, num_beams)
+    noise = rng.standard_normal(shape) * range_noise_m
+    keep_u = rng.uniform(size=shape)
+    intensity_noise = rng.uniform(0.8, 1.2, size=shape)
+    porosity = np.zeros(len(boxes))
+    if box_porosity_per_m is not None:
+        _check_shape("box_porosity_per_m", box_porosity_per_m, (num_boxes,))
+        porosity = np.ascontiguousarray(box_porosity_per_m, dtype=np.float64)
+    porous_u = np.zeros((0, 0))
+    if (porosity > 0).any():
+        porous_u = 1.0 - rng.uniform(size=shape)  # in (0, 1]
+    if reflection_fraction > 0.0:
+        detour = rng.uniform(size=shape) < reflection_fraction
+        noise = noise + np.where(detour, rng.uniform(1.0, reflection_max_m, size=shape), 0.0)
+    if dropout_run_beams > 1.0 and dropout > 0.0:
+        lost = np.empty(shape, dtype=bool)
+        dropout_runs_kernel(keep_u, float(dropout), float(dropout_run_beams), lost)
+        keep_u = np.where(lost, -1.0, 2.0)  # assemble_points drops keep_u < dropout
     cast_sweep_kernel(
         origins,
         dirs,
@@ -210,11 +270,10 @@ def cast_sweep(
         out_hit,
         out_cos,
         expected,
+        porosity,
+        porous_u,
     )
     visible = np.bincount(out_hit[out_hit >= 0].ravel(), minlength=len(boxes)).astype(np.int64)
-    noise = rng.standard_normal((num_steps, num_beams)) * range_noise_m
-    keep_u = rng.uniform(size=(num_steps, num_beams))
-    intensity_noise = rng.uniform(0.8, 1.2, size=(num_steps, num_beams))
     points_lidar = np.empty((num_steps * num_beams, 5), dtype=np.float32)
     points_world = np.empty((num_steps * num_beams, 3), dtype=np.float64)
     hit = np.empty(num_steps * num_beams, dtype=np.int32)

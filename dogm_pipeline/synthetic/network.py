@@ -32,6 +32,14 @@ MAP_RESOLUTION_M = 0.1
 MATERIAL_BUILDING = 0
 MATERIAL_WALL = 1
 MATERIAL_POLE = 2
+#: porous (LiDAR rays stop inside it at a random depth, or pass through): hedges, tree crowns
+MATERIAL_VEGETATION = 3
+#: small solid street furniture: bollards, bins, bicycle racks
+MATERIAL_CLUTTER = 4
+#: hedges and tree crowns stand this far from the street centreline (the sidewalk's outer
+#: edge), clutter this far (its kerb side, clear of the pedestrians at SIDEWALK_OFFSET_M)
+VEGETATION_OFFSET_M = 9.4
+CLUTTER_OFFSET_M = 7.3
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -177,3 +185,94 @@ def map_mask(world: StaticWorld) -> NDArray[np.uint8]:
         mask[size_px - hi_px : size_px - lo_px, a:b] = 255  # north-south street
         mask[size_px - b : size_px - a, lo_px:hi_px] = 255  # east-west street
     return mask
+
+
+def add_vegetation_and_clutter(
+    world: StaticWorld,
+    rng: np.random.Generator,
+    *,
+    vegetation_spacing_m: float,
+    clutter_spacing_m: float,
+) -> StaticWorld:
+    """The world with porous vegetation and small solid clutter along every sidewalk.
+
+    Along both sides of every street, one item every U(0.5, 1.5) x spacing metres (none
+    where the spacing is 0), away from the intersections: vegetation is a hedge
+    (U(3, 10) m long, 0.6-1.2 m deep, 0.8-1.6 m high) or a tree (a solid 0.3 m trunk and a
+    porous 3 x 3 m crown from 2.2 to U(4, 6) m) at the sidewalk's outer edge; clutter is a
+    bollard, a bin or a bicycle rack on the sidewalk.
+    """
+    new: list[tuple[float, float, float, float, float, float]] = []
+    z_bottom: list[float] = []
+    material: list[int] = []
+    streets = world.street_coords_m
+    lo = float(streets[0]) - SIDEWALK_OUTER_M + 1.0
+    hi = float(streets[-1]) + SIDEWALK_OUTER_M - 1.0
+
+    def positions(spacing: float) -> list[float]:
+        out: list[float] = []
+        if spacing <= 0.0:
+            return out
+        along = lo + rng.uniform(0.0, spacing)
+        while along < hi:
+            if np.min(np.abs(streets - along)) > SIDEWALK_OUTER_M + 1.5:
+                out.append(float(along))
+            along += rng.uniform(0.5, 1.5) * spacing
+        return out
+
+    for street in streets:
+        for side in (-1.0, 1.0):
+            for axis in (0, 1):  # north-south streets (x = street) and east-west ones
+                for along in positions(vegetation_spacing_m):
+                    off = float(street + side * VEGETATION_OFFSET_M)
+                    if rng.uniform() < 0.6:  # a hedge along the street
+                        length = rng.uniform(3.0, 10.0)
+                        depth = rng.uniform(0.6, 1.2)
+                        height = rng.uniform(0.8, 1.6)
+                        dims = (depth, length) if axis == 0 else (length, depth)
+                        new.append((*_xy(axis, off, along), 0.0, *dims, height))
+                        z_bottom.append(0.0)
+                        material.append(MATERIAL_VEGETATION)
+                    else:  # a tree: trunk and crown
+                        new.append((*_xy(axis, off, along), 0.0, 0.3, 0.3, 2.4))
+                        z_bottom.append(0.0)
+                        material.append(MATERIAL_POLE)
+                        top = rng.uniform(4.0, 6.0)
+                        new.append((*_xy(axis, off, along), 0.0, 3.0, 3.0, top - 2.2))
+                        z_bottom.append(2.2)
+                        material.append(MATERIAL_VEGETATION)
+                for along in positions(clutter_spacing_m):
+                    off = float(street + side * CLUTTER_OFFSET_M)
+                    kind = rng.integers(0, 3)
+                    if kind == 0:  # bollard
+                        dims3 = (0.2, 0.2, 0.9)
+                    elif kind == 1:  # bin
+                        dims3 = (0.6, 0.6, 1.0)
+                    else:  # bicycle rack with bicycles
+                        dims3 = (0.5, 2.0, 1.0) if axis == 0 else (2.0, 0.5, 1.0)
+                    new.append((*_xy(axis, off, along), 0.0, *dims3))
+                    z_bottom.append(0.0)
+                    material.append(MATERIAL_CLUTTER)
+    if not new:
+        return world
+    arr = np.array(new, dtype=np.float64).reshape(-1, 6)
+    bottom = np.array(z_bottom)
+    z_ground = ground_height_m(world.ground_params, arr[:, 0], arr[:, 1])
+    # items that stand on the ground are sunk like the poles, crowns float at their height
+    sink = np.where(bottom > 0.0, 0.0, 0.3)
+    arr[:, 5] += sink
+    static_z = z_ground + bottom - sink + 0.5 * arr[:, 5]
+    return StaticWorld(
+        street_coords_m=world.street_coords_m,
+        extent_m=world.extent_m,
+        ground_params=world.ground_params,
+        static_boxes=np.concatenate([world.static_boxes, arr]),
+        static_z_m=np.concatenate([world.static_z_m, static_z]),
+        static_material=np.concatenate([world.static_material, np.array(material, dtype=np.int32)]),
+    )
+
+
+def _xy(axis: int, offset_m: float, along_m: float) -> tuple[float, float]:
+    """World (x, y) of a point ``offset_m`` across the street axis and ``along_m`` along it
+    (axis 0: a north-south street at x = offset, 1: an east-west one at y = offset)."""
+    return (offset_m, along_m) if axis == 0 else (along_m, offset_m)

@@ -46,6 +46,30 @@ def ray_box_entry(
 
     Returns (inf, 0) when the ray misses the box or starts inside it.
     """
+    t_near, _, cos_in = ray_box_interval(
+        ox, oy, oz, dx, dy, dz, cx, cy, cz, yaw, half_l, half_w, half_h
+    )
+    return t_near, cos_in
+
+
+@numba.njit(cache=True)
+def ray_box_interval(
+    ox: float,
+    oy: float,
+    oz: float,
+    dx: float,
+    dy: float,
+    dz: float,
+    cx: float,
+    cy: float,
+    cz: float,
+    yaw: float,
+    half_l: float,
+    half_w: float,
+    half_h: float,
+) -> tuple[float, float, float]:
+    """(entry, exit, |cos| of the incidence angle) of a unit ray and a yaw-rotated box;
+    (inf, inf, 0) when the ray misses the box or starts inside it."""
     c = math.cos(yaw)
     s = math.sin(yaw)
     px = ox - cx
@@ -68,7 +92,7 @@ def ray_box_entry(
             o, d, h = loz, ldz, half_h
         if abs(d) < 1e-12:
             if o < -h or o > h:
-                return math.inf, 0.0
+                return math.inf, math.inf, 0.0
             continue
         t1 = (-h - o) / d
         t2 = (h - o) / d
@@ -80,10 +104,19 @@ def ray_box_entry(
         if t2 < t_far:
             t_far = t2
         if t_near > t_far:
-            return math.inf, 0.0
+            return math.inf, math.inf, 0.0
     if t_near <= 0.0:
-        return math.inf, 0.0
-    return t_near, cos_in
+        return math.inf, math.inf, 0.0
+    return t_near, t_far, cos_in
+
+
+@numba.njit(cache=True)
+def porous_uniform(u: float, k: int) -> float:
+    """A uniform in (0, 1] for box ``k`` from a ray's uniform ``u`` in (0, 1]: u shifted by
+    k times the golden ratio, modulo 1 (boxes along one ray see different depths)."""
+    v = u + 0.6180339887498949 * (k + 1)
+    v -= math.floor(v)
+    return v if v > 0.0 else 1.0
 
 
 @numba.njit(cache=True)
@@ -100,8 +133,15 @@ def cast_sweep_kernel(
     out_hit: np.ndarray,
     out_cos: np.ndarray,
     out_expected: np.ndarray,
+    porosity_per_m: np.ndarray,
+    porous_u: np.ndarray,
 ) -> None:
     """Cast (A, B) rays: A azimuth steps fired at step_dt_s (A,) from origins (A, 3).
+
+    A box with ``porosity_per_m`` (K,) float64 k > 0 (vegetation) stops a ray that enters it
+    at depth -ln(u) / k into it, or not at all when that lies past its far side; u is
+    :func:`porous_uniform` of the ray's uniform ``porous_u`` (A, B) float64 in (0, 1] and
+    the box (only read where a box is porous).
 
     Args:
         origins: (A, 3) float64 world sensor positions per step.
@@ -174,7 +214,7 @@ def cast_sweep_kernel(
             limit = min(best, max_range_m)
             for i in range(n_cand):
                 k = cand[i]
-                t, cs = ray_box_entry(
+                t, t_out, cs = ray_box_interval(
                     ox,
                     oy,
                     oz,
@@ -191,6 +231,9 @@ def cast_sweep_kernel(
                 )
                 if t <= limit:
                     out_expected[k] += 1
+                    if porosity_per_m[k] > 0.0:
+                        depth = -math.log(porous_uniform(porous_u[a, b], k)) / porosity_per_m[k]
+                        t = t + depth if t + depth < t_out else math.inf
                     if t < best:
                         best = t
                         hit = k
@@ -208,6 +251,15 @@ def ray_box_entry_numpy(
     Boxes (cx, cy, cz, yaw, length, width, height); returns (N,) entry distances (inf on a
     miss) and (N,) |cos| of the incidence angle.
     """
+    t_near, _, cos_in = ray_box_interval_numpy(origins, dirs, boxes)
+    return t_near, cos_in
+
+
+def ray_box_interval_numpy(
+    origins: NDArray[np.float64], dirs: NDArray[np.float64], boxes: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Plain-numpy twin of :func:`ray_box_interval` for (N, 3) rays against (N, 7) boxes:
+    (N,) entry and exit distances (inf on a miss) and (N,) |cos| of the incidence angle."""
     o = np.asarray(origins, dtype=np.float64)
     d = np.asarray(dirs, dtype=np.float64)
     bx = np.asarray(boxes, dtype=np.float64)
@@ -233,7 +285,11 @@ def ray_box_entry_numpy(
         t_near = np.maximum(t_near, lo_t)
         t_far = np.minimum(t_far, hi_t)
     miss |= (t_near > t_far) | (t_near <= 0.0)
-    return np.where(miss, np.inf, t_near), np.where(miss, 0.0, cos_in)
+    return (
+        np.where(miss, np.inf, t_near),
+        np.where(miss, np.inf, t_far),
+        np.where(miss, 0.0, cos_in),
+    )
 
 
 def cast_sweep_numpy(
@@ -243,6 +299,8 @@ def cast_sweep_numpy(
     boxes: NDArray[np.float64],
     ground_params: NDArray[np.float64],
     max_range_m: float,
+    porosity_per_m: NDArray[np.float64] | None = None,
+    porous_u: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.int32], NDArray[np.float64], NDArray[np.int64]]:
     """Plain-numpy twin of :func:`cast_sweep_kernel` (no culling): every ray against every box.
 
@@ -271,8 +329,13 @@ def cast_sweep_numpy(
         moved[:, 2] = boxes[k, 2]
         moved[:, 3] = boxes[k, 3] + boxes[k, 9] * dt
         moved[:, 4:7] = boxes[k, 4:7]
-        t, cs = ray_box_entry_numpy(o, d, moved)
+        t, t_out, cs = ray_box_interval_numpy(o, d, moved)
         expected[k] = int(np.count_nonzero(t <= limit))
+        if porosity_per_m is not None and porous_u is not None and porosity_per_m[k] > 0:
+            v = porous_u.reshape(-1) + 0.6180339887498949 * (k + 1)
+            v = v - np.floor(v)
+            depth = -np.log(np.where(v > 0, v, 1.0)) / porosity_per_m[k]
+            t = np.where((t <= limit) & (t + depth < t_out), t + depth, np.inf)
         closer = t < best
         best = np.where(closer, t, best)
         hit = np.where(closer, k, hit).astype(np.int32)

@@ -16,7 +16,13 @@ from dogm_pipeline.synthetic.camera import CATEGORY_RGB, MATERIAL_RGB, render_im
 from dogm_pipeline.synthetic.config import SynthConfig
 from dogm_pipeline.synthetic.ground import ground_height_m, world_from_ego_on_ground
 from dogm_pipeline.synthetic.lidar import cast_sweep
-from dogm_pipeline.synthetic.network import MATERIAL_POLE, MATERIAL_WALL, StaticWorld
+from dogm_pipeline.synthetic.network import (
+    MATERIAL_CLUTTER,
+    MATERIAL_POLE,
+    MATERIAL_VEGETATION,
+    MATERIAL_WALL,
+    StaticWorld,
+)
 from dogm_pipeline.synthetic.tables import (
     ATTRIBUTE_TOKENS,
     Record,
@@ -81,9 +87,17 @@ def simulate_scene(
     static_boxes10[:, 3] = world.static_boxes[:, 2]
     static_boxes10[:, 4:7] = world.static_boxes[:, 3:6]
     static_intensity = np.select(
-        [world.static_material == MATERIAL_POLE, world.static_material == MATERIAL_WALL],
-        [110.0, 35.0],
+        [
+            world.static_material == MATERIAL_POLE,
+            world.static_material == MATERIAL_WALL,
+            world.static_material == MATERIAL_VEGETATION,
+            world.static_material == MATERIAL_CLUTTER,
+        ],
+        [110.0, 35.0, 25.0, 70.0],
         45.0,
+    )
+    static_porosity = np.where(
+        world.static_material == MATERIAL_VEGETATION, cfg.vegetation_extinction_per_m, 0.0
     )
     agent_intensity = np.array(
         [60.0 + 60.0 * _unit_hash(ids.seed, ids.name, a.name) for a in agents]
@@ -134,6 +148,7 @@ def simulate_scene(
         )
         boxes = np.concatenate([dyn, static_boxes10[near]], axis=0)
         intensity = np.concatenate([agent_intensity[dyn_idx], static_intensity[near]])
+        porosity = np.concatenate([np.zeros(len(dyn_idx)), static_porosity[near]])
         returns = cast_sweep(
             world_from_lidar_steps=world_from_lidar_steps,
             lidar_from_world_ref=lidar_from_world_ref,
@@ -144,6 +159,10 @@ def simulate_scene(
             rng=np.random.default_rng([cfg.seed, 2, ids.index, i]),
             range_noise_m=cfg.lidar_range_noise_m,
             dropout=cfg.lidar_dropout,
+            box_porosity_per_m=porosity,
+            dropout_run_beams=cfg.lidar_dropout_run_beams,
+            reflection_fraction=cfg.lidar_reflection_fraction,
+            reflection_max_m=cfg.lidar_reflection_max_m,
         )
         points_per_sweep[i] = len(returns.points_lidar)
         folder = "samples" if is_key else "sweeps"

@@ -12,7 +12,11 @@ from dogm_pipeline.errors import DogmError
 from dogm_pipeline.synthetic import rig
 from dogm_pipeline.synthetic.agents import plan_scene
 from dogm_pipeline.synthetic.config import SynthConfig
-from dogm_pipeline.synthetic.network import build_static_world, map_mask
+from dogm_pipeline.synthetic.network import (
+    add_vegetation_and_clutter,
+    build_static_world,
+    map_mask,
+)
 from dogm_pipeline.synthetic.scene import SCENE_GAP_US, SceneIds, simulate_scene
 from dogm_pipeline.synthetic.tables import (
     Record,
@@ -60,6 +64,14 @@ def _write_world(out_dir: Path, cfg: SynthConfig) -> list[str]:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     world = build_static_world(np.random.default_rng([cfg.seed, 0]))
+    if cfg.vegetation_spacing_m > 0.0 or cfg.clutter_spacing_m > 0.0:
+        # its own stream: the rest of the world is the same with or without it
+        world = add_vegetation_and_clutter(
+            world,
+            np.random.default_rng([cfg.seed, 7]),
+            vegetation_spacing_m=cfg.vegetation_spacing_m,
+            clutter_spacing_m=cfg.clutter_spacing_m,
+        )
     tables: dict[str, list[Record]] = vocabulary_tables()
     log_token = make_token(cfg.seed, "log")
     logfile = f"n015-synthetic-seed{cfg.seed}"

@@ -97,3 +97,46 @@ def test_quaternion_of_matrix_round_trips(wxyz: list[float]) -> None:
     back = quaternion_wxyz(rot)
     assert back[0] >= 0.0
     np.testing.assert_allclose(Quaternion(back).rotation_matrix, rot, atol=1e-9)
+
+
+def test_realistic_lidar_preset_and_its_validation() -> None:
+    from dogm_pipeline.synthetic.config import REALISTIC_LIDAR
+
+    assert not SynthConfig().realistic_lidar
+    cfg = SynthConfig.realistic(seed=3)
+    assert cfg.realistic_lidar and cfg.seed == 3
+    assert all(getattr(cfg, k) == v for k, v in REALISTIC_LIDAR.items())
+    for kwargs, name in (
+        ({"lidar_dropout_run_beams": 0.5}, "lidar_dropout_run_beams"),
+        ({"lidar_reflection_fraction": 0.9}, "lidar_reflection_fraction"),
+        ({"vegetation_spacing_m": 1.0}, "vegetation_spacing_m"),
+        ({"clutter_spacing_m": -1.0}, "clutter_spacing_m"),
+        ({"vegetation_extinction_per_m": 0.0}, "vegetation_extinction_per_m"),
+    ):
+        with pytest.raises(ValueError, match=rf"SynthConfig\.{name} must be"):
+            SynthConfig(**kwargs)
+
+
+def test_vegetation_and_clutter_join_the_static_world_and_leave_the_traffic_alone(
+    tmp_path: Path,
+) -> None:
+    from dogm_pipeline.synthetic.network import MATERIAL_CLUTTER, MATERIAL_VEGETATION
+
+    base = SynthConfig(num_scenes=1, duration_s=1.0, seed=5, cameras=False)
+    real = SynthConfig.realistic(num_scenes=1, duration_s=1.0, seed=5, cameras=False)
+    names = write_world(tmp_path / "base", base)
+    write_world(tmp_path / "real", real)
+    a = np.load(tmp_path / "base" / TRUTH_DIR / f"{names[0]}.npz")
+    b = np.load(tmp_path / "real" / TRUTH_DIR / f"{names[0]}.npz")
+    # the same traffic and ego
+    for key in ("ego_pose", "object_pose", "object_velocity_mps", "object_present"):
+        np.testing.assert_array_equal(a[key], b[key])
+    # the same buildings, walls and poles, then vegetation and clutter after them
+    n = len(a["static_boxes"])
+    np.testing.assert_array_equal(b["static_boxes"][:n], a["static_boxes"])
+    extra = b["static_material"][n:]
+    assert (extra == MATERIAL_VEGETATION).sum() > 50 and (extra == MATERIAL_CLUTTER).sum() > 50
+    # the sweeps differ (dropout runs, reflections, what the vegetation hides)
+    pa = sorted((tmp_path / "base" / "samples" / "LIDAR_TOP").iterdir())[0].read_bytes()
+    pb = sorted((tmp_path / "real" / "samples" / "LIDAR_TOP").iterdir())[0].read_bytes()
+    assert pa != pb

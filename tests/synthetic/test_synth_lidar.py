@@ -135,10 +135,16 @@ def test_cast_kernel_matches_numpy_twin(seed: int) -> None:
     shape = dirs.shape[:2]
     out_r, out_h, out_c = np.empty(shape), np.empty(shape, np.int32), np.empty(shape)
     expected = np.zeros(len(boxes), np.int64)
+    # every third box porous (vegetation), the rest solid
+    porosity = np.where(np.arange(len(boxes)) % 3 == 0, 0.8, 0.0)
+    porous_u = 1.0 - rng.uniform(size=shape)
     raycast.cast_sweep_kernel(
-        origins, dirs, dt, boxes, radius, ground, 70.0, 23, out_r, out_h, out_c, expected
+        origins, dirs, dt, boxes, radius, ground, 70.0, 23, out_r, out_h, out_c, expected,
+        porosity, porous_u,
+    )  # fmt: skip
+    ref_r, ref_h, ref_c, ref_e = raycast.cast_sweep_numpy(
+        origins, dirs, dt, boxes, ground, 70.0, porosity, porous_u
     )
-    ref_r, ref_h, ref_c, ref_e = raycast.cast_sweep_numpy(origins, dirs, dt, boxes, ground, 70.0)
     np.testing.assert_array_equal(out_h, ref_h)
     finite = np.isfinite(ref_r)
     np.testing.assert_array_equal(np.isfinite(out_r), finite)
@@ -146,6 +152,7 @@ def test_cast_kernel_matches_numpy_twin(seed: int) -> None:
     np.testing.assert_allclose(out_c, ref_c, atol=1e-6)
     np.testing.assert_array_equal(expected, ref_e)
     assert (ref_h >= 0).sum() > 50 and (ref_h == raycast.HIT_GROUND).sum() > 50
+    assert np.isin(ref_h, np.flatnonzero(porosity > 0)).sum() > 5  # porous boxes are hit too
 
     noise = rng.standard_normal(shape) * 0.02
     keep_u = rng.uniform(size=shape)
@@ -219,3 +226,64 @@ def test_ray_box_entry_matches_numpy_twin(origin, direction, box) -> None:
         local = np.array([c * p[0] + s * p[1], -s * p[0] + c * p[1], p[2]])
         excess = np.abs(local) - 0.5 * np.array(box[4:])
         assert abs(excess.max()) < 1e-6
+
+
+def _cast_with(boxes: np.ndarray, **kwargs) -> lidar.SweepReturns:  # type: ignore[no-untyped-def]
+    steps = _sensor_steps()
+    return lidar.cast_sweep(
+        world_from_lidar_steps=steps,
+        lidar_from_world_ref=np.linalg.inv(steps[-1]),
+        step_dt_s=rig.firing_time_offset_us() / 1e6,
+        boxes=boxes,
+        box_intensity=np.full(len(boxes), 80.0),
+        ground_params=FLAT,
+        rng=np.random.default_rng(1),
+        range_noise_m=0.0,
+        **kwargs,
+    )
+
+
+def test_porous_box_stops_rays_inside_at_an_exponential_depth_or_lets_them_through() -> None:
+    # a 4 m deep hedge whose near face is 10 m ahead, 2 m high, a wall 20 m ahead behind it
+    hedge = _box(12.0, 0.0, 4.0, 6.0, 2.0)
+    wall = _box(20.5, 0.0, 1.0, 30.0, 6.0)
+    boxes = np.array([hedge, wall])
+    solid = _cast_with(boxes, dropout=0.0)
+    porous = _cast_with(boxes, dropout=0.0, box_porosity_per_m=np.array([0.5, 0.0]))
+    x = porous.points_world[porous.hit == 0, 0]
+    assert x.size > 50 and (x >= 10.0 - 1e-9).all() and (x <= 14.0 + 1e-9).all()
+    # depth into it: exponential of rate 0.5 truncated at 4 m (mean 1.37 m)
+    assert 1.1 < np.mean(x - 10.0) < 1.7
+    # rays that passed through reach the wall behind, low down where the hedge is
+    low_wall = (porous.hit == 1) & (porous.points_world[:, 2] < 1.5)
+    solid_low_wall = (solid.hit == 1) & (solid.points_world[:, 2] < 1.5)
+    behind = np.abs(porous.points_world[:, 1]) < 2.0
+    assert np.count_nonzero(low_wall & behind) > 10
+    assert np.count_nonzero(solid_low_wall & behind) == 0
+
+
+@pytest.mark.parametrize(("p", "run"), [(0.05, 3.0), (0.2, 6.0)])
+def test_dropout_runs_have_the_asked_fraction_and_run_length(p: float, run: float) -> None:
+    u = np.random.default_rng(3).uniform(size=(20_000, 8))
+    out = np.empty(u.shape, bool)
+    lidar.dropout_runs_kernel(u, p, run, out)
+    np.testing.assert_array_equal(out, lidar.dropout_runs_numpy(u, p, run))
+    assert abs(out.mean() - p) < 0.15 * p
+    starts = (out[1:] & ~out[:-1]).sum()
+    assert abs(out[1:].sum() / starts - run) < 0.15 * run
+
+
+def test_dropout_in_runs_and_reflections_below_the_ground() -> None:
+    empty = np.zeros((0, 10))
+    base = _cast_with(empty, dropout=0.0)
+    runs = _cast_with(empty, dropout=0.1, dropout_run_beams=4.0)
+    assert abs(1 - len(runs.points_lidar) / len(base.points_lidar) - 0.1) < 0.03
+    refl = _cast_with(empty, dropout=0.0, reflection_fraction=0.05, reflection_max_m=10.0)
+    below = refl.points_world[:, 2] < -0.2
+    assert abs(below.mean() - 0.05) < 0.02  # flat ground: every detour lands below it
+    # the detours' extra range past the ground, along the beam, is U(1, 10) m
+    d = refl.points_world[below] - [0.0, 0.0, 1.84]
+    r = np.linalg.norm(d, axis=1)
+    extra = r - r * 1.84 / -d[:, 2]  # the beam meets the ground at 1.84 / sin(-elevation)
+    assert extra.min() > 1.0 - 1e-6 and extra.max() < 10.0 + 1e-6
+    assert 4.0 < extra.mean() < 7.0

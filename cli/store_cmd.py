@@ -10,17 +10,34 @@ from __future__ import annotations
 import json
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from cli.cluster_options import cluster_options, print_cluster_info, where
 from cli.common import console, err_console, handle_errors
 from dogm_pipeline.errors import ConfigError
 
+if TYPE_CHECKING:
+    from dogm_pipeline.preprocess.cluster import ClusterConfig
+
 #: exit code of a --keep-going run in which scenes failed
 EXIT_SCENES_FAILED = 2
+
+
+def _model_line(record: dict[str, Any] | None) -> str:
+    if not record:
+        return "-"
+    iou = record.get("val_iou")
+    iou_text = (
+        f"val IoU {iou:.3f} ({record.get('val_split')})" if iou is not None else "not validated"
+    )
+    return (
+        f"{record['preset']}, {record['steps']} steps, {iou_text}, sha256 "
+        f"{record['checkpoint_sha256'][:12]}, {record['run_dir']}"
+    )
 
 
 def print_store_summary(path: Path) -> dict[str, Any]:
@@ -39,7 +56,9 @@ def print_store_summary(path: Path) -> dict[str, Any]:
         ("scenes committed", f"{s['scenes_committed']} / {s['scenes']}"),
         ("windows complete", f"{s['windows_complete']} / {s['windows']}"),
         ("per split", ", ".join(f"{k}: {v}" for k, v in s["windows_complete_per_split"].items())),
-        ("semantics / flow", f"{s['semantics']} / {s['flow_mode']}"),
+        ("semantics", s["semantics_label"]),
+        ("semantics model", _model_line(s["semantics_model"])),
+        ("flow", s["flow_mode"]),
         ("size on disk", f"{s['bytes_total'] / 1e6:.1f} MB"),
         (
             "bytes per window",
@@ -52,7 +71,17 @@ def print_store_summary(path: Path) -> dict[str, Any]:
     return s
 
 
+def _first_line(text: str) -> str:
+    lines = text.strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def _retried(deaths: int) -> str:
+    return f", rerun {deaths}x: its worker died" if deaths else ""
+
+
 @handle_errors
+@cluster_options
 def preprocess_cmd(
     dataroot: Path = typer.Argument(
         ..., help="nuScenes dataroot (holds <version>/, samples/, sweeps/)."
@@ -65,7 +94,19 @@ def preprocess_cmd(
         None, "--scenes", help="Scene names (repeat or comma-separate); default all."
     ),
     semantics: str | None = typer.Option(
-        None, "--semantics", help="Semantics source: gt (oracle) or none."
+        None,
+        "--semantics",
+        help="Semantics source: lss (the cameras, the default; needs --semantics-model), "
+        "gt (the oracle upper bound: annotations) or none.",
+    ),
+    semantics_model: Path | None = typer.Option(
+        None, "--semantics-model", help="Camera run directory of dogm lss train (for lss)."
+    ),
+    device: str = typer.Option(
+        "cpu", "--device", help="Where the camera model runs: cpu or cuda[:i]."
+    ),
+    semantics_batch_size: int = typer.Option(
+        4, "--semantics-batch-size", help="Keyframes per camera-model inference batch."
     ),
     config_file: Path | None = typer.Option(
         None, "--config", help="JSON preprocess config (see PreprocessConfig)."
@@ -76,18 +117,31 @@ def preprocess_cmd(
     overwrite: bool = typer.Option(
         False, "--overwrite", help="Replace a store made with another config."
     ),
-    workers: int = typer.Option(1, "--workers", help="Scenes processed in parallel processes."),
     flow: str | None = typer.Option(
         None, "--flow", help="Ground-truth flow: centroid (paper) or rigid."
     ),
     lidar_rate: str | None = typer.Option(None, "--lidar-rate", help="auto, sweeps or keyframes."),
     as_json: bool = typer.Option(False, "--json", help="Print the summary as JSON."),
+    cluster: ClusterConfig | None = None,
 ) -> None:
-    """Filter every scene, make ground truth and windows, write a resumable store."""
-    from dogm_pipeline.preprocess import PreprocessConfig, ProgressHooks, preprocess
+    """Filter every scene, make ground truth and windows, write a resumable store.
 
+    Scenes run in this process, on local worker processes (--workers), on a running Dask
+    cluster (--scheduler) or on SLURM / OAR jobs (--cluster); see the README."""
+    from dogm_pipeline.preprocess import PreprocessConfig, ProgressHooks, preprocess
+    from dogm_pipeline.preprocess.execution import IN_PROCESS
+
+    record = None
+    if semantics_model is not None:
+        from dogm_pipeline.semantics.camera import model_record
+
+        record = model_record(semantics_model)
     config = PreprocessConfig.load(
-        config_file, semantics=semantics, flow_mode=flow, lidar_rate=lidar_rate
+        config_file,
+        semantics=semantics,
+        semantics_model=record,
+        flow_mode=flow,
+        lidar_rate=lidar_rate,
     )
     names = [n for s in scenes or [] for n in s.split(",") if n] or None
     progress = Progress(
@@ -105,8 +159,9 @@ def preprocess_cmd(
             "scenes", total=len(plans), completed=len(plans) - len(todo)
         )
 
-    def on_start(name: str, sweeps: int) -> None:
+    def on_start(name: str, sweeps: int, worker: str) -> None:
         tasks[name] = progress.add_task(f"  {name} sweeps", total=sweeps)
+        progress.console.print(f"{name} started {where(worker)}", highlight=False)
 
     def on_sweep(name: str, i: int, n: int) -> None:
         if name in tasks:
@@ -116,9 +171,19 @@ def preprocess_cmd(
         progress.advance(tasks["scenes"])
         if result.name in tasks:
             progress.remove_task(tasks.pop(result.name))
+        at = f" {where(result.worker)}" if result.worker else ""
+        if result.status == "failed":
+            line = f"[red]{result.name} failed{at}: {_first_line(result.reason)}[/]"
+        else:
+            line = f"{result.name} {result.status}{at} ({result.seconds:.1f} s)"
+        progress.console.print(line + _retried(result.worker_deaths), highlight=False)
 
     hooks = ProgressHooks(
-        on_plan=on_plan, on_scene_start=on_start, on_sweep=on_sweep, on_scene_done=on_done
+        on_cluster=print_cluster_info,
+        on_plan=on_plan,
+        on_scene_start=on_start,
+        on_sweep=on_sweep,
+        on_scene_done=on_done,
     )
     with progress:
         summary = preprocess(
@@ -129,27 +194,34 @@ def preprocess_cmd(
             scenes=names,
             keep_going=keep_going,
             overwrite=overwrite,
-            workers=workers,
+            cluster=cluster,
             hooks=hooks,
+            semantics_device=device,
+            semantics_batch_size=semantics_batch_size,
         )
     report = summary.to_dict()
     if as_json:
         typer.echo(json.dumps(report, indent=2))
     else:
         table = Table(title=f"preprocess -> {summary.store} ({summary.seconds:.1f} s)")
-        for col in ("scene", "status", "windows", "sweeps", "seconds", "reason"):
+        # the worker column only where scenes ran on workers (not all in this process)
+        remote = any(r.worker not in ("", IN_PROCESS) for r in summary.results)
+        columns = ("scene", "status", "windows", "sweeps", "seconds", "worker", "reason")
+        for col in columns if remote else tuple(c for c in columns if c != "worker"):
             table.add_column(col)
         for r in summary.results:
             style = {"written": "green", "skipped": "yellow", "failed": "red"}[r.status]
-            table.add_row(
-                r.name,
-                f"[{style}]{r.status}[/]",
-                str(r.windows),
-                str(r.sweeps),
-                f"{r.seconds:.1f}",
-                r.reason,
-            )
+            cells = [r.name, f"[{style}]{r.status}[/]", str(r.windows), str(r.sweeps)]
+            cells += [f"{r.seconds:.1f}"] + ([r.worker] if remote else [])
+            table.add_row(*cells, r.reason + _retried(r.worker_deaths))
         console.print(table)
+        for r in summary.results:
+            if r.status == "written" and not r.windows:
+                err_console.print(
+                    f"[yellow]warning:[/] scene {r.name}: {r.reason}",
+                    highlight=False,
+                    soft_wrap=True,
+                )
         if report["seconds_per_scene_second"] is not None:
             console.print(
                 f"{report['seconds_per_scene_second']:.2f} s of processing per second of scene"
@@ -165,28 +237,49 @@ def validate_cmd(
     max_windows: int | None = typer.Option(
         None, "--max-windows", help="Check values of at most N windows."
     ),
+    deep: bool = typer.Option(
+        False,
+        "--deep",
+        help="Read every chunk of every committed scene and compare its CRC32 with the one "
+        "recorded when the scene committed (run it after a crash or a copy).",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the problems as JSON."),
 ) -> None:
     """List every problem of a store (schema v1); exit code 1 when there is one."""
+    from data_schemas import v1
     from dogm_pipeline.storage import validate_store
 
-    problems = validate_store(store, max_windows=max_windows)
+    problems = validate_store(store, max_windows=max_windows, deep=deep)
+    errors = [p for p in problems if p.is_error]
     if as_json:
         typer.echo(
-            json.dumps([{"location": p.location, "message": p.message} for p in problems], indent=2)
+            json.dumps(
+                [
+                    {"location": p.location, "message": p.message, "severity": p.severity}
+                    for p in problems
+                ],
+                indent=2,
+            )
         )
     else:
         for p in problems:
-            console.print(f"[red]{p.location}[/]: {p.message}", highlight=False)
-        if not problems:
-            console.print(f"[green]{store}: valid (schema v1)[/]")
+            style = "red" if p.is_error else "yellow"
+            console.print(f"[{style}]{p.location}[/]: {p.message}", highlight=False)
+        notes = f" ({len(problems) - len(errors)} note(s))" if len(errors) < len(problems) else ""
+        if not errors:
+            checked = "every chunk read" if deep else "chunks present"
+            label = v1.semantics_label(v1.open_store(store).attributes.semantics)
+            console.print(
+                f"[green]{store}: valid (schema v1, {checked}){notes}[/]; semantics: {label}"
+            )
         else:
-            err_console.print(f"[bold red]{len(problems)} problem(s)[/] in {store}")
-    if problems:
+            err_console.print(f"[bold red]{len(errors)} problem(s)[/] in {store}{notes}")
+    if errors:
         raise typer.Exit(code=1)
 
 
 @handle_errors
+@cluster_options
 def regen_flow_cmd(
     store: Path = typer.Argument(..., help="Store whose ground truth to recompute."),
     dataroot: Path = typer.Option(
@@ -196,22 +289,38 @@ def regen_flow_cmd(
     flow: str | None = typer.Option(
         None, "--flow", help="centroid or rigid (default: the store's)."
     ),
+    cluster: ClusterConfig | None = None,
 ) -> None:
-    """Recompute vehicle grids, instances, flows, validity and dynamic flags (no filter)."""
+    """Recompute vehicle grids, instances, flows, validity and dynamic flags (no filter).
+
+    Scene by scene, where the cluster options say; the new arrays replace the old ones at
+    once when every scene is done."""
     from dogm_pipeline.preprocess import regen_flow
 
     if flow is not None and flow not in ("centroid", "rigid"):
         raise ConfigError(f"--flow must be centroid or rigid, got {flow!r}")
     with Progress(
-        TextColumn("windows"), BarColumn(), MofNCompleteColumn(), console=err_console
+        TextColumn("scenes"), BarColumn(), MofNCompleteColumn(), console=err_console
     ) as progress:
-        task = progress.add_task("windows", total=None)
+        task = progress.add_task("scenes", total=None)
+
+        def on_scene(outcome: Any, done: int, total: int) -> None:
+            progress.update(task, completed=done, total=total)
+            if outcome.worker_deaths:
+                progress.console.print(
+                    f"{outcome.name} staged {where(outcome.worker)}"
+                    + _retried(outcome.worker_deaths),
+                    highlight=False,
+                )
+
         s = regen_flow(
             store,
             dataroot,
             version,
             flow_mode=flow,
-            on_window=lambda i, n: progress.update(task, completed=i, total=n),
+            cluster=cluster,
+            on_cluster=print_cluster_info,
+            on_scene=on_scene,
         )
     console.print(
         f"regenerated {s.windows} windows of {s.scenes} scenes ({s.flow_mode} flow) in {s.seconds:.1f} s"

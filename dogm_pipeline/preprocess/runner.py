@@ -1,19 +1,25 @@
 """A preprocessing run: plan the scenes from the tables, create or resume the store, run
-every scene task (in process or in worker processes) and report what happened."""
+every scene task (in process or on a Dask cluster, :mod:`.cluster`) and report what happened.
+
+Only this client creates the store, writes its metadata and commits the root attributes;
+the scene tasks write their own chunks and scene groups (:mod:`.scene_task`).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from data_schemas import v1
-from dogm_pipeline.errors import ConfigError, PreprocessError
+from dogm_pipeline.errors import ConfigError, PreprocessError, StoreError
+from dogm_pipeline.preprocess.cluster import ClusterConfig, ClusterInfo, open_cluster
 from dogm_pipeline.preprocess.config import PreprocessConfig
+from dogm_pipeline.preprocess.execution import TaskOutcome, TaskRunner
 from dogm_pipeline.preprocess.provenance import code_version
 from dogm_pipeline.preprocess.scene_task import (
     SceneResult,
@@ -24,7 +30,11 @@ from dogm_pipeline.preprocess.scene_task import (
 from dogm_pipeline.sensors import NuScenesReader
 from dogm_pipeline.storage import (
     check_compatible,
+    check_out_path,
+    check_overwrite,
     create_store,
+    is_empty_folder,
+    not_a_store,
     remove_stale_partials,
     scene_is_committed,
     scene_is_finished,
@@ -60,7 +70,39 @@ class PreprocessSummary:
             "written": [r.name for r in self.results if r.status == "written"],
             "skipped": {r.name: r.reason for r in self.results if r.status == "skipped"},
             "failed": {r.name: r.reason for r in self.results if r.status == "failed"},
+            "workers": {r.name: r.worker for r in self.results if r.worker},
+            "retried": {r.name: r.worker_deaths for r in self.results if r.worker_deaths},
         }
+
+
+def prepare_store(
+    out: Path,
+    dataroot: Path,
+    attributes: dict[str, Any],
+    plans: Sequence[v1.SceneEntry],
+    *,
+    overwrite: bool,
+) -> None:
+    """Create the store ``out``, replace it (``overwrite``) or check that it can be resumed,
+    before any scene runs.
+
+    Raises:
+        StoreError: ``out`` is, contains or lies inside the dataroot; ``overwrite`` of
+            anything but a dogm-flow store; resuming what is not a store or another store.
+    """
+    check_out_path(out, dataroot)
+    if not out.exists() or is_empty_folder(out):
+        create_store(out, plans, attributes)
+    elif overwrite:
+        check_overwrite(out, dataroot)
+        create_store(out, plans, attributes)
+    else:
+        problem = not_a_store(out)
+        if problem is not None:
+            raise StoreError(
+                f"--out {out} is not a dogm-flow store ({problem}); choose another --out"
+            )
+        check_compatible(out, attributes, plans)
 
 
 def plan_scenes(reader: NuScenesReader, names: Sequence[str]) -> list[v1.SceneEntry]:
@@ -84,30 +126,36 @@ def plan_scenes(reader: NuScenesReader, names: Sequence[str]) -> list[v1.SceneEn
 
 @dataclass
 class ProgressHooks:
-    """Callbacks of a run (the CLI draws progress bars with them); all optional."""
+    """Callbacks of a run (the CLI draws progress bars with them), all called in the calling
+    thread; all optional. ``worker`` is a worker's address or ``this process``."""
 
+    on_cluster: Callable[[ClusterInfo], None] | None = None
     on_plan: Callable[[list[v1.SceneEntry], list[str]], None] | None = None
-    on_scene_start: Callable[[str, int], None] | None = None
+    on_scene_start: Callable[[str, int, str], None] | None = None
     on_sweep: Callable[[str, int, int], None] | None = None
     on_scene_done: Callable[[SceneResult], None] | None = None
 
 
-class _DirectQueue:
-    """put() straight into the hooks (single-process runs)."""
-
-    def __init__(self, hooks: ProgressHooks) -> None:
-        self.hooks = hooks
-
-    def put(self, event: tuple[Any, ...]) -> None:
-        _dispatch(self.hooks, event)
-
-
-def _dispatch(hooks: ProgressHooks, event: tuple[Any, ...]) -> None:
+def _dispatch(hooks: ProgressHooks, worker: str, event: tuple[Any, ...]) -> None:
     kind = event[0]
     if kind == "start" and hooks.on_scene_start:
-        hooks.on_scene_start(event[1], event[2])
+        hooks.on_scene_start(event[1], event[2], worker)
     elif kind == "sweep" and hooks.on_sweep:
         hooks.on_sweep(event[1], event[2], event[3])
+
+
+def _scene_result(outcome: TaskOutcome[SceneResult]) -> SceneResult:
+    if outcome.result is None:
+        return SceneResult(
+            name=outcome.name,
+            status="failed",
+            reason=outcome.error,
+            worker=outcome.worker,
+            worker_deaths=outcome.worker_deaths,
+        )
+    return dataclasses.replace(
+        outcome.result, worker=outcome.worker, worker_deaths=outcome.worker_deaths
+    )
 
 
 def preprocess(
@@ -119,10 +167,19 @@ def preprocess(
     scenes: Sequence[str] | None = None,
     keep_going: bool = False,
     overwrite: bool = False,
-    workers: int = 1,
+    cluster: ClusterConfig | None = None,
     hooks: ProgressHooks | None = None,
+    semantics_device: str = "cpu",
+    semantics_batch_size: int = 4,
 ) -> PreprocessSummary:
     """Preprocess scenes of a dataroot into the store ``out``; resumes an existing store.
+
+    The scenes run where ``cluster`` says (default: in this process); a local cluster gets
+    no more workers than there are scenes to do.
+
+    ``semantics_device`` and ``semantics_batch_size``: where and how a learned semantics
+    source (``lss``) runs its model (they do not change the store's content beyond
+    floating-point noise, so the config does not record them).
 
     Raises:
         DataRootError: bad dataroot or version.
@@ -131,15 +188,17 @@ def preprocess(
         PreprocessError: a scene failed and ``keep_going`` is false (finished scenes stay).
     """
     t0 = time.perf_counter()
-    if workers < 1:
-        raise ConfigError(f"--workers must be >= 1, got {workers}")
+    cluster = cluster or ClusterConfig()
     hooks = hooks or ProgressHooks()
+    if semantics_batch_size < 1:
+        raise ConfigError(f"the semantics batch size must be >= 1, got {semantics_batch_size}")
     reader = cached_reader(str(Path(dataroot).expanduser().resolve()), version)
     known = reader.scene_names()
     names = list(scenes) if scenes else known
     missing = [n for n in names if n not in known]
     if missing:
         raise ConfigError(f"scenes {missing} are not in {version} at {dataroot}; see `dogm info`")
+    config.check_runnable()
     plans = plan_scenes(reader, names)
     attrs = {
         "config": config.to_dict(),
@@ -147,10 +206,7 @@ def preprocess(
         "code_version": code_version(),
     }
     out = Path(out)
-    if out.exists() and not overwrite:
-        check_compatible(out, attrs, plans)
-    else:
-        create_store(out, plans, attrs)
+    prepare_store(out, reader.dataroot, attrs, plans, overwrite=overwrite)
     remove_stale_partials(out)
     flags = window_flags(out)
     results: list[SceneResult] = []
@@ -177,6 +233,8 @@ def preprocess(
             store=str(out),
             plan=p,
             config=config,
+            semantics_device=semantics_device,
+            semantics_batch_size=semantics_batch_size,
             progress=progress,
         )
 
@@ -190,60 +248,22 @@ def preprocess(
             )
 
     try:
-        if workers == 1 or len(todo) <= 1:
-            direct = _DirectQueue(hooks)
-            for p in todo:
-                finish(process_scene(task(p, direct)))
-        else:
-            _run_pool(todo, task, finish, hooks, workers)
+        if todo:
+            with open_cluster(cluster.for_tasks(len(todo)), on_info=hooks.on_cluster) as client:
+                runner = TaskRunner(client, on_event=lambda w, e: _dispatch(hooks, w, e))
+                tasks = [task(p, runner.progress) for p in todo]
+                todo_names = [p.name for p in todo]
+                with contextlib.closing(
+                    runner.run(process_scene, tasks, todo_names, label="preprocess")
+                ) as outcomes:
+                    for outcome in outcomes:
+                        finish(_scene_result(outcome))
     finally:
         summary = PreprocessSummary(
             store=str(out), results=tuple(results), seconds=time.perf_counter() - t0
         )
         update_root_attributes(out, {"last_run": summary.to_dict()})
     return summary
-
-
-def _run_pool(
-    todo: Sequence[v1.SceneEntry],
-    task: Callable[[v1.SceneEntry, Any], SceneTask],
-    finish: Callable[[SceneResult], None],
-    hooks: ProgressHooks,
-    workers: int,
-) -> None:
-    import multiprocessing as mp
-    import queue as queue_mod
-
-    ctx = mp.get_context("spawn")  # zarr and numba keep threads: never fork them
-    with ctx.Manager() as manager:
-        q = manager.Queue()
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            names = {pool.submit(process_scene, task(p, q)): p.name for p in todo}
-            pending: set[Future[SceneResult]] = set(names)
-            try:
-                while pending:
-                    done, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                    while True:
-                        try:
-                            _dispatch(hooks, q.get_nowait())
-                        except queue_mod.Empty:
-                            break
-                    for f in done:
-                        try:
-                            result = f.result()
-                        except BrokenProcessPool:
-                            # a worker died (killed, out of memory): never drop it silently
-                            result = SceneResult(
-                                name=names[f],
-                                status="failed",
-                                reason="its worker process died (killed or out of memory?); "
-                                "rerun to resume, with fewer --workers if memory is short",
-                            )
-                        finish(result)
-            except BaseException:
-                for f in pending:
-                    f.cancel()
-                raise
 
 
 def scene_status(out: Path, plans: Sequence[v1.SceneEntry]) -> dict[str, str]:

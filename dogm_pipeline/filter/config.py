@@ -250,7 +250,9 @@ class FilterConfig:
     #: resolution, (tolerance + 1) cells / age, plus max_accel_mps2 x age / 2. At 2 Hz the
     #: shift measures a moving object's velocity to 0.8 m/s, while its particles, drawn from
     #: the broad birth prior and tested by one thin face every 0.5 s, take seconds to find
-    #: it (the aperture problem; docs/filter.md)
+    #: it (the aperture problem; docs/filter.md). A region whose best shift is ambiguous
+    #: (a shift far from it matches nearly as well: one long face sliding along itself,
+    #: refutation.AMBIGUITY_FRACTION) gets no gate, only the speed test
     refutation_velocity_gate: bool = True
     #: white-acceleration process noise of the particles in regions the refutation found
     #: moving (accel_noise_mps2 elsewhere): after resampling, their non-static particles

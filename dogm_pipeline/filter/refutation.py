@@ -165,6 +165,12 @@ def _dilate3(grid):  # type: ignore[no-untyped-def]
 #: a search radius above this many coarse cells is searched in two levels: over every shift
 #: on the grid pooled by 2, then over the 5 x 5 shifts around the best of them
 TWO_LEVEL_ABOVE = 8
+#: a moved region's best shift is ambiguous when a shift more than this many cells (of the
+#: search's grid) away from it lowers the zero shift's mismatch by at least
+#: AMBIGUITY_FRACTION of what the best lowers it: an object seen as one long face matches
+#: itself shifted along the face (the aperture problem), and such a shift gives no velocity
+AMBIGUITY_CELLS = 2
+AMBIGUITY_FRACTION = 0.5
 
 
 @njit(cache=True)
@@ -249,9 +255,13 @@ def _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance):  # type: ig
 
 @njit(cache=True)
 def _best_shift(cells, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, tolerance):  # type: ignore[no-untyped-def]
-    """(drow, dcol, tolerant, exact mismatch) of the best shift of rows lo_r..hi_r, cols
-    lo_c..hi_c: the lowest tolerant mismatch, ties to the lower exact one, then to the first
-    in row-major order."""
+    """(drow, dcol, tolerant, exact mismatch, lowest tolerant mismatch of the shifts more
+    than AMBIGUITY_CELLS from the best (a large number when there is none)) over rows
+    lo_r..hi_r, cols lo_c..hi_c: the best has the lowest tolerant mismatch, ties to the
+    lower exact one, then to the first in row-major order."""
+    nr = hi_r - lo_r + 1
+    nc = hi_c - lo_c + 1
+    scores = np.empty((nr, nc), np.int64)
     mb = 0
     eb = 0
     bdr = 0
@@ -260,13 +270,19 @@ def _best_shift(cells, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, to
     for dr in range(lo_r, hi_r + 1):
         for dc in range(lo_c, hi_c + 1):
             m, e = _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance)
+            scores[dr - lo_r, dc - lo_c] = m
             if first or m < mb or (m == mb and e < eb):
                 mb = m
                 eb = e
                 bdr = dr
                 bdc = dc
                 first = False
-    return bdr, bdc, mb, eb
+    far = np.int64(2**62)
+    for dr in range(lo_r, hi_r + 1):
+        for dc in range(lo_c, hi_c + 1):
+            if max(abs(dr - bdr), abs(dc - bdc)) > AMBIGUITY_CELLS:
+                far = min(far, scores[dr - lo_r, dc - lo_c])
+    return bdr, bdc, mb, eb, far
 
 
 @njit(parallel=True, cache=True)
@@ -287,7 +303,8 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
     them). A moved region's best shift lowers the zero shift's mismatch by at least
     ``min_gain`` and at least ``min_gain_fraction`` times its cell count. Returns (moved
     (nlab + 1,) bool, shift (nlab + 1, 2) int64 best (drow, dcol), mismatch (nlab + 1, 2)
-    int64 at zero / at the best shift). Ties of the mismatch go to the lower exact
+    int64 at zero / at the best shift, ambiguous (nlab + 1,) bool: see AMBIGUITY_FRACTION,
+    judged on the pooled grid in a two-level search). Ties of the mismatch go to the lower exact
     (tolerance 0) mismatch, then to the first shift in row-major order of (drow, dcol);
     zero wins any tie with it.
     """
@@ -303,6 +320,7 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
     moved = np.zeros(nlab + 1, np.bool_)
     best_shift = np.zeros((nlab + 1, 2), np.int64)
     mism = np.zeros((nlab + 1, 2), np.int64)
+    ambiguous = np.zeros(nlab + 1, np.bool_)
     for lab in prange(1, nlab + 1):
         lo = start[lab]
         hi = start[lab + 1]
@@ -329,6 +347,7 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
                 mask[region[k] // w - box[0], region[k] % w - box[2]] = True
             near = _near_cells(mask, box[0], box[2], h, w, tolerance)
         m0, e0 = _score(region, near, ref, ref_near, sat, box, 0, 0, tolerance)
+        amb = False
         if two_level:
             # the region and its near cells on the grid pooled by 2, in the pooled
             # region's bounding box grown by one pooled cell
@@ -345,9 +364,11 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
             if tolerance > 0:
                 near2 = _near_cells(mask2, box2[0], box2[2], h2, w2, tolerance)
             s2 = -(-max_shift // 2)
-            cdr, cdc, _, _ = _best_shift(
+            cdr, cdc, cb, _, cfar = _best_shift(
                 region2, near2, ref2, ref2_near, sat2, box2, -s2, s2, -s2, s2, tolerance
             )
+            c0, _ = _score(region2, near2, ref2, ref2_near, sat2, box2, 0, 0, tolerance)
+            amb = cfar - cb < AMBIGUITY_FRACTION * (c0 - cb)
             lo_r = max(2 * cdr - 2, -max_shift)
             hi_r = min(2 * cdr + 2, max_shift)
             lo_c = max(2 * cdc - 2, -max_shift)
@@ -357,9 +378,11 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
             hi_r = max_shift
             lo_c = -max_shift
             hi_c = max_shift
-        bdr, bdc, mb, eb = _best_shift(
+        bdr, bdc, mb, eb, far = _best_shift(
             region, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, tolerance
         )
+        if not two_level:
+            amb = far - mb < AMBIGUITY_FRACTION * (m0 - mb)
         # zero wins a tie with the best shift
         if m0 < mb or (m0 == mb and e0 <= eb):
             mb = m0
@@ -377,7 +400,8 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
             and mb <= max_ratio * m0
         ):
             moved[lab] = True
-    return moved, best_shift, mism
+            ambiguous[lab] = amb
+    return moved, best_shift, mism, ambiguous
 
 
 @njit(cache=True, inline="always")
@@ -463,8 +487,9 @@ def refute_static_kernel(  # type: ignore[no-untyped-def]
     rho_p) and the new-born ones (scaled to sum to rho_b). A particle agrees when it is at
     least ``v_static`` fast and, with ``gate_mps`` > 0, within ``gate_mps`` of the region's
     velocity (``cell_vx``, ``cell_vy`` (n,) float32 per cell, world m/s, from its best
-    shift); a cell without such a particle falls back to the speed alone, one without a
-    fast particle is left as is. Dropped particles get weight 0; weights change in place."""
+    shift; NaN: no gate, an ambiguous shift); a cell without such a particle falls back to
+    the speed alone, one without a fast particle is left as is. Dropped particles get
+    weight 0; weights change in place."""
     v2 = v_static * v_static
     r2 = gate_mps * gate_mps if gate_mps > 0.0 else 0.0
     for i in prange(cells.shape[0]):
@@ -542,6 +567,7 @@ class StaticRefuter:
         self.moved_regions = np.zeros(1, np.bool_)
         self.best_shift = np.zeros((1, 2), np.int64)
         self.mismatch = np.zeros((1, 2), np.int64)
+        self.ambiguous = np.zeros(1, np.bool_)
         self.entered = np.zeros((cs, cs), np.int32)
         #: flat indices of the fine cells of the moved regions, their region's velocity
         #: (n,) float32 world m/s from its best shift, and the velocity gate (m/s, 0: off)
@@ -591,6 +617,7 @@ class StaticRefuter:
         self.moved_regions = np.zeros(1, np.bool_)
         self.best_shift = np.zeros((1, 2), np.int64)
         self.mismatch = np.zeros((1, 2), np.int64)
+        self.ambiguous = np.zeros(1, np.bool_)
         cur = np.empty((cs, cs), np.uint8)
         mask = np.empty((size, size), np.uint8)
         measure_kernel(
@@ -623,7 +650,7 @@ class StaticRefuter:
                 else 0
             )
             self.tolerance = tol
-            self.moved_regions, self.best_shift, self.mismatch = region_motion_kernel(
+            self.moved_regions, self.best_shift, self.mismatch, self.ambiguous = region_motion_kernel(
                 self.labels, self.regions, ref, self.entered, shift, border,
                 cfg.refutation_min_cells, cfg.refutation_max_cells, cfg.refutation_min_gain_cells,
                 float(cfg.refutation_max_ratio), cfg.refutation_min_entered_cells,
@@ -638,8 +665,12 @@ class StaticRefuter:
                 # resolution plus the change an acceleration brings over the age
                 region = self.labels[self.cells // size // f, self.cells % size // f]
                 shift = self.best_shift[region].astype(np.float64)
-                self.cell_vx = (-shift[:, 0] * self.coarse_m / age_s).astype(np.float32)
-                self.cell_vy = (-shift[:, 1] * self.coarse_m / age_s).astype(np.float32)
+                # an ambiguous shift gives no velocity: NaN turns the cells' gate off
+                amb = self.ambiguous[region]
+                vx = np.where(amb, np.nan, -shift[:, 0] * self.coarse_m / age_s)
+                vy = np.where(amb, np.nan, -shift[:, 1] * self.coarse_m / age_s)
+                self.cell_vx = vx.astype(np.float32)
+                self.cell_vy = vy.astype(np.float32)
                 if cfg.refutation_velocity_gate:
                     self.gate_mps = (tol + 1) * self.coarse_m / age_s + (
                         0.5 * cfg.max_accel_mps2 * age_s

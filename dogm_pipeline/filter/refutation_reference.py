@@ -8,7 +8,7 @@ from numpy.typing import NDArray
 
 from dogm_pipeline.filter.kernels_reference import counter_hash
 from dogm_pipeline.filter.particle_filter import shift_grid
-from dogm_pipeline.filter.refutation import TWO_LEVEL_ABOVE
+from dogm_pipeline.filter.refutation import AMBIGUITY_CELLS, AMBIGUITY_FRACTION, TWO_LEVEL_ABOVE
 from dogm_pipeline.filter.rng import NORMAL_TABLE_SIZE
 
 
@@ -85,11 +85,15 @@ def _score_reference(
     return (n - hits) + (pc - back), (n - exact) + (pc - exact)
 
 
-def _best_reference(score, rows: range, cols: range) -> tuple[int, int, tuple[int, int]]:  # type: ignore[no-untyped-def]
-    """The shift with the lowest (tolerant, exact) mismatch, first in row-major order."""
+def _best_reference(score, rows: range, cols: range) -> tuple[int, int, tuple[int, int], int]:  # type: ignore[no-untyped-def]
+    """The shift with the lowest (tolerant, exact) mismatch, first in row-major order, and
+    the lowest tolerant mismatch more than AMBIGUITY_CELLS from it."""
     scores = {(dr, dc): score(dr, dc) for dr in rows for dc in cols}
     bdr, bdc = min(scores, key=lambda s: (scores[s], s))
-    return bdr, bdc, scores[(bdr, bdc)]
+    far = [
+        v[0] for (r, c), v in scores.items() if max(abs(r - bdr), abs(c - bdc)) > AMBIGUITY_CELLS
+    ]
+    return bdr, bdc, scores[(bdr, bdc)], min(far) if far else 2**62
 
 
 def region_motion_reference(
@@ -107,8 +111,9 @@ def region_motion_reference(
     min_shift2: float,
     tolerance: int,
     min_gain_fraction: float,
-) -> tuple[NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64]]:
-    """(moved (nlab + 1,), best shift (nlab + 1, 2), mismatch at zero / best (nlab + 1, 2))."""
+) -> tuple[NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
+    """(moved (nlab + 1,), best shift (nlab + 1, 2), mismatch at zero / best (nlab + 1, 2),
+    ambiguous (nlab + 1,))."""
     h, w = labels.shape
     refi = np.asarray(ref, np.int64)
     near_ref = _dilate3_reference(refi > 0).astype(np.int64) if tolerance else refi
@@ -117,6 +122,7 @@ def region_motion_reference(
     moved = np.zeros(nlab + 1, bool)
     best = np.zeros((nlab + 1, 2), np.int64)
     mism = np.zeros((nlab + 1, 2), np.int64)
+    ambiguous = np.zeros(nlab + 1, bool)
     for lab in range(1, nlab + 1):
         region = labels == lab
         rr, cc = np.nonzero(region)
@@ -149,10 +155,13 @@ def region_motion_reference(
                 return _score_reference(r2, c2, n2r, n2c, ref2, near_ref2, box2, dr, dc)  # noqa: B023
 
             s2 = -(-max_shift // 2)
-            cdr, cdc, _ = _best_reference(score2, range(-s2, s2 + 1), range(-s2, s2 + 1))
+            cdr, cdc, ckey, cfar = _best_reference(score2, range(-s2, s2 + 1), range(-s2, s2 + 1))
+            amb = cfar - ckey[0] < AMBIGUITY_FRACTION * (score2(0, 0)[0] - ckey[0])
             rows = range(max(2 * cdr - 2, -max_shift), min(2 * cdr + 2, max_shift) + 1)
             cols = range(max(2 * cdc - 2, -max_shift), min(2 * cdc + 2, max_shift) + 1)
-        bdr, bdc, keyb = _best_reference(score, rows, cols)
+        bdr, bdc, keyb, far = _best_reference(score, rows, cols)
+        if max_shift <= TWO_LEVEL_ABOVE:
+            amb = far - keyb[0] < AMBIGUITY_FRACTION * (key0[0] - keyb[0])
         # zero wins a tie with the best shift
         if key0 <= keyb:
             bdr, bdc, keyb = 0, 0, key0
@@ -165,7 +174,8 @@ def region_motion_reference(
             and m0 - mb >= max(min_gain, min_gain_fraction * n)
             and mb <= max_ratio * m0
         )
-    return moved, best, mism
+        ambiguous[lab] = moved[lab] and amb
+    return moved, best, mism, ambiguous
 
 
 def _seq_sum(a: NDArray[np.float32]) -> float:

@@ -25,7 +25,7 @@ def _motion(cur: np.ndarray, ref: np.ndarray, entered: np.ndarray | None = None,
     ref_out = RR.region_motion_reference(labels, n, ref.astype(np.uint8), ent, *args)
     for a, b in zip(out, ref_out, strict=True):
         np.testing.assert_array_equal(a, b)
-    return labels, n, out
+    return labels, n, out[:3]
 
 
 def _rect(shape, r0, r1, c0, c1):  # type: ignore[no-untyped-def]
@@ -207,6 +207,25 @@ def test_two_level_search_finds_a_fast_box_and_matches_twin():
     ent = np.full((80, 80), 2, np.int32)
     for tol in (0, 1):
         _motion(cur, ref, entered=ent, args=(12, 2, 3, 400, 3, 0.6, 2, 2.0, tol, 0.2 * tol))
+
+
+def test_a_long_face_moving_along_itself_has_an_ambiguous_shift():
+    # a long face that moved 3 cells across itself: every shift of 3 across it and some
+    # along it matches nearly as well (the aperture problem: the along-face speed is
+    # unknown); a compact box's shift is unique
+    ref = _rect((80, 80), 40, 41, 10, 70) | _rect((80, 80), 10, 14, 10, 14)
+    cur = _rect((80, 80), 43, 44, 10, 70) | _rect((80, 80), 13, 17, 12, 16)
+    labels, n = R.label_regions(cur.astype(np.uint8))
+    ent = np.full(cur.shape, 4, np.int32)
+    args = (6, 1, 3, 4000, 1, 1.0, 0, 0.0, 0, 0.0)
+    out = R.region_motion_kernel(labels, n, ref.astype(np.uint8), ent, *args)
+    want = RR.region_motion_reference(labels, n, ref.astype(np.uint8), ent, *args)
+    for a, b in zip(out, want, strict=True):
+        np.testing.assert_array_equal(a, b)
+    moved, best, _, amb = out
+    face, box = labels[43, 40], labels[15, 14]
+    assert moved[box] and not amb[box] and tuple(best[box]) == (3, 2)
+    assert moved[face] and amb[face] and best[face, 0] == 3
 
 
 def _cells_with_particles(rng, ncells, per_cell):  # type: ignore[no-untyped-def]

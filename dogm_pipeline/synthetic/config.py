@@ -209,8 +209,8 @@ class SynthConfig:
 #: obstacle depth jumps and scan-to-scan consistency toward the real ones.
 REALISTIC_LIDAR: dict[str, Any] = {
     "lidar_dropout": 0.05,
-    "lidar_dropout_run_beams": 3.0,
-    "lidar_reflection_fraction": 0.012,
+    "lidar_dropout_run_beams": 3.5,
+    "lidar_reflection_fraction": 0.02,
     "vegetation_spacing_m": 12.0,
     "clutter_spacing_m": 15.0,
 }

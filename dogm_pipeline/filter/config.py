@@ -49,8 +49,11 @@ class SensorModelConfig:
     #: every obstacle return of an azimuth bin adds its Gaussian of occupied mass, not only
     #: the nearest (free space still ends at the nearest): the 32 beams see over and past
     #: low or thin obstacles (pedestrians, bicycles, bollards, low walls), which would
-    #: otherwise hide what stands behind them in the whole bin (docs/filter.md)
-    occupy_all_returns: bool = True
+    #: otherwise hide what stands behind them in the whole bin. Off by default: the
+    #: returns behind the nearest are never tested by free space, come and go with the beam
+    #: geometry from scan to scan, and on the synthetic worlds at 20 Hz they turn parked
+    #: cars and static structure dynamic (docs/filter.md, "Real LiDAR (issue 18)")
+    occupy_all_returns: bool = False
     #: free mass between the sensor and the first obstacle / the farthest ground return
     free_mass: float = 0.8
     #: observed masses are clipped to [mass_clip, 1 - mass_clip]

@@ -255,7 +255,11 @@ class FilterConfig:
     #: the broad birth prior and tested by one thin face every 0.5 s, take seconds to find
     #: it (the aperture problem; docs/filter.md). A region whose best shift is ambiguous
     #: (a shift far from it matches nearly as well: one long face sliding along itself,
-    #: refutation.AMBIGUITY_FRACTION) gets no gate, only the speed test
+    #: refutation.AMBIGUITY_FRACTION) gets no gate, only the speed test. The gate applies
+    #: only where the shift's resolution, (tolerance + 1) cells / age, is at most
+    #: refutation_min_speed_mps (2 Hz keyframes): between 20 Hz sweeps one cell is 4 m/s,
+    #: and a static region's spurious one-cell shift would hand its weight to particles
+    #: at that speed (docs/filter.md)
     refutation_velocity_gate: bool = True
     #: white-acceleration process noise of the particles in regions the refutation found
     #: moving (accel_noise_mps2 elsewhere): after resampling, their non-static particles

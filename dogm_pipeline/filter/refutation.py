@@ -26,8 +26,9 @@ Each cycle, on a coarse grid (``refutation_cell_m``, OR-pooled occupied measurem
    slow to refute a 0.5 m/s threshold), lowers the zero shift's mismatch by at least
    ``refutation_min_gain_cells`` and to at most ``refutation_max_ratio`` of it;
 5. in the fine cells of moved regions, the persistent and the new-born particles slower
-   than ``dynamic_speed_mps`` (and, with ``refutation_velocity_gate``, those farther from
-   the region's velocity, its best shift / age, than the shift's resolution plus
+   than ``dynamic_speed_mps`` (and, with ``refutation_velocity_gate`` and a reference old
+   enough that the shift's resolution is finer than ``refutation_min_speed_mps``, those
+   farther from the region's velocity, its best shift / age, than that resolution plus
    ``max_accel_mps2`` x age / 2) lose their weight to the others of the same cell (each
    cell keeps its persistent mass rho_p and its new-born mass rho_b); a cell without
    such particles keeps what it has.
@@ -671,7 +672,13 @@ class StaticRefuter:
                 vy = np.where(amb, np.nan, -shift[:, 1] * self.coarse_m / age_s)
                 self.cell_vx = vx.astype(np.float32)
                 self.cell_vy = vy.astype(np.float32)
-                if cfg.refutation_velocity_gate:
+                # the gate only where the shift resolves velocity at least as finely as
+                # the slowest motion the test reports (min_shift >= tol + 1 cells: 2 Hz
+                # keyframes). Between 20 Hz sweeps one coarse cell is 4 m/s: a gate that
+                # wide around a static region's spurious one-cell shift hands its weight
+                # to particles at ~4 m/s, and where the region is not measured again the
+                # memory holds them dynamic
+                if cfg.refutation_velocity_gate and min_shift >= tol + 1:
                     self.gate_mps = (tol + 1) * self.coarse_m / age_s + (
                         0.5 * cfg.max_accel_mps2 * age_s
                     )

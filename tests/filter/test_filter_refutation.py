@@ -547,3 +547,31 @@ def test_only_references_past_the_max_age_are_dropped():
 def test_config_rejects_min_cells_above_max_cells():
     with pytest.raises(ConfigError, match="refutation_min_cells <= refutation_max_cells"):
         FilterConfig(refutation_min_cells=10, refutation_max_cells=5)
+
+
+@pytest.mark.parametrize(("dt_s", "gated"), [(0.05, False), (0.5, True)])
+def test_velocity_gate_only_where_the_shift_resolves_the_slowest_speed(dt_s, gated):
+    # a box at 10 m/s is found moving between 20 Hz sweeps and between 2 Hz keyframes; only
+    # at 2 Hz is one coarse cell / age (0.4 m/s, 0.8 m/s with the tolerance) finer than
+    # refutation_min_speed_mps, so only there do the moved cells get a velocity gate
+    cfg = FilterConfig.small()
+    ref = R.StaticRefuter(cfg)
+    free = np.full(cfg.num_cells, 0.8, np.float32)  # every occupied cell enters free space
+    moved = []
+    for k in range(3):
+        t = dt_s * k
+        box = np.array([[-10.0 + 10.0 * t, 3.0, 0.0, 4.5, 2.0]])
+        zo, _ = perfect_measurement(cfg.grid, (0.0, 0.0), box)
+        ref.find(zo.reshape(-1), free, int(round(t * 1e6)), 0, 0)
+        if k:
+            moved.append(ref.moved)
+            assert ref.cells.size > 0
+            assert (ref.gate_mps > 0.0) == gated, (k, ref.gate_mps)
+    assert all(moved)
+    off = R.StaticRefuter(FilterConfig.small(refutation_velocity_gate=False))
+    for k in range(2):
+        t = dt_s * k
+        box = np.array([[-10.0 + 10.0 * t, 3.0, 0.0, 4.5, 2.0]])
+        zo, _ = perfect_measurement(cfg.grid, (0.0, 0.0), box)
+        off.find(zo.reshape(-1), free, int(round(t * 1e6)), 0, 0)
+    assert off.moved and off.gate_mps == 0.0

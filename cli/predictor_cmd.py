@@ -102,7 +102,7 @@ def evaluate_cmd(
     ),
 ) -> None:
     """Every metric of CONVENTIONS.md §6, per step and mean, as a Table I/II-like report."""
-    from predictor.checkpoint import atomic_write_text
+    from predictor.engine.checkpoint import atomic_write_text
     from predictor.evaluate import EvalConfig, evaluate_on_store, report_markdown
 
     config = EvalConfig(

@@ -18,8 +18,8 @@ from pathlib import Path
 from typing import Any, Literal
 
 from predictor.baselines.copy_present import COPY_PRESENT
-from predictor.checkpoint import atomic_write_text, checkpoint_path
 from predictor.config import TABLE_I_ROWS, preset
+from predictor.engine.checkpoint import atomic_write_text, checkpoint_path
 from predictor.errors import ConfigError
 from predictor.evaluate import EvalConfig, evaluate_on_store
 from predictor.metrics import comparison_markdown

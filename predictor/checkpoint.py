@@ -10,32 +10,11 @@ from typing import Any
 from torch import nn
 
 from predictor.config import RunConfig
-from predictor.engine.checkpoint import (
-    CHECKPOINT_FORMAT_VERSION,
-    CHECKPOINT_NAME,
-    REQUIRED_KEYS,
-    RUN_CONFIG_NAME,
-    atomic_torch_save,
-    atomic_write_text,
-    checkpoint_path,
-    save_checkpoint,
-)
+from predictor.engine.checkpoint import checkpoint_path
 from predictor.engine.checkpoint import load_checkpoint as _load_checkpoint
 from predictor.errors import CheckpointError
 
-__all__ = [
-    "CHECKPOINT_FORMAT_VERSION",
-    "CHECKPOINT_NAME",
-    "REQUIRED_KEYS",
-    "RUN_CONFIG_NAME",
-    "TRAIN_HINT",
-    "atomic_torch_save",
-    "atomic_write_text",
-    "checkpoint_path",
-    "load_checkpoint",
-    "load_run",
-    "save_checkpoint",
-]
+__all__ = ["TRAIN_HINT", "load_checkpoint", "load_run"]
 
 #: What a missing predictor checkpoint tells the user to do.
 TRAIN_HINT = "train first (dogm train STORE --out RUN)"

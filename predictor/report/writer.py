@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from dogm_pipeline.render.animation import save_png
-from predictor.checkpoint import RUN_CONFIG_NAME, atomic_write_text
+from predictor.engine.checkpoint import RUN_CONFIG_NAME, atomic_write_text
 from predictor.metrics import json_safe
 from predictor.report.html_page import PageImage, page_html
 from predictor.report.plots import REPORT_PLOTS

@@ -7,15 +7,14 @@ from pathlib import Path
 import pytest
 import torch
 
-from predictor.checkpoint import (
+from predictor.checkpoint import load_checkpoint, load_run
+from predictor.config import RunConfig, preset
+from predictor.engine.checkpoint import (
     CHECKPOINT_FORMAT_VERSION,
     REQUIRED_KEYS,
     atomic_torch_save,
-    load_checkpoint,
-    load_run,
     save_checkpoint,
 )
-from predictor.config import RunConfig, preset
 from predictor.errors import CheckpointError
 from predictor.model import build_model
 

@@ -16,19 +16,11 @@ import torch
 
 from data_schemas import v1
 from predictor.engine import checkpoint as checkpoint_module
-from tests.fixtures.cli import run_cli
+from tests.fixtures.cli import error_line, run_cli
 
 torch.set_num_threads(1)
 
 TRAIN = ("--preset", "tiny", "--split", "all", "--steps", "1", "--no-tensorboard")
-
-
-def _error_line(result) -> str:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 1, result.output
-    assert "Traceback" not in result.output, result.output
-    lines = [line for line in result.output.splitlines() if "error:" in line]
-    assert len(lines) == 1, result.output
-    return " ".join(lines[0].split())
 
 
 @pytest.fixture()
@@ -84,7 +76,7 @@ def test_a_damaged_chunk_is_named(case: str, store: Path, tmp_path: Path) -> Non
     else:
         workers = ["--workers", "1"] if command.endswith("workers") else []
         result = run_cli("evaluate", "copy-present", store, "--split", "all", *workers)
-    line = _error_line(result)
+    line = error_line(result)
     scene = "synth-0001"  # window 0 (evaluate); training reads windows in a seeded order
     assert f"error: chunk windows/{array}/c/" in line and problem in line
     assert line.endswith(f"run dogm validate --deep {store}"), line
@@ -122,7 +114,7 @@ def test_a_bad_checkpoint_is_named(case: str, store: Path, tmp_path: Path) -> No
         (run / "checkpoint.pt").write_bytes(data[: len(data) // 2])
         message = "(PytorchStreamReader failed reading zip archive: failed finding central "
         message += "directory): the file is truncated or not a checkpoint"
-    line = _error_line(run_cli("evaluate", run, store, "--split", "all"))
+    line = error_line(run_cli("evaluate", run, store, "--split", "all"))
     assert f"{run / 'checkpoint.pt'}" in line and message in line
 
 
@@ -139,7 +131,7 @@ def test_a_bad_train_option_is_named(
     option: tuple[str, str], message: str, store: Path, tmp_path: Path
 ) -> None:
     args = ("--preset", "tiny", "--split", "all", "--no-tensorboard")
-    line = _error_line(run_cli("train", store, "--out", tmp_path / "run", *args, *option))
+    line = error_line(run_cli("train", store, "--out", tmp_path / "run", *args, *option))
     assert message in line
     assert not (tmp_path / "run").exists()
 
@@ -153,5 +145,5 @@ def test_a_read_only_run_folder(
         raise OSError(errno.EROFS, os.strerror(errno.EROFS), str(path))
 
     monkeypatch.setattr(checkpoint_module, "atomic_torch_save", read_only)
-    line = _error_line(run_cli("train", store, "--out", run, *TRAIN))
+    line = error_line(run_cli("train", store, "--out", run, *TRAIN))
     assert f"error: Read-only file system: {run / 'checkpoint.pt'}" in line

@@ -17,7 +17,7 @@ import zarr.storage._local as zarr_local
 
 from data_schemas import v1
 from dogm_pipeline.storage import window_flags
-from tests.fixtures.cli import run_cli
+from tests.fixtures.cli import error_line, run_cli
 from tests.fixtures.dataroots import edited_dataroot, scene_samples, tree_state
 from tests.fixtures.stores import store_arrays
 from tests.fixtures.worlds import SYNTH_VERSION, small_preprocess_config
@@ -27,13 +27,6 @@ def _preprocess(root: Path, out: Path, config: Path, *extra: str | Path):  # typ
     return run_cli(
         "preprocess", root, "--version", SYNTH_VERSION, "--out", out, "--config", config, *extra
     )
-
-
-def _error_line(result) -> str:  # type: ignore[no-untyped-def]
-    assert "Traceback" not in result.output, result.output
-    lines = [line for line in result.output.splitlines() if "error:" in line]
-    assert len(lines) == 1, result.output
-    return lines[0]
 
 
 # ------------------------------------------------------------------ where a store may go
@@ -92,7 +85,7 @@ def test_out_is_refused(case: str, world: Path, config: Path, tmp_path: Path) ->
     inputs, around = tree_state(world), tree_state(tmp_path)
     result = _preprocess(world, out, config, *(["--overwrite"] if overwrite else []))
     assert result.exit_code == 1
-    line = _error_line(result)
+    line = error_line(result)
     assert str(out) in line and message in " ".join(line.split()), line
     assert tree_state(world) == inputs and tree_state(tmp_path) == around
 
@@ -106,7 +99,7 @@ def test_overwrite_refuses_a_store_holding_other_files(
     before = tree_state(store)
     result = _preprocess(world, store, config, "--overwrite")
     assert result.exit_code == 1
-    assert "it also holds entries no store has: my-notes.txt" in _error_line(result)
+    assert "it also holds entries no store has: my-notes.txt" in error_line(result)
     assert tree_state(store) == before
 
 
@@ -127,7 +120,7 @@ def test_overwrite_replaces_a_store_of_another_schema_version(
     )
     result = _preprocess(root, out, config, "--overwrite", "--scenes", "synth-0001")
     assert result.exit_code == 1
-    assert "translation [nan, 0.0, 0.0] is not 3 finite numbers" in _error_line(result)
+    assert "translation [nan, 0.0, 0.0] is not 3 finite numbers" in error_line(result)
     assert v1.open_store(out).attributes.schema_version == v1.SCHEMA_VERSION
 
 
@@ -200,7 +193,7 @@ def test_bad_config_field_is_named_and_nothing_is_written(
     out = tmp_path / "s.zarr"
     result = _preprocess(world, out, config)
     assert result.exit_code == 1
-    assert message in _error_line(result)
+    assert message in error_line(result)
     assert not out.exists()
 
 
@@ -229,7 +222,7 @@ def test_a_full_disk_during_a_chunk_write(
     _failing_put(monkeypatch, errno.ENOSPC, "windows/inputs/c/1/")
     result = _preprocess(world, store, config)
     assert result.exit_code == 1
-    line = " ".join(_error_line(result).split())
+    line = error_line(result)
     assert "scene synth-0001 failed: writing the store" in line
     assert f"No space left on device ({store}/windows/inputs/c/1/0/0/0/0" in line
     monkeypatch.undo()
@@ -254,7 +247,7 @@ def test_a_read_only_output_folder(
     _failing_put(monkeypatch, errno.EROFS, str(tmp_path / "ro"))
     result = _preprocess(world, out, config)
     assert result.exit_code == 1
-    line = " ".join(_error_line(result).split())
+    line = error_line(result)
     assert f"cannot create the store {out}: Read-only file system" in line
     assert f"check that {out.parent} is a writable folder" in line
     assert not out.exists()

@@ -17,7 +17,7 @@ import pytest
 from data_schemas import v1
 from dogm_pipeline.preprocess import regen as regen_module
 from dogm_pipeline.storage import regen as swap_module
-from tests.fixtures.cli import run_cli
+from tests.fixtures.cli import error_line, run_cli
 from tests.fixtures.dataroots import tree_state
 from tests.fixtures.stores import store_arrays
 from tests.fixtures.worlds import SYNTH_VERSION
@@ -25,14 +25,6 @@ from tests.fixtures.worlds import SYNTH_VERSION
 
 def _regen(store: Path, world: Path, *extra: str):  # type: ignore[no-untyped-def]
     return run_cli("regen-flow", store, "--dataroot", world, "--version", SYNTH_VERSION, *extra)
-
-
-def _error_line(result) -> str:  # type: ignore[no-untyped-def]
-    assert result.exit_code == 1, result.output
-    assert "Traceback" not in result.output, result.output
-    lines = [line for line in result.output.splitlines() if "error:" in line]
-    assert len(lines) == 1, result.output
-    return " ".join(lines[0].split())
 
 
 @pytest.fixture()
@@ -62,7 +54,7 @@ def test_regen_refuses_a_damaged_store(case: str, store: Path, world: Path) -> N
     else:
         (store / rel).write_bytes(os.urandom((store / rel).stat().st_size))
     before = tree_state(store)
-    line = _error_line(_regen(store, world))
+    line = error_line(_regen(store, world))
     assert f"store {store} has damaged chunks, regen-flow refused: {message}" in line
     assert f"see dogm validate --deep {store}" in line
     assert tree_state(store) == before
@@ -82,7 +74,7 @@ def test_a_failure_while_staging_leaves_the_store_as_it_was(
         return write(*args, **kwargs)
 
     monkeypatch.setattr(regen_module, "write_staged", full_disk)
-    line = _error_line(_regen(store, world, "--flow", "rigid"))
+    line = error_line(_regen(store, world, "--flow", "rigid"))
     assert (
         f"scene synth-0001 failed: writing the store {store} failed: No space left on device "
         f"({store}/regen.partial)" in line
@@ -114,7 +106,7 @@ def test_a_swap_interrupted_half_way_is_completed_by_the_next_run(
 
     # only the swap's renames fail (zarr's own writes rename files too)
     monkeypatch.setattr(swap_module, "os", SimpleNamespace(replace=killed))
-    _error_line(_regen(store, world, "--flow", "rigid"))
+    error_line(_regen(store, world, "--flow", "rigid"))
     monkeypatch.undo()
     result = run_cli("validate", store, "--json")
     assert result.exit_code == 1

@@ -16,7 +16,7 @@ import pytest
 
 from dogm_pipeline.errors import SensorDataError
 from dogm_pipeline.sensors import CameraFrame, NuScenesReader
-from tests.fixtures.cli import run_cli
+from tests.fixtures.cli import error_line, run_cli
 from tests.fixtures.dataroots import (
     Tables,
     edited_dataroot,
@@ -185,17 +185,6 @@ def _preprocess(root: Path, version: str, out: Path, config: Path, scene: str): 
     return run_cli(*args, "--scenes", scene)
 
 
-def assert_one_line_error(result, *fragments: str) -> str:  # type: ignore[no-untyped-def]
-    """Exit 1, exactly one ``error:`` line naming every fragment, no traceback."""
-    assert result.exit_code == 1, result.output
-    assert "Traceback" not in result.output, result.output
-    lines = [line for line in result.output.splitlines() if "error:" in line]
-    assert len(lines) == 1, result.output
-    for fragment in fragments:
-        assert fragment in lines[0], (fragment, lines[0])
-    return lines[0]
-
-
 @pytest.mark.parametrize("case", list(CASES))
 def test_bad_record_is_named(case: str, world: Path, config: Path, tmp_path: Path) -> None:
     edit, before_store = CASES[case]
@@ -205,7 +194,7 @@ def test_bad_record_is_named(case: str, world: Path, config: Path, tmp_path: Pat
     )
     inputs = tree_state(root)
     out = tmp_path / "s.zarr"
-    line = assert_one_line_error(_preprocess(root, SYNTH_VERSION, out, config, SCENE), *expected)
+    line = error_line(_preprocess(root, SYNTH_VERSION, out, config, SCENE), *expected)
     assert "(use --keep-going to skip it)" in line or before_store
     assert tree_state(root) == inputs  # the input is untouched
     if before_store:
@@ -245,7 +234,7 @@ def test_zero_lidar_calibration_on_the_real_scene(
     expected: list[str] = []
     root = edited_dataroot(real_dataroot, tmp_path / "root", REAL_VERSION, edit)
     result = _preprocess(root, REAL_VERSION, tmp_path / "s.zarr", config, "scene-0916")
-    assert_one_line_error(result, expected[0], "not a unit quaternion")
+    error_line(result, expected[0], "not a unit quaternion")
 
 
 @pytest.mark.parametrize("case", ["truncated table", "dataroot is a file"])
@@ -260,7 +249,7 @@ def test_bad_dataroot_files_are_named(case: str, world: Path, config: Path, tmp_
         root.write_text("{}")
         expected = [f"dataroot {root} is a file, not a folder"]
     out = tmp_path / "s.zarr"
-    assert_one_line_error(_preprocess(root, SYNTH_VERSION, out, config, SCENE), *expected)
+    error_line(_preprocess(root, SYNTH_VERSION, out, config, SCENE), *expected)
     assert not out.exists()
 
 

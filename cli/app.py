@@ -28,6 +28,7 @@ def _root(
 def _register_all() -> None:
     # Imported here so that each module stays independent; every module exposes register().
     from cli import (
+        benchmark_cmd,
         demo_cmd,
         filter_cmd,
         info_cmd,
@@ -47,6 +48,7 @@ def _register_all() -> None:
         predictor_cmd,
         render_cmd,
         demo_cmd,
+        benchmark_cmd,
     )
     for module in modules:
         module.register(app, bench_app)

@@ -111,11 +111,12 @@ def bench_synth(
     """Time the generation of one scene (in a temporary folder) and print its statistics."""
     from dogm_pipeline.benchmarks.synth import bench_synth as run_bench
 
-    r = run_bench(_config(1, seconds, seed, camera_scale, cameras))
+    cfg = _config(1, seconds, seed, camera_scale, cameras)
+    r = run_bench(cfg)
     if as_json:
         typer.echo(json.dumps(r))
         return
-    cams = f"camera scale {camera_scale:g}" if cameras else "no cameras"
+    cams = f"camera scale {cfg.camera_scale:g}" if cameras else "no cameras"
     table = Table(title=f"dogm bench synth: one {seconds:g} s scene, {cams}")
     table.add_column("quantity")
     table.add_column("value", justify="right")

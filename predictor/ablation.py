@@ -48,6 +48,8 @@ class AblationConfig:
         train_split, eval_split: store splits (None: all).
         baselines: also train PredRNN and evaluate copy-present.
         report: also write the HTML report of all rows (``report/index.html``).
+        rows: the presets to train, in order, instead of the Table I rows (and PredRNN
+            when ``baselines``); copy-present is still evaluated when ``baselines``.
     """
 
     size: Literal["tiny", "paper"] = "tiny"
@@ -58,10 +60,16 @@ class AblationConfig:
     eval_split: str | None = "val"
     baselines: bool = True
     report: bool = True
+    rows: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.size not in ("tiny", "paper"):
             raise ConfigError(f"size must be 'tiny' or 'paper', got {self.size!r}")
+        if self.rows is not None:
+            if not self.rows:
+                raise ConfigError("rows must name at least one preset, or be None")
+            for name in self.rows:
+                preset(name)  # raises UnknownPresetError naming the known presets
         if self.batch_size is not None and self.batch_size < 1:
             raise ConfigError(f"batch_size must be >= 1 or None, got {self.batch_size}")
 
@@ -99,7 +107,12 @@ def run_ablation(
     velocity: list[str] = []
     output: list[str] = []
     run_dirs: dict[str, Path] = {}
-    for name in ablation_presets(config.size, config.baselines):
+    names = (
+        list(config.rows)
+        if config.rows is not None
+        else ablation_presets(config.size, config.baselines)
+    )
+    for name in names:
         run = preset(name)
         if config.batch_size is not None:
             run = run.with_batch_size(config.batch_size)

@@ -8,7 +8,8 @@ Streaming accumulators (``update``/``merge``/``compute``, float64 state):
     ``IoUAccumulator``, ``PRAUCAccumulator``, ``SoftIoUAccumulator``, ``EPEAccumulator``,
     ``FlowGroundedAccumulator``, ``RetentionAccumulator``, ``DiversityAccumulator``
     (``sample_diversity``: mean pairwise L1 between multimodal samples).
-A whole evaluation: ``MetricSuite`` / ``MetricSuiteConfig``; ``results_markdown`` /
+A whole evaluation: ``MetricSuite`` / ``MetricSuiteConfig`` (with the moving-vehicle
+metrics of ``predictor.metrics.moving`` beside the all-vehicle ones); ``results_markdown`` /
 ``comparison_markdown`` for tables laid out like the paper's Tables I and II, and
 ``json_safe`` for strict JSON (NaN -> null).
 """
@@ -37,10 +38,11 @@ from predictor.metrics.binary import (
     soft_iou_sums,
 )
 from predictor.metrics.diversity import DiversityAccumulator, sample_diversity
+from predictor.metrics.grids import GRID_KINDS, step_keys
 from predictor.metrics.inputs import MetricInputError
 from predictor.metrics.report import comparison_markdown, json_safe, results_markdown
 from predictor.metrics.retention import RetentionAccumulator
-from predictor.metrics.suite import GRID_KINDS, MetricSuite, MetricSuiteConfig, step_keys
+from predictor.metrics.suite import MetricSuite, MetricSuiteConfig
 
 __all__ = [
     "GRID_KINDS",

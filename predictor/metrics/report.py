@@ -1,6 +1,7 @@
 """Markdown tables of :class:`~predictor.metrics.MetricSuite` results, laid out like the
 paper's Table I (IoU and AUC of the semantic and warped grids) and Table II (vehicles
-retained, dynamic and static), with the Waymo metrics beside them."""
+retained, dynamic and static), with the moving-vehicle metrics
+(:mod:`predictor.metrics.moving`) and the Waymo metrics beside them."""
 
 from __future__ import annotations
 
@@ -8,9 +9,13 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from predictor.metrics.suite import step_keys
+from predictor.metrics.grids import step_keys
 
 _MISSING = "-"
+#: Caption of the moving-vehicle tables (definition in :mod:`predictor.metrics.moving`).
+_MOVING_CAPTION = (
+    "Moving vehicles (instances dynamic in the window; parked vehicles' cells not scored)"
+)
 
 
 def json_safe(results: Any) -> Any:
@@ -117,6 +122,7 @@ def results_markdown(
         )
     lines += _table(["Horizon", "IoU Sem", "IoU Warped", "AUC Sem", "AUC Warped"], table1)
     lines.append("")
+    lines += _moving_table(results.get("moving"), rows_spec, p)
 
     waymo = [
         [
@@ -191,12 +197,62 @@ def results_markdown(
     return "\n".join(lines)
 
 
+def _moving_table(
+    moving: Mapping[str, Any] | None, rows_spec: list[tuple[str, str]], p: int
+) -> list[str]:
+    """The per-step moving-vehicle table of :func:`results_markdown` (none when absent)."""
+    if moving is None:
+        return []
+    rows = [
+        [
+            label,
+            _fmt(_get(moving, "semantic", key, "iou")),
+            _fmt(_get(moving, "warped", key, "iou")),
+            _fmt(_get(moving, "semantic", key, "pr_auc")),
+            _fmt(_get(moving, "warped", key, "pr_auc")),
+            _fmt(_get(moving, "epe", key, "epe_m")),
+        ]
+        for key, label in rows_spec
+    ]
+    present = moving.get("present")
+    if present is not None:
+        rows.append(
+            [
+                "Present t",
+                _fmt(present["iou"]),
+                _MISSING,
+                _fmt(present["pr_auc"]),
+                _MISSING,
+                _MISSING,
+            ]
+        )
+    lines = [
+        f"{_MOVING_CAPTION} · dynamic-vehicle cells over t+1..t+{p}: "
+        f"{moving.get('num_dynamic_cells', _MISSING)}",
+        "",
+    ]
+    lines += _table(
+        [
+            "Horizon",
+            "IoU Sem",
+            "IoU Warped",
+            "AUC Sem",
+            "AUC Warped",
+            "EPE moving-instances (m)",
+        ],
+        rows,
+    )
+    lines.append("")
+    return lines
+
+
 def comparison_markdown(
     runs: Mapping[str, Mapping[str, Any]],
     *,
     columns: Mapping[str, Sequence[str]] | None = None,
 ) -> str:
-    """Several runs side by side, one row each: Table I (mean over t+1..t+P) and Table II.
+    """Several runs side by side, one row each: Table I (mean over t+1..t+P), the same for
+    the moving vehicles (when any run has them) and Table II.
 
     Args:
         runs: run label -> results dict of :meth:`MetricSuite.compute`, in row order.
@@ -239,6 +295,37 @@ def comparison_markdown(
         ["Run", *columns, *extra, "IoU Sem", "IoU Warped", "AUC Sem", "AUC Warped"], rows
     )
     lines.append("")
+    if any(r.get("moving") is not None for r in runs.values()):
+        moving_rows = []
+        for label, r in runs.items():
+            moving = r.get("moving") or {}
+            moving_rows.append(
+                [
+                    label,
+                    *([] if shared else [_yes_no(flags[label])]),
+                    _fmt(_get(moving, "semantic", "mean", "iou")),
+                    _fmt(_get(moving, "warped", "mean", "iou")),
+                    _fmt(_get(moving, "semantic", "mean", "pr_auc")),
+                    _fmt(_get(moving, "warped", "mean", "pr_auc")),
+                    _fmt(_get(moving, "epe", "mean", "epe_m")),
+                ]
+            )
+        settings = next(iter(runs.values())).get("settings") or {}
+        p = int(settings.get("num_future_steps", 4))
+        lines += [f"{_MOVING_CAPTION}, mean over t+1..t+{p}", ""]
+        lines += _table(
+            [
+                "Run",
+                *extra,
+                "IoU Sem moving",
+                "IoU Warped moving",
+                "AUC Sem moving",
+                "AUC Warped moving",
+                "EPE moving-instances (m)",
+            ],
+            moving_rows,
+        )
+        lines.append("")
     ret_rows = []
     for label, r in runs.items():
         retention = r.get("retention") or {}

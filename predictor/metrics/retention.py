@@ -8,6 +8,10 @@ Steps where the footprint is smaller (a vehicle leaving the grid, or a small one
 judge it; an instance never judged at any step counts as retained and is also counted
 apart as ``never_judged``. Dynamic instances (mean GT speed over the horizon >= 0.5 m/s)
 and static ones are counted separately.
+
+:func:`check_instances` and :func:`dynamic_and_static_cells` (which cells belong to dynamic
+and to static instances) are shared with the moving-vehicle metrics of
+:class:`~predictor.metrics.MetricSuite`.
 """
 
 from __future__ import annotations
@@ -19,6 +23,69 @@ import numpy as np
 from predictor.metrics.inputs import MetricInputError, as_probabilities
 
 _GROUPS = ("dynamic", "static")
+
+
+def check_instances(instance: np.ndarray, instance_dynamic: np.ndarray) -> None:
+    """Check that GT instance ids and their dynamic flags go together.
+
+    Args:
+        instance: (*lead, S, H, W) integer GT instance ids, 0 = no vehicle; ``lead`` is
+            () for one window, (B,) for a batch.
+        instance_dynamic: (*lead, K) bool indexed by instance id (K > every id present).
+
+    Raises:
+        MetricInputError: ids are not integers or negative, flags are not bool, the
+            leading shapes differ, or an id has no flag.
+    """
+    lead = instance.shape[:-3]
+    if instance.ndim < 3:
+        raise MetricInputError(f"instance must be (..., S, H, W), got shape {instance.shape}")
+    if not np.issubdtype(instance.dtype, np.integer):
+        raise MetricInputError(f"instance must hold integer ids, got dtype {instance.dtype}")
+    want = "(K,)" if not lead else f"({', '.join(map(str, lead))}, K)"
+    if (
+        instance_dynamic.ndim != len(lead) + 1
+        or instance_dynamic.shape[:-1] != lead
+        or instance_dynamic.dtype != np.bool_
+    ):
+        raise MetricInputError(
+            f"instance_dynamic must be a {want} bool array, got {instance_dynamic.dtype} "
+            f"{instance_dynamic.shape}"
+        )
+    if instance.size and instance.min() < 0:
+        raise MetricInputError("instance ids must be >= 0 (0 = no vehicle)")
+    num_ids = instance_dynamic.shape[-1]
+    if instance.size and instance.max() >= num_ids:
+        raise MetricInputError(
+            f"instance id {int(instance.max())} has no entry in instance_dynamic of length "
+            f"{num_ids}"
+        )
+
+
+def dynamic_and_static_cells(
+    instance: np.ndarray, instance_dynamic: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The cells of dynamic instances and those of static ones, step by step.
+
+    Args:
+        instance: (B, S, H, W) integer GT instance ids, 0 = no vehicle.
+        instance_dynamic: (B, K) bool indexed by instance id (id 0 is never dynamic).
+
+    Returns:
+        ``(dynamic, static)``, both (B, S, H, W) bool: ``dynamic[b, s]`` where the cell's
+        instance is dynamic in window b, ``static`` where it belongs to a static instance;
+        cells without an instance are in neither.
+    """
+    inst = np.asarray(instance)
+    flags = np.asarray(instance_dynamic)
+    if inst.ndim != 4:
+        raise MetricInputError(f"instance must be (B, S, H, W), got shape {inst.shape}")
+    check_instances(inst, flags)
+    b = inst.shape[0]
+    ids = inst.reshape(b, -1).astype(np.intp, copy=False)
+    occupied = inst != 0
+    dynamic = np.take_along_axis(flags, ids, axis=1).reshape(inst.shape) & occupied
+    return dynamic, occupied & ~dynamic
 
 
 class RetentionAccumulator:
@@ -58,20 +125,8 @@ class RetentionAccumulator:
                 f"instance must be (P + 1, H, W) = {(steps + 1, *pred.shape[1:])} for t..t+P, "
                 f"got shape {inst.shape}"
             )
-        if not np.issubdtype(inst.dtype, np.integer):
-            raise MetricInputError(f"instance must hold integer ids, got dtype {inst.dtype}")
-        if dynamic.ndim != 1 or dynamic.dtype != np.bool_:
-            raise MetricInputError(
-                f"instance_dynamic must be a (K,) bool array, got {dynamic.dtype} {dynamic.shape}"
-            )
-        if inst.size and inst.min() < 0:
-            raise MetricInputError("instance ids must be >= 0 (0 = no vehicle)")
+        check_instances(inst, dynamic)
         num_ids = dynamic.shape[0]
-        if inst.size and inst.max() >= num_ids:
-            raise MetricInputError(
-                f"instance id {int(inst.max())} has no entry in instance_dynamic of length "
-                f"{num_ids}"
-            )
         present = np.bincount(inst[0].ravel(), minlength=num_ids) > 0
         present[0] = False
         lost = np.zeros(num_ids, dtype=bool)

@@ -8,6 +8,10 @@ undefined). Future steps are keyed ``"t+1"``..``"t+P"``; ``"mean"`` is the plain
 the per-step values over t+1..t+P; the present step t is reported on its own and never
 enters the mean (FIERY's IoU includes it).
 
+Moving vehicles (``"moving"``, when ``instance`` and ``instance_dynamic`` are given): the
+same metrics restricted to the vehicles dynamic in the window, beside the all-vehicle ones
+(:mod:`predictor.metrics.moving` defines them).
+
 Typical use with a ``WindowBatch`` ``batch`` and the model's output ``out``::
 
     suite = MetricSuite(MetricSuiteConfig(two_wheelers_as_vehicles=False))
@@ -35,19 +39,12 @@ import numpy as np
 
 from data_schemas import v1
 from predictor.errors import ConfigError
-from predictor.metrics.accumulators import (
-    EPEAccumulator,
-    FlowGroundedAccumulator,
-    IoUAccumulator,
-    PRAUCAccumulator,
-    SoftIoUAccumulator,
-)
+from predictor.metrics.accumulators import EPEAccumulator, FlowGroundedAccumulator
 from predictor.metrics.binary import pr_thresholds
+from predictor.metrics.grids import GRID_KINDS, GridMetrics, step_keys, step_sequence
 from predictor.metrics.inputs import MetricInputError
-from predictor.metrics.retention import RetentionAccumulator
-
-#: The two kinds of predicted future grids: the semantic head Y_hat and the warped W.
-GRID_KINDS = ("semantic", "warped")
+from predictor.metrics.moving import MovingMetrics
+from predictor.metrics.retention import RetentionAccumulator, dynamic_and_static_cells
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -104,62 +101,6 @@ class MetricSuiteConfig:
             )
 
 
-def step_keys(num_future_steps: int) -> list[str]:
-    """``["t+1", ..., "t+P"]``, the per-step keys of the results."""
-    return [f"t+{k}" for k in range(1, num_future_steps + 1)]
-
-
-class _GridMetrics:
-    """IoU, PR-AUC and soft IoU of one sequence of grids (one accumulator set per step)."""
-
-    def __init__(self, config: MetricSuiteConfig, num_steps: int) -> None:
-        self.iou = [IoUAccumulator(config.iou_threshold) for _ in range(num_steps)]
-        self.auc = [PRAUCAccumulator(config.num_thresholds) for _ in range(num_steps)]
-        self.soft = [SoftIoUAccumulator(config.soft_iou_target_threshold) for _ in range(num_steps)]
-
-    def update(self, step: int, pred: np.ndarray, target: np.ndarray) -> None:
-        self.iou[step].update(pred, target)
-        self.auc[step].update(pred, target)
-        self.soft[step].update(pred, target)
-
-    def merge(self, other: _GridMetrics) -> None:
-        for iou_acc, other_iou in zip(self.iou, other.iou, strict=True):
-            iou_acc.merge(other_iou)
-        for auc_acc, other_auc in zip(self.auc, other.auc, strict=True):
-            auc_acc.merge(other_auc)
-        for soft_acc, other_soft in zip(self.soft, other.soft, strict=True):
-            soft_acc.merge(other_soft)
-
-    def step_curve(self, step: int) -> dict[str, list[float]]:
-        """The PR counts of one step at every threshold (``tp``, ``fp``, ``fn`` lists)."""
-        counts = self.auc[step].counts
-        return {"tp": counts.tp.tolist(), "fp": counts.fp.tolist(), "fn": counts.fn.tolist()}
-
-    def step_values(self, step: int) -> dict[str, float]:
-        return {
-            "iou": self.iou[step].compute(),
-            "pr_auc": self.auc[step].compute(),
-            "pr_auc_batch_mean": self.auc[step].compute_batch_mean(),
-            "soft_iou": self.soft[step].compute(),
-            "soft_iou_batch_mean": self.soft[step].compute_batch_mean(),
-        }
-
-
-def _mean_of_steps(steps: dict[str, dict[str, float]]) -> dict[str, float]:
-    """Plain mean over steps of every numeric entry (counts are summed instead)."""
-    values = list(steps.values())
-    out: dict[str, float] = {}
-    for key in values[0]:
-        column = [float(v[key]) for v in values]
-        out[key] = float(np.sum(column)) if key.startswith("num_") else float(np.mean(column))
-    return out
-
-
-def _sequence(per_step: list[dict[str, float]], num_steps: int) -> dict[str, Any]:
-    steps = dict(zip(step_keys(num_steps), per_step, strict=True))
-    return {"steps": steps, "mean": _mean_of_steps(steps)}
-
-
 class MetricSuite:
     """Accumulates every metric of an evaluation run; mergeable across workers.
 
@@ -171,8 +112,8 @@ class MetricSuite:
     def __init__(self, config: MetricSuiteConfig | None = None) -> None:
         self.config = MetricSuiteConfig() if config is None else config
         p = self.config.num_future_steps
-        self.present = _GridMetrics(self.config, 1)
-        self.grids = {kind: _GridMetrics(self.config, p) for kind in GRID_KINDS}
+        self.present = GridMetrics(self.config, 1)
+        self.grids = {kind: GridMetrics(self.config, p) for kind in GRID_KINDS}
         self.epe = [EPEAccumulator(self.config.resolution_m) for _ in range(p)]
         self.flow_grounded = [
             FlowGroundedAccumulator(
@@ -186,6 +127,7 @@ class MetricSuite:
             )
             for kind in GRID_KINDS
         }
+        self.moving = MovingMetrics(self.config)
         self.num_windows = 0
         self.seen: set[str] = set()
         self.flow_grounded_source: str | None = None
@@ -218,8 +160,10 @@ class MetricSuite:
                 predicted flow of t+k (``backward_warp`` of ``target_vehicle[:, :P]``);
                 computed here on the CPU from ``target_vehicle`` and ``pred_flow_cells``
                 when None. Pass it when the warp already ran on a GPU.
-            instance: (B, P + 1, H, W) int GT instance ids of t..t+P, 0 = none.
-            instance_dynamic: (B, K) bool per instance id.
+            instance: (B, P + 1, H, W) int GT instance ids of t..t+P on the positive
+                cells, 0 = none.
+            instance_dynamic: (B, K) bool per instance id. With ``instance``, enables the
+                vehicle retention and the moving-vehicle metrics.
         """
         p = self.config.num_future_steps
         target = np.asarray(target_vehicle)
@@ -237,6 +181,14 @@ class MetricSuite:
                 raise MetricInputError(
                     f"pred_present must be {(b, h, w)}, got {np.shape(pred_present)}"
                 )
+        cells = None
+        if instance is not None and instance_dynamic is not None:
+            if np.shape(instance) != target.shape:
+                raise MetricInputError(
+                    f"instance must be {target.shape} like target_vehicle, got {np.shape(instance)}"
+                )
+            cells = dynamic_and_static_cells(instance, instance_dynamic)
+        if pred_present is not None:
             self.present.update(0, pred_present, target[:, 0])
             self.seen.add("present")
         for kind, arr in (("semantic", pred_semantic), ("warped", pred_warped)):
@@ -257,6 +209,16 @@ class MetricSuite:
                 target_flow_cells,
                 flow_valid,
                 warped_origin_occupancy,
+            )
+        if cells is not None:
+            self.moving.update(
+                target=target,
+                dynamic=cells[0],
+                static=cells[1],
+                preds={"present": pred_present, "semantic": pred_semantic, "warped": pred_warped},
+                pred_flow_cells=pred_flow_cells,
+                target_flow_cells=target_flow_cells,
+                flow_valid=flow_valid,
             )
         self.num_windows += b
 
@@ -318,6 +280,7 @@ class MetricSuite:
         for kind in GRID_KINDS:
             self.grids[kind].merge(other.grids[kind])
             self.retention[kind].merge(other.retention[kind])
+        self.moving.merge(other.moving)
         for mine, theirs in zip(self.epe, other.epe, strict=True):
             mine.merge(theirs)
         for fg_mine, fg_theirs in zip(self.flow_grounded, other.flow_grounded, strict=True):
@@ -336,7 +299,10 @@ class MetricSuite:
         ``epe`` (per step and mean: epe_cells, epe_m, epe_moving_cells, epe_moving_m,
         num_cells, num_moving_cells), ``flow_grounded`` (``source`` plus per step and mean:
         pr_auc, pr_auc_batch_mean, soft_iou, soft_iou_batch_mean), ``retention``
-        (``{"semantic": ..., "warped": ...}``, each dynamic / static counts), ``pr_curves``
+        (``{"semantic": ..., "warped": ...}``, each dynamic / static counts), ``moving``
+        (the moving-vehicle metrics of :mod:`predictor.metrics.moving`: ``present``, ``semantic``,
+        ``warped`` and ``epe`` laid out as the sections of those names, each None when not
+        fed, and ``num_dynamic_cells``; None without ``instance``), ``pr_curves``
         (the streaming PR counts behind the AUCs, for PR curves: ``thresholds`` and, for
         ``present`` and per step of ``semantic`` / ``warped``, ``{"tp", "fp", "fn"}`` lists
         with one count per threshold; ``tp[i]`` counts the positives with
@@ -350,17 +316,17 @@ class MetricSuite:
         }
         for kind in GRID_KINDS:
             results[kind] = (
-                _sequence([self.grids[kind].step_values(k) for k in range(p)], p)
+                step_sequence([self.grids[kind].step_values(k) for k in range(p)], p)
                 if kind in self.seen
                 else None
             )
         results["epe"] = (
-            _sequence([acc.compute() for acc in self.epe], p) if "epe" in self.seen else None
+            step_sequence([acc.compute() for acc in self.epe], p) if "epe" in self.seen else None
         )
         if "flow_grounded" in self.seen:
             results["flow_grounded"] = {
                 "source": self.flow_grounded_source,
-                **_sequence([acc.compute() for acc in self.flow_grounded], p),
+                **step_sequence([acc.compute() for acc in self.flow_grounded], p),
             }
         else:
             results["flow_grounded"] = None
@@ -370,6 +336,7 @@ class MetricSuite:
             if f"retention_{kind}" in self.seen
         }
         results["retention"] = retention or None
+        results["moving"] = self.moving.compute()
         results["pr_curves"] = self._pr_curves()
         return results
 

@@ -50,7 +50,7 @@ def test_train_resume_evaluate(store: Path, tmp_path: Path) -> None:
     m = report["metrics"]
     assert m["num_windows"] == 3
     assert m["settings"]["two_wheelers_as_vehicles"] is False
-    for section in ("present", "semantic", "warped", "epe", "flow_grounded", "retention"):
+    for section in ("present", "semantic", "warped", "epe", "flow_grounded", "retention", "moving"):
         assert m[section] is not None, section
     assert set(m["semantic"]["steps"]) == {"t+1", "t+2", "t+3", "t+4"}
 

@@ -127,7 +127,7 @@ def test_copy_present_metrics_match_direct_computation(data):
     assert results["multimodal"] is None
     json.dumps(results, allow_nan=False)  # strict JSON
     text = report_markdown({"run": "copy-present", "store": "mem", "split": "all", **results})
-    assert "IoU Sem" in text and "Dynamic retained" in text
+    assert "IoU Sem" in text and "Dynamic retained" in text and "Moving vehicles" in text
 
 
 def test_copy_present_on_hand_made_windows_matches_hand_computed_values(hand_data):
@@ -145,6 +145,15 @@ def test_copy_present_on_hand_made_windows_matches_hand_computed_values(hand_dat
         assert step["soft_iou"] == pytest.approx(value, abs=1e-12), k  # binary grids
     assert m["semantic"]["mean"]["iou"] == pytest.approx(np.mean(list(expected.values())))
     assert m["present"]["iou"] == pytest.approx(1.0)
+    # Moving vehicles: the parked block's cells are not scored, leaving the moving block's
+    # 4 (4 - k) / (16 + 4k) at t+k; its 16 cells at each of the 4 steps are the positives.
+    moving = m["moving"]
+    for k in range(1, 5):
+        step = moving["semantic"]["steps"][f"t+{k}"]
+        assert step["iou"] == pytest.approx((4 - k) / (4 + k), abs=1e-12), k
+    assert moving["present"]["iou"] == pytest.approx(1.0)
+    assert moving["num_dynamic_cells"] == 4 * 16
+    assert moving["warped"] is None and moving["epe"] is None
     # Retention: the moving block keeps 12 >= 10 predicted cells at t+1 and 8 < 10 at t+2
     # (first lost there); the parked block keeps all 16.
     retention = m["retention"]["semantic"]

@@ -57,8 +57,14 @@ def benchmark_cmd(
         None, "--max-windows", help="Evaluate the first N val windows only."
     ),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:i]."),
+    config_file: Path | None = typer.Option(
+        None, "--config", help="Preprocess config JSON of the stores (semantics set per store)."
+    ),
     stop_after: str | None = typer.Option(
         None, "--stop-after", help="world, camera, stores or runs: stop after that stage."
+    ),
+    report_only: bool = typer.Option(
+        False, "--report-only", help="Run nothing: write the tables of the points done so far."
     ),
     cluster: Any = None,
 ) -> None:
@@ -72,6 +78,11 @@ def benchmark_cmd(
         from predictor.errors import ConfigError
 
         raise ConfigError(f"--preset must be 'tiny' or 'paper', got {preset!r}")
+    preprocess = None
+    if config_file is not None:
+        from dogm_pipeline.preprocess import PreprocessConfig
+
+        preprocess = PreprocessConfig.from_file(config_file).to_dict()
     config = BenchmarkConfig(
         scenes=scenes,
         val_scenes=val_scenes,
@@ -87,13 +98,25 @@ def benchmark_cmd(
         batch_size=batch_size,
         max_windows=max_windows,
         device=device,
+        preprocess=preprocess,
     )
     t0 = time.perf_counter()
 
     def on_event(stage: str, message: str) -> None:
         err_console.print(f"[{stage}] {message}", highlight=False, markup=False)
 
-    layout = run_benchmark(out, config, cluster=cluster, stop_after=stop_after, on_event=on_event)
+    if report_only:
+        from predictor.benchmark.stages import open_benchmark
+
+        if not (out / "benchmark.json").is_file():
+            from predictor.errors import ConfigError
+
+            raise ConfigError(f"{out} holds no benchmark (no benchmark.json): run it first")
+        layout = open_benchmark(out, config)
+    else:
+        layout = run_benchmark(
+            out, config, cluster=cluster, stop_after=stop_after, on_event=on_event
+        )
     if stop_after not in (None, "runs"):
         console.print(f"stopped after {stop_after}; rerun without --stop-after to go on")
         return

@@ -18,7 +18,15 @@ SEMANTICS_SOURCES = ("none", "lss", "gt")
 CAMERA_PRESETS = {"tiny": "tiny", "paper": "lss"}
 
 #: Options that decide the data: a run folder made with other values cannot be resumed.
-DATA_FIELDS = ("scenes", "val_scenes", "seconds", "world_seed", "camera_preset", "camera_steps")
+DATA_FIELDS = (
+    "scenes",
+    "val_scenes",
+    "seconds",
+    "world_seed",
+    "camera_preset",
+    "camera_steps",
+    "preprocess",
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -41,6 +49,9 @@ class BenchmarkConfig:
         batch_size: overrides the presets' batch size (None: keep it).
         max_windows: evaluate only the first N val windows (None: all).
         device: ``auto``, ``cpu`` or ``cuda[:i]`` for training and evaluation.
+        preprocess: the preprocess config (``PreprocessConfig.to_dict`` form, sections may
+            be partial) of every store, its semantics fields replaced per store; None: the
+            defaults (the filter at the LiDAR's sweep rate).
     """
 
     scenes: int = 40
@@ -57,6 +68,7 @@ class BenchmarkConfig:
     batch_size: int | None = None
     max_windows: int | None = None
     device: str = "auto"
+    preprocess: dict[str, Any] | None = None
 
     def __post_init__(self) -> None:
         if self.scenes < 2:
@@ -111,15 +123,23 @@ class BenchmarkConfig:
     @staticmethod
     def from_dict(data: dict[str, Any]) -> BenchmarkConfig:
         known = {f.name for f in dataclasses.fields(BenchmarkConfig)}
-        values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k in known}
+        values: dict[str, Any] = {
+            k: tuple(v) if isinstance(v, list) else v for k, v in data.items() if k in known
+        }
         return BenchmarkConfig(**values)
 
     def data_mismatch(self, other: BenchmarkConfig) -> list[str]:
         """``--option old -> new`` for each data-deciding option that differs from ``other``."""
+
+        def value(config: BenchmarkConfig, name: str) -> str:
+            return json.dumps(getattr(config, name), sort_keys=True)
+
         return [
-            f"--{name.replace('_', '-')} {getattr(other, name)} -> {getattr(self, name)}"
+            f"--{name.replace('_', '-')} {value(other, name)} -> {value(self, name)}"
+            if name != "preprocess"
+            else "--config (another preprocess config)"
             for name in DATA_FIELDS
-            if getattr(self, name) != getattr(other, name)
+            if value(self, name) != value(other, name)
         ]
 
 

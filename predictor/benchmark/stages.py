@@ -14,6 +14,7 @@ continues where it stopped, and a finished stage is not redone.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable
@@ -192,7 +193,14 @@ def build_store(
         from dogm_pipeline.semantics.camera import model_record
 
         record = model_record(layout.camera)
-    pconfig = PreprocessConfig.load(None, semantics=semantics, semantics_model=record)
+    base = {
+        k: v
+        for k, v in (config.preprocess or {}).items()
+        if k not in ("semantics", "semantics_model")
+    }
+    pconfig = PreprocessConfig.from_dict({**base, "semantics": semantics, "semantics_model": None})
+    if record is not None:
+        pconfig = dataclasses.replace(pconfig, semantics_model=record)
     store = layout.store(semantics)
     store.parent.mkdir(parents=True, exist_ok=True)
     on_event("stores", f"preprocessing {store} (semantics {semantics})")
@@ -251,19 +259,22 @@ def run_point(
         rows=config.row_presets,
     )
     seconds: dict[str, float] = {}
-    clock = {"t": time.perf_counter(), "key": ""}
+    current: list[tuple[str, float]] = []  # (stage key, start) of the stage running
+
+    def lap() -> None:
+        if current:
+            key, start = current.pop()
+            seconds[key] = time.perf_counter() - start
 
     def on_run(name: str, stage: str) -> None:
-        now = time.perf_counter()
-        if clock["key"]:
-            seconds[str(clock["key"])] = now - float(clock["t"])
-        clock.update(t=now, key=f"{name} {stage}")
+        lap()
+        current.append((f"{name} {stage}", time.perf_counter()))
         on_event("runs", f"{semantics} seed {seed} steps {steps}: {name} {stage}")
 
     result = run_ablation(
         layout.store(semantics), layout.runs(semantics, seed), ablation, on_run=on_run
     )
-    seconds[str(clock["key"])] = time.perf_counter() - float(clock["t"])
+    lap()
     data = {
         "steps": steps,
         "seed": seed,
@@ -315,7 +326,8 @@ def run_benchmark(
         return layout
     if "lss" in config.semantics:
         report = train_camera_model(layout, config, on_event)
-        record_stage(layout, config, "camera", _camera_summary(report))
+        if "train_seconds" in report:  # trained by this call
+            record_stage(layout, config, "camera", _camera_summary(report))
     if stop_after == "camera":
         return layout
     for semantics in config.semantics:

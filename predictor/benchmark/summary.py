@@ -11,6 +11,7 @@ import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -426,9 +427,24 @@ def write_report(layout: BenchmarkLayout, config: BenchmarkConfig) -> dict[str, 
                 )
             extra.append(f"- {name}: {detail}")
         extra.append("")
+    figure = _write_curves_figure(layout, config)
+    if figure is not None:
+        extra += [f"Learning curves: [{figure.name}]({figure.name})", ""]
     summary["markdown"] += "\n".join(extra)
     summary["stages"] = stages
     atomic_write_text(summary["markdown"], layout.markdown)
     text = json.dumps(json_safe({k: v for k, v in summary.items() if k != "markdown"}), indent=2)
     atomic_write_text(text + "\n", layout.results)
     return summary
+
+
+def _write_curves_figure(layout: BenchmarkLayout, config: BenchmarkConfig) -> Path | None:
+    """``learning-curves.png`` of the points done (None when there are none)."""
+    from dogm_pipeline.render.animation import save_png
+    from predictor.benchmark.figures import learning_curves_figure
+
+    data = collect(layout, config)
+    if not any(entry["points"] for entry in data.values()):
+        return None
+    fig = learning_curves_figure(data, list(config.steps), list(config.row_presets))
+    return save_png(fig, layout.root / "learning-curves.png")

@@ -107,6 +107,7 @@ def test_benchmark_end_to_end_resume_and_refusal(
     ):
         assert fragment in md
     assert md in result.output
+    assert (out / "learning-curves.png").stat().st_size > 0
 
     # Rerun: nothing is trained again and the tables are the same.
     steps.clear()

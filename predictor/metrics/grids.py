@@ -77,3 +77,25 @@ def mean_of_steps(steps: dict[str, dict[str, float]]) -> dict[str, float]:
 def step_sequence(per_step: list[dict[str, float]], num_steps: int) -> dict[str, Any]:
     steps = dict(zip(step_keys(num_steps), per_step, strict=True))
     return {"steps": steps, "mean": mean_of_steps(steps)}
+
+
+def grid_results(
+    present: GridMetrics,
+    grids: dict[str, GridMetrics],
+    epe: list[Any],
+    seen: set[str],
+    num_steps: int,
+) -> dict[str, Any]:
+    """The ``present``, ``semantic``, ``warped`` and ``epe`` sections of a results dict, each
+    None when its kind is not in ``seen`` (``epe``: accumulators with ``compute()``)."""
+    results: dict[str, Any] = {"present": present.step_values(0) if "present" in seen else None}
+    for kind in GRID_KINDS:
+        results[kind] = (
+            step_sequence([grids[kind].step_values(k) for k in range(num_steps)], num_steps)
+            if kind in seen
+            else None
+        )
+    results["epe"] = (
+        step_sequence([acc.compute() for acc in epe], num_steps) if "epe" in seen else None
+    )
+    return results

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from predictor.metrics.accumulators import EPEAccumulator
-from predictor.metrics.grids import GRID_KINDS, GridMetrics, step_sequence
+from predictor.metrics.grids import GRID_KINDS, GridMetrics, grid_results
 from predictor.metrics.inputs import positives
 
 if TYPE_CHECKING:
@@ -113,18 +113,6 @@ class MovingMetrics:
         ``num_dynamic_cells``; None when no instances were ever given."""
         if "fed" not in self.seen:
             return None
-        p = self.num_steps
-        results: dict[str, Any] = {
-            "present": self.present.step_values(0) if "present" in self.seen else None
-        }
-        for kind in GRID_KINDS:
-            results[kind] = (
-                step_sequence([self.grids[kind].step_values(k) for k in range(p)], p)
-                if kind in self.seen
-                else None
-            )
-        results["epe"] = (
-            step_sequence([acc.compute() for acc in self.epe], p) if "epe" in self.seen else None
-        )
+        results = grid_results(self.present, self.grids, self.epe, self.seen, self.num_steps)
         results["num_dynamic_cells"] = self.num_dynamic_cells
         return results

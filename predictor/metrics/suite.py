@@ -41,7 +41,7 @@ from data_schemas import v1
 from predictor.errors import ConfigError
 from predictor.metrics.accumulators import EPEAccumulator, FlowGroundedAccumulator
 from predictor.metrics.binary import pr_thresholds
-from predictor.metrics.grids import GRID_KINDS, GridMetrics, step_keys, step_sequence
+from predictor.metrics.grids import GRID_KINDS, GridMetrics, grid_results, step_keys, step_sequence
 from predictor.metrics.inputs import MetricInputError
 from predictor.metrics.moving import MovingMetrics
 from predictor.metrics.retention import RetentionAccumulator, dynamic_and_static_cells
@@ -312,17 +312,8 @@ class MetricSuite:
         results: dict[str, Any] = {
             "settings": dataclasses.asdict(self.config),
             "num_windows": self.num_windows,
-            "present": self.present.step_values(0) if "present" in self.seen else None,
+            **grid_results(self.present, self.grids, self.epe, self.seen, p),
         }
-        for kind in GRID_KINDS:
-            results[kind] = (
-                step_sequence([self.grids[kind].step_values(k) for k in range(p)], p)
-                if kind in self.seen
-                else None
-            )
-        results["epe"] = (
-            step_sequence([acc.compute() for acc in self.epe], p) if "epe" in self.seen else None
-        )
         if "flow_grounded" in self.seen:
             results["flow_grounded"] = {
                 "source": self.flow_grounded_source,

@@ -10,26 +10,12 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-import predictor.train
 from cli.app import app
 from predictor.ablation import ablation_presets
+from tests.fixtures.training import count_training_steps
 from tests.fixtures.worlds import tiny_store
 
 torch.set_num_threads(1)
-
-
-def _count_training_steps(monkeypatch: pytest.MonkeyPatch) -> Counter[str]:
-    """From now on, count the optimiser steps each preset takes (one training forward pass
-    per step)."""
-    steps: Counter[str] = Counter()
-    forward = predictor.train.forward_train
-
-    def counting(model, run, batch):  # type: ignore[no-untyped-def]
-        steps[run.preset] += 1
-        return forward(model, run, batch)
-
-    monkeypatch.setattr(predictor.train, "forward_train", counting)
-    return steps
 
 
 def test_ablation_end_to_end(
@@ -66,7 +52,7 @@ def test_ablation_end_to_end(
     # steps take no step, and their weights stay those of the first call.
     checkpoint = out / "tiny-sem-vel" / "checkpoint.pt"
     first = torch.load(checkpoint, weights_only=True)
-    steps = _count_training_steps(monkeypatch)
+    steps = count_training_steps(monkeypatch)
     again = CliRunner().invoke(app, args + ["--no-baselines", "--no-report"])
     assert again.exit_code == 0, again.output
     assert sum(steps.values()) == 0, steps

@@ -10,26 +10,14 @@ from pathlib import Path
 import pytest
 import torch
 
-import predictor.train
 from data_schemas import v1
 from tests.fixtures.cli import error_line, run_cli
+from tests.fixtures.training import count_training_steps
 from tests.fixtures.worlds import small_config_file
 
 torch.set_num_threads(1)
 
 ROWS = ("tiny-both-vel", "tiny-both-novel")
-
-
-def _count_training_steps(monkeypatch: pytest.MonkeyPatch) -> Counter[str]:
-    steps: Counter[str] = Counter()
-    forward = predictor.train.forward_train
-
-    def counting(model, run, batch):  # type: ignore[no-untyped-def]
-        steps[run.preset] += 1
-        return forward(model, run, batch)
-
-    monkeypatch.setattr(predictor.train, "forward_train", counting)
-    return steps
 
 
 def _args(out: Path, config: Path, steps: str = "1,2", scenes: int = 2) -> list[str | Path]:
@@ -66,7 +54,7 @@ def test_benchmark_end_to_end_resume_and_refusal(
 ) -> None:
     out = tmp_path / "bench"
     config = small_config_file(tmp_path)
-    steps = _count_training_steps(monkeypatch)
+    steps = count_training_steps(monkeypatch)
     result = run_cli(*_args(out, config))
     assert result.exit_code == 0, result.output
     # 3 stores x 2 seeds, each row trained to 2 steps (1 + 1 across the two curve points)

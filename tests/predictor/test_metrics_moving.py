@@ -15,6 +15,7 @@ from predictor.metrics import (
     comparison_markdown,
     results_markdown,
 )
+from tests.fixtures.metrics import noisy_predictions
 
 P, N = 2, 16
 CONFIG = MetricSuiteConfig(num_future_steps=P)
@@ -183,19 +184,7 @@ def test_moving_epe_counts_only_dynamic_instances_valid_cells() -> None:
 
 
 def _noisy(gt: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    target = gt["target_vehicle"]
-
-    def noisy(a: np.ndarray) -> np.ndarray:
-        return np.clip(0.4 * a + 0.6 * rng.random(a.shape), 0, 1).astype(np.float32)
-
-    return {
-        "pred_present": noisy(target[:, 0]),
-        "pred_semantic": noisy(target[:, 1:]),
-        "pred_warped": noisy(target[:, 1:]),
-        "pred_flow_cells": gt["target_flow_cells"]
-        + rng.normal(0, 0.5, gt["target_flow_cells"].shape).astype(np.float32),
-    }
+    return noisy_predictions(gt, seed, keep=0.4, noise=0.6)
 
 
 def test_merge_equals_one_suite_fed_both_batches() -> None:

@@ -20,6 +20,7 @@ from predictor.metrics import (
     soft_iou,
 )
 from predictor.warp import backward_warp_numpy, flow_cells_to_normalised
+from tests.fixtures.metrics import noisy_predictions
 
 P, H, W = 4, 32, 32
 
@@ -57,19 +58,7 @@ def _perfect(gt: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def _noisy(gt: dict[str, np.ndarray], seed: int) -> dict[str, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    target = gt["target_vehicle"]
-
-    def noisy(a: np.ndarray) -> np.ndarray:
-        return np.clip(0.7 * a + 0.4 * rng.random(a.shape), 0, 1).astype(np.float32)
-
-    return {
-        "pred_present": noisy(target[:, 0]),
-        "pred_semantic": noisy(target[:, 1:]),
-        "pred_warped": noisy(target[:, 1:]),
-        "pred_flow_cells": gt["target_flow_cells"]
-        + rng.normal(0, 0.5, gt["target_flow_cells"].shape).astype(np.float32),
-    }
+    return noisy_predictions(gt, seed, keep=0.7, noise=0.4)
 
 
 def test_perfect_prediction_scores_perfectly() -> None:

@@ -17,7 +17,8 @@ SEMANTICS_SOURCES = ("none", "lss", "gt")
 #: Camera preset of each predictor size.
 CAMERA_PRESETS = {"tiny": "tiny", "paper": "lss"}
 
-#: Options that decide the data: a run folder made with other values cannot be resumed.
+#: Options that decide the data and what the points measure (the training batch, the
+#: evaluated windows): a folder made with other values cannot be resumed.
 DATA_FIELDS = (
     "scenes",
     "val_scenes",
@@ -26,6 +27,8 @@ DATA_FIELDS = (
     "camera_preset",
     "camera_steps",
     "preprocess",
+    "batch_size",
+    "max_windows",
 )
 
 

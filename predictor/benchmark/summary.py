@@ -234,7 +234,7 @@ def summarise(layout: BenchmarkLayout, config: BenchmarkConfig) -> dict[str, Any
     header = ["Semantics", "Row", "Grid", *(label for _, label, _ in METRICS)]
     header += ["ΔIoU vs copy", "ΔAUC vs copy", "ΔIoU moving vs copy"]
     lines += _table(header, main_rows) + [""]
-    bars = _bars(rows_out)
+    bars = _bars(data, rows_out, config)
     lines += bars["lines"]
     curves = _curves(data, config)
     lines += curves["lines"]
@@ -253,23 +253,62 @@ def summarise(layout: BenchmarkLayout, config: BenchmarkConfig) -> dict[str, Any
     }
 
 
-def _bars(rows: list[dict[str, Any]]) -> dict[str, Any]:
+def _bars(
+    data: Mapping[str, Any], rows: list[dict[str, Any]], config: BenchmarkConfig
+) -> dict[str, Any]:
+    """Every flow-guided row (a warped grid, or a ``both`` row) against the floor of copying
+    the present: the ``gt`` store's copy-present (the true present grid) when the benchmark
+    has that store, else the row's own store's; the best row on IoU against :data:`BARS`."""
     flow = [r for r in rows if _is_flow_row(r["row"], r["grid"])]
     if not flow:
         return {"data": None, "lines": []}
-    best = max(flow, key=lambda r: _nan_low(r["gain_over_copy_present"]["iou"]["mean"]))
-    gains = best["gain_over_copy_present"]
-    met = {k: gains[k]["mean"] >= bar for k, bar in BARS.items()}
+    reference = "gt" if data.get("gt", {}).get("copy") else None
+    final = config.steps[-1]
+    table: list[list[str]] = []
+    scored: list[dict[str, Any]] = []
+    for r in flow:
+        store = reference or r["semantics"]
+        copy = data[store]["copy"]
+        per_seed = _final(data[r["semantics"]]["points"][r["row"]][r["grid"]], final)
+        gains = {
+            key: Spread.of([s[key] - _copy_value(copy, "semantic", key) for s in per_seed.values()])
+            for key in BARS
+        }
+        scored.append({**r, "reference": store, "gain": {k: v.to_dict() for k, v in gains.items()}})
+        table.append(
+            [r["semantics"], r["row"], _KIND_LABEL[r["grid"]], *(gains[k].text() for k in BARS)]
+        )
+    best = max(scored, key=lambda r: _nan_low(r["gain"]["iou"]["mean"]))
+    met = {k: _nan_low(best["gain"][k]["mean"]) >= bar for k, bar in BARS.items()}
+    what = (
+        "copy-present of the gt store (the true present grid copied)"
+        if reference
+        else "copy-present of the row's own store"
+    )
     lines = [
-        f"Best flow-guided row on all-vehicle IoU: {best['row']} ({best['grid']} grid, "
-        f"semantics {best['semantics']}): gain over copy-present "
+        f"## Flow-guided rows against copying the present ({final} steps)",
+        "",
+        f"Reference: {what}.",
+        "",
+        *_table(["Semantics", "Row", "Grid", "ΔIoU", "ΔAUC", "ΔIoU moving"], table),
+        "",
+        f"Best on ΔIoU: {best['row']} ({_KIND_LABEL[best['grid']]}, semantics "
+        f"{best['semantics']}): "
         + ", ".join(
-            f"{k} {gains[k]['mean']:+.3f} (bar +{bar:.2f}: {'met' if met[k] else 'not met'})"
-            for k, bar in BARS.items()
+            f"{label} {best['gain'][k]['mean']:+.3f} (bar +{bar:.2f}: "
+            f"{'met' if met[k] else 'not met'})"
+            for k, label, bar in (
+                ("iou", "IoU", BARS["iou"]),
+                ("auc", "AUC", BARS["auc"]),
+                ("iou_moving", "IoU moving", BARS["iou_moving"]),
+            )
         ),
         "",
     ]
-    return {"data": {"best": best, "met": met, "bars": BARS}, "lines": lines}
+    return {
+        "data": {"reference": what, "rows": scored, "best": best, "met": met, "bars": BARS},
+        "lines": lines,
+    }
 
 
 def _nan_low(value: float) -> float:

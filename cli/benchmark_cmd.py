@@ -48,6 +48,9 @@ def benchmark_cmd(
         "none,lss,gt", "--semantics", help="Stores by semantics source, comma-separated."
     ),
     seeds: int = typer.Option(2, "--seeds", help="Training seeds per row and store."),
+    first_seed: int = typer.Option(
+        0, "--first-seed", help="First training seed (seeds first..first+seeds-1)."
+    ),
     steps: str = typer.Option(
         "250,500,1000", "--steps", help="Learning-curve points (steps); the last is the budget."
     ),
@@ -92,6 +95,7 @@ def benchmark_cmd(
         rows=None if rows is None else _csv(rows, "--rows"),
         semantics=_csv(semantics, "--semantics"),
         seeds=seeds,
+        first_seed=first_seed,
         steps=_steps(steps),
         camera_preset=CAMERA_PRESETS[preset],
         camera_steps=camera_steps,

@@ -44,7 +44,10 @@ class BenchmarkConfig:
         size: ``tiny`` (the ``tiny-`` presets, CPU) or ``paper``.
         rows: presets trained on every store (default: Table I's six rows and PredRNN).
         semantics: stores to build, by semantics source (``none``, ``lss``, ``gt``).
-        seeds: training seeds 0..seeds-1 per row and store.
+        seeds: training seeds per row and store: ``first_seed`` .. ``first_seed + seeds - 1``.
+        first_seed: the first of them (machines may share a folder's seeds out between
+            them: ``--first-seed 0 --seeds 1`` on one, ``--first-seed 1 --seeds 1`` on
+            another, then ``--seeds 2 --report-only``).
         steps: the learning-curve points, increasing: every run is evaluated on the val
             split after each number of optimiser steps; the last is the training budget.
         camera_preset: the camera model (``tiny`` or ``lss``).
@@ -65,6 +68,7 @@ class BenchmarkConfig:
     rows: tuple[str, ...] | None = None
     semantics: tuple[str, ...] = SEMANTICS_SOURCES
     seeds: int = 2
+    first_seed: int = 0
     steps: tuple[int, ...] = (250, 500, 1000)
     camera_preset: str = "tiny"
     camera_steps: int = 3000
@@ -95,6 +99,8 @@ class BenchmarkConfig:
             )
         if self.seeds < 1:
             raise ConfigError(f"--seeds must be >= 1, got {self.seeds}")
+        if self.first_seed < 0:
+            raise ConfigError(f"--first-seed must be >= 0, got {self.first_seed}")
         if not self.steps or min(self.steps) < 1 or list(self.steps) != sorted(set(self.steps)):
             raise ConfigError(
                 f"--steps must be increasing positive step counts, e.g. 250,500,1000; got "
@@ -111,6 +117,11 @@ class BenchmarkConfig:
     def row_presets(self) -> tuple[str, ...]:
         """The presets trained on each store, in report order."""
         return self.rows if self.rows is not None else tuple(ablation_presets(self.size))
+
+    @property
+    def seed_list(self) -> range:
+        """The training seeds of the runs."""
+        return range(self.first_seed, self.first_seed + self.seeds)
 
     @property
     def train_scenes(self) -> int:

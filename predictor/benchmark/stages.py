@@ -344,7 +344,7 @@ def run_benchmark(
         return layout
     for semantics in config.semantics:
         evaluate_copy_present(layout, config, semantics, on_event)
-        for seed in range(config.seeds):
+        for seed in config.seed_list:
             for steps in config.steps:
                 run_point(layout, config, semantics, seed, steps, on_event)
     return layout

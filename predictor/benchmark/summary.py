@@ -108,7 +108,7 @@ def collect(layout: BenchmarkLayout, config: BenchmarkConfig) -> dict[str, Any]:
             "points": {},
             "seconds": {},
         }
-        for seed in range(config.seeds):
+        for seed in config.seed_list:
             for steps in config.steps:
                 point = _load(layout.curve_point(semantics, seed, steps))
                 if point is None:
@@ -224,7 +224,8 @@ def summarise(layout: BenchmarkLayout, config: BenchmarkConfig) -> dict[str, Any
         "",
         f"World: {config.scenes} synthetic scenes of {config.seconds:g} s with cameras (seed "
         f"{config.world_seed}), train on {config.train_scenes}, evaluated on the "
-        f"{config.val_scenes} held-out val scenes; training seeds 0..{config.seeds - 1}; "
+        f"{config.val_scenes} held-out val scenes; training seeds "
+        f"{config.first_seed}..{config.seed_list[-1]}; "
         "mean ± sample standard deviation over seeds. Metrics: mean over t+1..t+4; "
         "moving = instances dynamic in the window (mean GT speed >= 0.5 m/s), parked "
         "vehicles' cells not scored (docs/predictor.md). Gains: row minus copy-present on "

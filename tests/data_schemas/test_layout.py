@@ -25,6 +25,7 @@ OTHER_QUANTITIES = {
     "dogm_pipeline/semantics/camera/bev_encoder.py": "the 7 x 7 stem convolution of ResNet-18",
     "predictor/synthetic.py": "box sizes of the synthetic windows, in cells",
     "dogm_pipeline/render/style.py": "type sizes of the figures, in points",
+    "predictor/benchmark/summary.py": "the benchmark's bars, gains of IoU over copy-present",
 }
 
 

@@ -12,6 +12,13 @@ since LiDAR evidence spreads past the box edge):
         component along the truth's direction of motion (< 0: the cells are slower than the
         vehicle, e.g. lagging an acceleration); velocity_error_cross_median_mps: the median
         absolute component across it;
+    velocity_error_median_{dynamic,static}_cells_mps: velocity_error_median_mps over the
+        cells the filter calls dynamic / static (over velocity_cells_{dynamic,static}): a
+        mover's cells left static hold the velocity of particles the measurements barely
+        tested, and on real scans they carry most of the error;
+    moving_vehicles: the distinct moving vehicles behind the observed moving-vehicle
+        keyframes; moving_keyframes_top_vehicle_share: the share of those keyframes that the
+        most-seen one holds (a detection rate over few vehicles is a statement about them);
     object_velocity_error_median_mps: median over the moving-vehicle keyframes with such
         cells of |occupancy-weighted mean cell velocity - v_truth| (the vehicle as a whole:
         a velocity shear along the footprint cancels here, a bias does not);
@@ -58,7 +65,11 @@ class EvalCounts:
     velocity_errors: list[NDArray[np.float64]] = field(default_factory=list)
     along_errors: list[NDArray[np.float64]] = field(default_factory=list)
     cross_errors: list[NDArray[np.float64]] = field(default_factory=list)
+    velocity_errors_dynamic: list[NDArray[np.float64]] = field(default_factory=list)
+    velocity_errors_static: list[NDArray[np.float64]] = field(default_factory=list)
     object_errors: list[float] = field(default_factory=list)
+    #: observed moving-vehicle keyframes per vehicle (instance key)
+    moving_keyframes_by_vehicle: dict[str, int] = field(default_factory=dict)
     phase_errors: dict[str, list[NDArray[np.float64]]] = field(
         default_factory=lambda: {p: [] for p in PHASES}
     )
@@ -79,7 +90,8 @@ class EvalCounts:
             return float(a / b) if b else float("nan")
 
         def median(parts: list[NDArray[np.float64]]) -> float:
-            return float(np.median(np.concatenate(parts))) if parts else float("nan")
+            values = np.concatenate(parts) if parts else np.zeros(0)
+            return float(np.median(values)) if values.size else float("nan")
 
         def cells(parts: list[NDArray[np.float64]]) -> int:
             return int(sum(e.size for e in parts))
@@ -95,6 +107,8 @@ class EvalCounts:
                 float(np.median(self.object_errors)) if self.object_errors else float("nan")
             ),
             **{f"velocity_error_median_{p}_mps": median(self.phase_errors[p]) for p in PHASES},
+            "velocity_error_median_dynamic_cells_mps": median(self.velocity_errors_dynamic),
+            "velocity_error_median_static_cells_mps": median(self.velocity_errors_static),
             **{f"velocity_cells_{p}": cells(self.phase_errors[p]) for p in PHASES},
             "parked_false_dynamic_rate": rate(self.parked_dynamic, self.parked_cells),
             "static_false_dynamic_rate": rate(self.static_dynamic, self.static_cells),
@@ -103,6 +117,13 @@ class EvalCounts:
             "moving_vehicle_keyframes": self.moving_seen,
             "moving_vehicle_keyframes_unobserved": self.moving_unobserved,
             "velocity_cells": cells(self.velocity_errors),
+            "velocity_cells_dynamic": cells(self.velocity_errors_dynamic),
+            "velocity_cells_static": cells(self.velocity_errors_static),
+            "moving_vehicles": len(self.moving_keyframes_by_vehicle),
+            "moving_keyframes_top_vehicle_share": rate(
+                max(self.moving_keyframes_by_vehicle.values(), default=0),
+                sum(self.moving_keyframes_by_vehicle.values()),
+            ),
             "parked_cells": self.parked_cells,
             "static_cells": self.static_cells,
             "keyframes": self.keyframes,

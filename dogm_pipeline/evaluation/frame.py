@@ -137,10 +137,16 @@ def score_frame(
             )
             if not detected:
                 missed.append(ob)
+            counts.moving_keyframes_by_vehicle[ob.key] = (
+                counts.moving_keyframes_by_vehicle.get(ob.key, 0) + 1
+            )
             mv = m & frame.velocity_valid
             if mv.any():
                 d = v_world[mv] - ob.velocity
                 counts.velocity_errors.append(np.linalg.norm(d, axis=1))
+                cell_dynamic = dyn[mv]
+                counts.velocity_errors_dynamic.append(counts.velocity_errors[-1][cell_dynamic])
+                counts.velocity_errors_static.append(counts.velocity_errors[-1][~cell_dynamic])
                 phase = motion_phase(ob.accel_mps2)
                 if phase is not None:
                     counts.phase_errors[phase].append(counts.velocity_errors[-1])

@@ -177,3 +177,32 @@ def test_velocity_error_by_motion_phase(tmp_path):
         rep["velocity_cells_steady"] + rep["velocity_cells_accelerating"] == rep["velocity_cells"]
     )
     assert 0.3 < rep["velocity_cells_steady"] / rep["velocity_cells"] < 0.5  # 2 of 5 keyframes
+
+
+def test_velocity_error_by_cell_state_and_the_vehicles_behind_the_rates(tmp_path):
+    stamps = [i * 500_000 for i in range(5)]
+    _truth(tmp_path / "t.npz", stamps)
+    # the mover's front half dynamic at the truth's velocity, its rear half static at rest
+    frames, static_cells = [], {}
+    for i, t in enumerate(stamps):
+        fr = _frame(t, (2.0 + 0.5 * i, 0.0), True, False, mover_v=(10.0, 0.0))
+        m = box_mask(GRID, (0.0, 0.0), np.array([[2.0 + 0.5 * i, 0.0, 0.0, 4.0, 2.0]]))
+        rear = m.copy()
+        rear[np.flatnonzero(m.any(axis=1))[: int(m.any(axis=1).sum()) // 2]] = False
+        st, vel = fr.states.copy(), fr.velocity.copy()
+        st[2, rear], st[1, rear] = 0.0, 1.0
+        vel[:, rear] = 0.0
+        static_cells[t] = (int(rear.sum()), int((m & ~rear).sum()))
+        frames.append(dataclasses.replace(fr, states=st, velocity=vel))
+    c = EvalCounts()
+    score_synthetic(frames, tmp_path / "t.npz", c, margin_m=0.0)
+    rep = c.report()
+    assert math.isclose(rep["velocity_error_median_dynamic_cells_mps"], 0.0, abs_tol=1e-5)
+    assert math.isclose(rep["velocity_error_median_static_cells_mps"], 10.0, abs_tol=1e-5)
+    assert rep["velocity_cells_dynamic"] + rep["velocity_cells_static"] == rep["velocity_cells"]
+    scored = stamps[2:]  # keyframes >= 1 s after the first in view
+    assert rep["velocity_cells_static"] == sum(static_cells[t][0] for t in scored)
+    assert rep["velocity_cells_dynamic"] == sum(static_cells[t][1] for t in scored)
+    # three scored keyframes of one vehicle
+    assert rep["moving_vehicles"] == 1 and rep["moving_keyframes_top_vehicle_share"] == 1.0
+    assert math.isnan(EvalCounts().report()["velocity_error_median_static_cells_mps"])

@@ -236,11 +236,18 @@ def run_point(
     on_event: EventHook = _ignore,
 ) -> dict[str, Any]:
     """Stage 4 for one (store, seed, step count): train every row to ``steps`` (resuming
-    from the previous point) and evaluate it on the val split; the point's reports."""
+    from the previous point) and evaluate it on the val split; the point's reports.
+
+    A point written by an earlier call keeps its rows; the rows it lacks (a call that names
+    more ``--rows``) are trained and evaluated and added to it, the others are not run again.
+    """
     point = layout.curve_point(semantics, seed, steps)
+    done: dict[str, Any] = {"runs": {}, "seconds": {}}
     if point.is_file():
-        data: dict[str, Any] = json.loads(point.read_text())
-        return data
+        done = json.loads(point.read_text())
+    missing = tuple(row for row in config.row_presets if row not in done["runs"])
+    if not missing:
+        return done
     last = steps == config.steps[-1]
     ablation = AblationConfig(
         size=config.size,
@@ -256,7 +263,7 @@ def run_point(
         batch_size=config.batch_size,
         baselines=False,
         report=last,
-        rows=config.row_presets,
+        rows=missing,
     )
     seconds: dict[str, float] = {}
     current: list[tuple[str, float]] = []  # (stage key, start) of the stage running
@@ -279,8 +286,8 @@ def run_point(
         "steps": steps,
         "seed": seed,
         "semantics": semantics,
-        "seconds": seconds,
-        "runs": result["runs"],
+        "seconds": {**done["seconds"], **seconds},
+        "runs": {**done["runs"], **result["runs"]},
     }
     point.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", point)

@@ -110,6 +110,27 @@ def test_benchmark_end_to_end_resume_and_refusal(
     assert steps == Counter({row: 3 * 2 for row in ROWS})
     assert "3 steps" in (out / "benchmark.md").read_text()
 
+    # A row more on one store and seed: only it is trained (1 step per point) and added to
+    # the points, whose other rows stay as they were.
+    before_points = {
+        n: json.loads((out / "runs" / "gt" / "seed-0" / "curve" / f"steps-{n}.json").read_text())
+        for n in (1, 2, 3)
+    }
+    steps.clear()
+    args = [str(a) for a in _args(out, config, steps="1,2,3")]
+    args[args.index("--rows") + 1] = ",".join((*ROWS, "tiny-sem-vel"))
+    args[args.index("--seeds") + 1] = "1"
+    more = run_cli(*args, "--semantics", "gt")
+    assert more.exit_code == 0, more.output
+    assert steps == Counter({"tiny-sem-vel": 3})
+    for n in (1, 2, 3):
+        point = json.loads(
+            (out / "runs" / "gt" / "seed-0" / "curve" / f"steps-{n}.json").read_text()
+        )
+        assert list(point["runs"]) == [*ROWS, "tiny-sem-vel"]
+        for row in ROWS:
+            assert point["runs"][row] == before_points[n]["runs"][row]
+
     # --report-only trains nothing and tables what is done, here one of the rows.
     steps.clear()
     args = [str(a) for a in _args(out, config, steps="1,2,3")]

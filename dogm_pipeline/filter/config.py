@@ -248,6 +248,15 @@ class FilterConfig:
     #: it moves along a long visible side, which slides along itself (docs/filter.md)
     refutation_tolerance_cells: int = 1
     refutation_min_gain_fraction: float = 0.4
+    #: where the tolerance applies (2 Hz keyframes): a region that moved left the place it
+    #: came from, so the mismatch of a shift other than zero also counts, times this
+    #: weight, the reference cells of the shifted box still occupied now outside the
+    #: region's own place (0: off). With the tolerance and a 50-cell search a small region
+    #: matches clutter by chance almost anywhere, and static structure seen from a new
+    #: place matches its own neighbours; what it matched is still there, while a mover's
+    #: old place is empty or hidden. On scene-0916 at 2 Hz the regions found moving that
+    #: way held 89 % of the static cells called dynamic (docs/filter.md)
+    refutation_source_weight: float = 1.0
     #: in moved regions also the particles far from the region's velocity (its best shift /
     #: age) give their weight away, not only the slow ones: the gate is the shift's
     #: resolution, (tolerance + 1) cells / age, plus max_accel_mps2 x age / 2. At 2 Hz the
@@ -336,6 +345,7 @@ class FilterConfig:
         _check_range("refutation_max_ratio", self.refutation_max_ratio, 0.0, 1.0)
         _check_range("refutation_free_mass", self.refutation_free_mass, 0.0, 1.0)
         _check_range("refutation_min_gain_fraction", self.refutation_min_gain_fraction, 0.0, 10.0)
+        _check_range("refutation_source_weight", self.refutation_source_weight, 0.0, 100.0)
         _check_range("manoeuvre_accel_noise_mps2", self.manoeuvre_accel_noise_mps2, 0.0, 100.0)
         _check_range("manoeuvre_max_spread_m", self.manoeuvre_max_spread_m, 0.0, 100.0)
         for name, lo, hi in (

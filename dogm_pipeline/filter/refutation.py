@@ -200,6 +200,24 @@ def _pool2(grid):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def _still_occupied(labels, entered, ref, ref2, wanted):  # type: ignore[no-untyped-def]
+    """The reference cells still occupied now: within one cell of a current cell that was
+    occupied already (``labels`` > 0 and no ``entered`` cell: occupancy that appeared where
+    the grid saw free space is something that moved in, such as the other faces of the
+    same mover), on the grid of ``ref`` and on the grid pooled by 2 (``ref2``), uint8;
+    (1, 1) zeros unless ``wanted``."""
+    if not wanted:
+        return np.zeros((1, 1), np.uint8), np.zeros((1, 1), np.uint8)
+    h, w = labels.shape
+    occupied = np.zeros((h, w), np.uint8)
+    for r in range(h):
+        for c in range(w):
+            if labels[r, c] > 0 and entered[r, c] == 0:
+                occupied[r, c] = 1
+    return ref & _dilate3(occupied), ref2 & _dilate3(_pool2(occupied))
+
+
+@njit(cache=True)
 def _near_cells(mask, r0, c0, h, w, tolerance):  # type: ignore[no-untyped-def]
     """Flat indices (of an (h, w) grid) of the cells of a window of it within ``tolerance``
     (0 or 1) cells of a True cell of ``mask`` (the window's (mh, mw) bool, its top-left
@@ -227,12 +245,24 @@ def _near_cells(mask, r0, c0, h, w, tolerance):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, inline="always")
-def _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance):  # type: ignore[no-untyped-def]
+def _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance, still, sat_still, weight):  # type: ignore[no-untyped-def]
     """(tolerant, exact) mismatch of shift (dr, dc) for the region ``cells`` (flat, of the
     (h, w) grid of ``ref``), its ``near`` cells and its grown bounding box ``box`` (r0, r1,
     c0, c1): region cells without a reference cell near (cell - s), plus reference cells of
-    the shifted box without a region cell near (cell + s)."""
+    the shifted box without a region cell near (cell + s), plus, for a shift other than
+    zero, ``weight`` times the source cells still occupied: the cells of ``still``
+    (reference cells occupied now, (h, w) uint8; ``sat_still`` its summed-area table) in
+    the shifted box, less those among the ``near`` cells (the region's own place)."""
     h, w = ref.shape
+    penalty = 0
+    if weight > 0 and (dr != 0 or dc != 0):
+        penalty = _box_sum(sat_still, box[0] - dr, box[1] - dr, box[2] - dc, box[3] - dc)
+        for k in range(near.shape[0]):
+            r = near[k] // w
+            c = near[k] % w
+            if box[0] - dr <= r <= box[1] - dr and box[2] - dc <= c <= box[3] - dc:
+                penalty -= still[r, c]
+        penalty = int(weight * penalty)
     n = cells.shape[0]
     hits = 0
     exact = 0
@@ -251,11 +281,26 @@ def _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance):  # type: ig
             if 0 <= rr < h and 0 <= cc < w:
                 back += ref[rr, cc]
     pc = _box_sum(sat, box[0] - dr, box[1] - dr, box[2] - dc, box[3] - dc)
-    return (n - hits) + (pc - back), (n - exact) + (pc - exact)
+    return (n - hits) + (pc - back) + penalty, (n - exact) + (pc - exact) + penalty
 
 
 @njit(cache=True)
-def _best_shift(cells, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, tolerance):  # type: ignore[no-untyped-def]
+def _best_shift(
+    cells,
+    near,
+    ref,
+    ref_near,
+    sat,
+    box,
+    lo_r,
+    hi_r,
+    lo_c,
+    hi_c,
+    tolerance,
+    still,
+    sat_still,
+    weight,
+):  # type: ignore[no-untyped-def]
     """(drow, dcol, tolerant, exact mismatch, lowest tolerant mismatch of the shifts more
     than AMBIGUITY_CELLS from the best (a large number when there is none)) over rows
     lo_r..hi_r, cols lo_c..hi_c: the best has the lowest tolerant mismatch, ties to the
@@ -270,7 +315,9 @@ def _best_shift(cells, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, to
     first = True
     for dr in range(lo_r, hi_r + 1):
         for dc in range(lo_c, hi_c + 1):
-            m, e = _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance)
+            m, e = _score(
+                cells, near, ref, ref_near, sat, box, dr, dc, tolerance, still, sat_still, weight
+            )
             scores[dr - lo_r, dc - lo_c] = m
             if first or m < mb or (m == mb and e < eb):
                 mb = m
@@ -289,7 +336,7 @@ def _best_shift(cells, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, to
 @njit(parallel=True, cache=True)
 def region_motion_kernel(  # type: ignore[no-untyped-def]
     labels, nlab, ref, entered, max_shift, border, min_cells, max_cells, min_gain, max_ratio,
-    min_entered, min_shift2, tolerance, min_gain_fraction,
+    min_entered, min_shift2, tolerance, min_gain_fraction, source_weight=0.0,
 ):  # fmt: skip
     """Which labelled regions of the current coarse measurement moved since ``ref``.
 
@@ -308,6 +355,14 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
     judged on the pooled grid in a two-level search). Ties of the mismatch go to the lower exact
     (tolerance 0) mismatch, then to the first shift in row-major order of (drow, dcol);
     zero wins any tie with it.
+
+    ``source_weight`` > 0 (with ``tolerance`` 1 only): a region that moved left the place it
+    came from. The mismatch of a shift other than zero also counts, times the weight, the
+    reference cells of the shifted box that are still occupied now (a current cell within
+    one cell) outside the region's own place (its cells and those next to them): static
+    clutter or structure that the region matches by chance (the tolerance and a wide search
+    find such a match for almost any small region) is still where it was, a mover's old
+    place is empty or hidden.
     """
     h, w = labels.shape
     start, cells, bbox = _region_cells(labels, nlab)
@@ -317,6 +372,10 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
     ref2 = _pool2(ref)
     ref2_near = _dilate3(ref2) if tolerance > 0 else ref2
     sat2 = _sat(ref2)
+    weight = source_weight if tolerance > 0 else 0.0
+    still, still2 = _still_occupied(labels, entered, ref, ref2, weight > 0)
+    sat_still = _sat(still)
+    sat_still2 = _sat(still2)
     h2, w2 = ref2.shape
     moved = np.zeros(nlab + 1, np.bool_)
     best_shift = np.zeros((nlab + 1, 2), np.int64)
@@ -347,7 +406,9 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
             for k in range(n):
                 mask[region[k] // w - box[0], region[k] % w - box[2]] = True
             near = _near_cells(mask, box[0], box[2], h, w, tolerance)
-        m0, e0 = _score(region, near, ref, ref_near, sat, box, 0, 0, tolerance)
+        m0, e0 = _score(
+            region, near, ref, ref_near, sat, box, 0, 0, tolerance, still, sat_still, weight
+        )
         amb = False
         if two_level:
             # the region and its near cells on the grid pooled by 2, in the pooled
@@ -366,9 +427,13 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
                 near2 = _near_cells(mask2, box2[0], box2[2], h2, w2, tolerance)
             s2 = -(-max_shift // 2)
             cdr, cdc, cb, _, cfar = _best_shift(
-                region2, near2, ref2, ref2_near, sat2, box2, -s2, s2, -s2, s2, tolerance
-            )
-            c0, _ = _score(region2, near2, ref2, ref2_near, sat2, box2, 0, 0, tolerance)
+                region2, near2, ref2, ref2_near, sat2, box2, -s2, s2, -s2, s2, tolerance,
+                still2, sat_still2, weight,
+            )  # fmt: skip
+            c0, _ = _score(
+                region2, near2, ref2, ref2_near, sat2, box2, 0, 0, tolerance, still2,
+                sat_still2, weight,
+            )  # fmt: skip
             amb = cfar - cb < AMBIGUITY_FRACTION * (c0 - cb)
             lo_r = max(2 * cdr - 2, -max_shift)
             hi_r = min(2 * cdr + 2, max_shift)
@@ -380,8 +445,9 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
             lo_c = -max_shift
             hi_c = max_shift
         bdr, bdc, mb, eb, far = _best_shift(
-            region, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, tolerance
-        )
+            region, near, ref, ref_near, sat, box, lo_r, hi_r, lo_c, hi_c, tolerance, still,
+            sat_still, weight,
+        )  # fmt: skip
         if not two_level:
             amb = far - mb < AMBIGUITY_FRACTION * (m0 - mb)
         # zero wins a tie with the best shift
@@ -657,6 +723,7 @@ class StaticRefuter:
                 float(cfg.refutation_max_ratio), cfg.refutation_min_entered_cells,
                 float(min_shift * min_shift), tol,
                 float(cfg.refutation_min_gain_fraction) if tol else 0.0,
+                float(cfg.refutation_source_weight),
             )  # fmt: skip
             self.moved = int(self.moved_regions.sum())
             if self.moved:

@@ -66,10 +66,18 @@ def _pool2_reference(grid: NDArray[np.int64]) -> NDArray[np.int64]:
 def _score_reference(
     rr: NDArray[np.int64], cc: NDArray[np.int64], nr_: NDArray[np.int64], nc_: NDArray[np.int64],
     refi: NDArray[np.int64], near_ref: NDArray[np.int64], box: tuple[int, int, int, int],
-    dr: int, dc: int,
+    dr: int, dc: int, still: NDArray[np.bool_] | None = None, weight: float = 0.0,
 ) -> tuple[int, int]:  # fmt: skip
     """(tolerant, exact) mismatch of shift (dr, dc); see the kernel's _score."""
     h, w = refi.shape
+    penalty = 0
+    if weight > 0 and (dr, dc) != (0, 0) and still is not None:
+        r0, r1, c0, c1 = box
+        window = np.zeros((h, w), bool)
+        window[max(r0 - dr, 0) : max(r1 - dr + 1, 0), max(c0 - dc, 0) : max(c1 - dc + 1, 0)] = True
+        own = np.zeros((h, w), bool)
+        own[nr_, nc_] = True
+        penalty = int(weight * int((window & still & ~own).sum()))
     sr, sc = rr - dr, cc - dc
     ok = (sr >= 0) & (sr < h) & (sc >= 0) & (sc < w)
     hits = int(near_ref[sr[ok], sc[ok]].sum())
@@ -82,7 +90,7 @@ def _score_reference(
     b0, b1 = max(c0 - dc, 0), min(c1 - dc, w - 1)
     pc = int(refi[a0 : a1 + 1, b0 : b1 + 1].sum()) if a0 <= a1 and b0 <= b1 else 0
     n = rr.size
-    return (n - hits) + (pc - back), (n - exact) + (pc - exact)
+    return (n - hits) + (pc - back) + penalty, (n - exact) + (pc - exact) + penalty
 
 
 def _best_reference(score, rows: range, cols: range) -> tuple[int, int, tuple[int, int], int]:  # type: ignore[no-untyped-def]
@@ -111,10 +119,17 @@ def region_motion_reference(
     min_shift2: float,
     tolerance: int,
     min_gain_fraction: float,
+    source_weight: float = 0.0,
 ) -> tuple[NDArray[np.bool_], NDArray[np.int64], NDArray[np.int64], NDArray[np.bool_]]:
     """(moved (nlab + 1,), best shift (nlab + 1, 2), mismatch at zero / best (nlab + 1, 2),
     ambiguous (nlab + 1,))."""
     h, w = labels.shape
+    weight = source_weight if tolerance else 0.0
+    # reference cells still occupied now (a current cell within one cell), both levels
+    settled = (labels > 0) & (entered == 0)  # occupied already, not moved in
+    still = (np.asarray(ref) > 0) & _dilate3_reference(settled)
+    occupied2 = _pool2_reference(settled.astype(np.int64)) > 0
+    still2 = (_pool2_reference(np.asarray(ref, np.int64)) > 0) & _dilate3_reference(occupied2)
     refi = np.asarray(ref, np.int64)
     near_ref = _dilate3_reference(refi > 0).astype(np.int64) if tolerance else refi
     ref2 = _pool2_reference(refi)
@@ -137,7 +152,7 @@ def region_motion_reference(
         nr_, nc_ = np.nonzero(_dilate3_reference(region)) if tolerance else (rr, cc)
 
         def score(dr: int, dc: int) -> tuple[int, int]:
-            return _score_reference(rr, cc, nr_, nc_, refi, near_ref, box, dr, dc)  # noqa: B023
+            return _score_reference(rr, cc, nr_, nc_, refi, near_ref, box, dr, dc, still, weight)  # noqa: B023
 
         key0 = score(0, 0)
         rows = cols = range(-max_shift, max_shift + 1)
@@ -152,7 +167,19 @@ def region_motion_reference(
             n2r, n2c = np.nonzero(_dilate3_reference(region2)) if tolerance else (r2, c2)
 
             def score2(dr: int, dc: int) -> tuple[int, int]:
-                return _score_reference(r2, c2, n2r, n2c, ref2, near_ref2, box2, dr, dc)  # noqa: B023
+                return _score_reference(
+                    r2,
+                    c2,
+                    n2r,
+                    n2c,
+                    ref2,
+                    near_ref2,
+                    box2,
+                    dr,
+                    dc,
+                    still2,
+                    weight,  # noqa: B023
+                )
 
             s2 = -(-max_shift // 2)
             cdr, cdc, ckey, cfar = _best_reference(score2, range(-s2, s2 + 1), range(-s2, s2 + 1))

@@ -183,7 +183,56 @@ def test_region_motion_kernel_matches_twin_on_random_scenes():
         cur = np.roll(ref, (1, 2), axis=(0, 1)) | (rng.random((50, 50)) < 0.03)
         ent = rng.integers(0, 3, (50, 50)).astype(np.int32)
         for tol in (0, 1):
-            _motion(cur, ref, entered=ent, args=(3, 2, 3, 200, 3, 0.6, 2, 2.0, tol, 0.3 * tol))
+            for weight in (0.0, 1.0, 2.5):
+                args = (3, 2, 3, 200, 3, 0.6, 2, 2.0, tol, 0.3 * tol, weight)
+                _motion(cur, ref, entered=ent, args=args)
+                # and in two levels (a search radius above TWO_LEVEL_ABOVE)
+                _motion(cur, ref, entered=ent, args=(12, *args[1:]))
+
+
+#: MOTION_ARGS with the tolerance, a 10-cell search (two levels) and a source weight
+def _source_args(weight: float) -> tuple:  # type: ignore[type-arg]
+    return (10, *MOTION_ARGS[1:-2], 1, 0.0, weight)
+
+
+def test_source_weight_keeps_a_mover_whose_old_place_is_empty():
+    ref = _rect((60, 60), 20, 25, 10, 17)
+    cur = _rect((60, 60), 20, 25, 19, 26)  # moved 9 cols; its old place is empty now
+    ent = cur.astype(np.int32) * 4
+    for weight in (0.0, 1.0):
+        labels, _, (moved, best, _) = _motion(cur, ref, entered=ent, args=_source_args(weight))
+        assert moved[labels[22, 22]] and tuple(best[labels[22, 22]]) == (0, 9), weight
+
+
+def test_source_weight_refutes_a_match_with_clutter_that_is_still_there():
+    # static clutter C (in both scans, settled: nothing entered) and new occupancy R of the
+    # same shape beside it (entered: e.g. structure seen for the first time from a new
+    # place). Without the source weight R "moved" from C; C is still there, so it did not.
+    clutter = _rect((60, 60), 20, 25, 10, 17)
+    new = _rect((60, 60), 20, 25, 19, 26)
+    ref, cur = clutter, clutter | new
+    ent = new.astype(np.int32) * 4
+    labels, _, (moved, best, _) = _motion(cur, ref, entered=ent, args=_source_args(0.0))
+    assert moved[labels[22, 22]] and tuple(best[labels[22, 22]]) == (0, 9)
+    labels, _, (moved, _, mism) = _motion(cur, ref, entered=ent, args=_source_args(1.0))
+    assert not moved.any()
+    # the same clutter, now itself moved in (entered): it no longer counts as still there
+    ent_all = cur.astype(np.int32) * 4
+    labels, _, (moved, _, _) = _motion(cur, ref, entered=ent_all, args=_source_args(1.0))
+    assert moved[labels[22, 22]]
+
+
+def test_source_weight_ignores_the_other_faces_of_the_same_mover():
+    # an L seen as two faces (separate regions) moved 4 rows: the new top face lies next to
+    # where the side face was, but it moved in (entered), so the side face still moved
+    top = _rect((60, 60), 20, 22, 10, 21)
+    side = _rect((60, 60), 23, 31, 21, 23)
+    ref = top | side
+    cur = np.roll(ref, 4, axis=0)
+    ent = cur.astype(np.int32) * 4
+    labels, n, (moved, best, _) = _motion(cur, ref, entered=ent, args=_source_args(1.0))
+    assert n == 2 and moved[1:].all()
+    assert {tuple(b) for b in best[1:]} == {(4, 0)}
 
 
 def test_two_level_search_finds_a_fast_box_and_matches_twin():
@@ -522,6 +571,7 @@ def test_refutation_removes_static_weight_from_a_moving_box_and_keeps_cell_masse
         ("refutation_min_entered_cells", -1),
         ("refutation_max_cells", True),
         ("manoeuvre_accel_noise_mps2", -1.0),
+        ("refutation_source_weight", -0.5),
     ],
 )
 def test_config_rejects_bad_refutation_parameters(field, value):

@@ -166,20 +166,10 @@ def region_motion_reference(
             )  # fmt: skip
             n2r, n2c = np.nonzero(_dilate3_reference(region2)) if tolerance else (r2, c2)
 
+            level2 = (r2, c2, n2r, n2c, ref2, near_ref2, box2)
+
             def score2(dr: int, dc: int) -> tuple[int, int]:
-                return _score_reference(
-                    r2,
-                    c2,
-                    n2r,
-                    n2c,
-                    ref2,
-                    near_ref2,
-                    box2,
-                    dr,
-                    dc,
-                    still2,
-                    weight,  # noqa: B023
-                )
+                return _score_reference(*level2, dr, dc, still2, weight)  # noqa: B023
 
             s2 = -(-max_shift // 2)
             cdr, cdc, ckey, cfar = _best_reference(score2, range(-s2, s2 + 1), range(-s2, s2 + 1))

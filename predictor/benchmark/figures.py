@@ -35,7 +35,13 @@ def learning_curves_figure(data: Mapping[str, Any], steps: list[int], rows: list
     stores = list(data)
     fig = Figure(figsize=(4.2 * max(1, len(stores)), 3.6), layout="constrained")
     axes = fig.subplots(1, max(1, len(stores)), squeeze=False)[0]
-    labels = [f"{row} {_KIND_SHORT[kind]}" for row in rows for kind in _KIND_SHORT]
+    # one colour per (row, grid) that some store has: a row without a warped grid takes none
+    labels = [
+        f"{row} {short}"
+        for row in rows
+        for kind, short in _KIND_SHORT.items()
+        if any(data[s]["points"].get(row, {}).get(kind) for s in stores)
+    ]
     colors = run_colors(labels)
     for ax, semantics in zip(axes, stores, strict=False):
         entry = data[semantics]

@@ -143,13 +143,13 @@ def score_frame(
             mv = m & frame.velocity_valid
             if mv.any():
                 d = v_world[mv] - ob.velocity
-                counts.velocity_errors.append(np.linalg.norm(d, axis=1))
-                cell_dynamic = dyn[mv]
-                counts.velocity_errors_dynamic.append(counts.velocity_errors[-1][cell_dynamic])
-                counts.velocity_errors_static.append(counts.velocity_errors[-1][~cell_dynamic])
+                err = np.linalg.norm(d, axis=1)
+                counts.velocity_errors.append(err)
+                counts.velocity_errors_dynamic.append(err[dyn[mv]])
+                counts.velocity_errors_static.append(err[~dyn[mv]])
                 phase = motion_phase(ob.accel_mps2)
                 if phase is not None:
-                    counts.phase_errors[phase].append(counts.velocity_errors[-1])
+                    counts.phase_errors[phase].append(err)
                 along = ob.velocity / np.linalg.norm(ob.velocity)  # moving: >= 0.5 m/s
                 counts.along_errors.append(d @ along)
                 counts.cross_errors.append(np.abs(d @ np.array([-along[1], along[0]])))

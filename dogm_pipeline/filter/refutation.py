@@ -257,11 +257,13 @@ def _score(cells, near, ref, ref_near, sat, box, dr, dc, tolerance, still, sat_s
     penalty = 0
     if weight > 0 and (dr != 0 or dc != 0):
         penalty = _box_sum(sat_still, box[0] - dr, box[1] - dr, box[2] - dc, box[3] - dc)
-        for k in range(near.shape[0]):
-            r = near[k] // w
-            c = near[k] % w
-            if box[0] - dr <= r <= box[1] - dr and box[2] - dc <= c <= box[3] - dc:
-                penalty -= still[r, c]
+        # the region's own place lies in its box: only a shifted box that overlaps it holds any
+        if abs(dr) <= box[1] - box[0] and abs(dc) <= box[3] - box[2]:
+            for k in range(near.shape[0]):
+                r = near[k] // w
+                c = near[k] % w
+                if box[0] - dr <= r <= box[1] - dr and box[2] - dc <= c <= box[3] - dc:
+                    penalty -= still[r, c]
         penalty = int(weight * penalty)
     n = cells.shape[0]
     hits = 0

@@ -119,6 +119,8 @@ class ParticleFilter:
         self.m_free = np.zeros(self.ncells, f32)
         self.m_occ_pred = np.zeros(self.ncells, f32)
         self._empty_grid = np.zeros(0, f32)
+        self._m_free_prev = np.zeros(self.ncells, f32)
+        self._m_occ_prev = np.zeros(self.ncells, f32)
         self.rho_b = np.zeros(self.ncells, f32)
         self.rho_p = np.zeros(self.ncells, f32)
         self._res_mass = np.zeros(self.ncells, f32)
@@ -207,12 +209,17 @@ class ParticleFilter:
         vel_std = math.sqrt(q * dt)
         pos_corr = 0.5 * dt * vel_std
         pos_std = math.sqrt(q * dt**3 / 12.0)
-        m_free_prev = shift_grid(self.m_free.reshape(size, size), dkx, dky).reshape(-1)
-        m_occ_prev = (
-            shift_grid(self.m_occ.reshape(size, size), dkx, dky).reshape(-1)
-            if cfg.first_sight_birth
-            else self._empty_grid
+        # last cycle's masses moved into this grid, into buffers reused every cycle
+        m_free_prev = self._m_free_prev
+        K.shift_grid_kernel(
+            self.m_free.reshape(size, size), dkx, dky, m_free_prev.reshape(size, size)
         )
+        m_occ_prev = self._empty_grid
+        if cfg.first_sight_birth:
+            m_occ_prev = self._m_occ_prev
+            K.shift_grid_kernel(
+                self.m_occ.reshape(size, size), dkx, dky, m_occ_prev.reshape(size, size)
+            )
         x, y, vx, vy, w = self._p
         # constant acceleration: an Ornstein-Uhlenbeck step over dt, exact, whose std over
         # 0.1 s is accel_walk_mps2 (the same stationary spread at 20 Hz and at 2 Hz)

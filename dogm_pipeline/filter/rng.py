@@ -29,6 +29,7 @@ DISK_TABLE_BITS = 15  # 256 KiB: stays in L2
 DISK_TABLE_SIZE = 1 << DISK_TABLE_BITS
 _DISK_MASK = np.uint64(DISK_TABLE_SIZE - 1)
 _INV53 = 1.0 / 9007199254740992.0
+_MASK64 = (1 << 64) - 1
 
 
 def make_normal_table(seed: int) -> np.ndarray:
@@ -46,21 +47,21 @@ def make_disk_table(seed: int) -> np.ndarray:
 
 
 def stream_key(seed: int, cycle: int, stream: int) -> np.uint64:
-    """The 64-bit key of one random stream of one cycle (numpy, used by kernels and twins)."""
-    with np.errstate(over="ignore"):
-        k = np.uint64(seed) * _GOLDEN + np.uint64(cycle) * _M1 + np.uint64(stream) * _M2
-    return np.uint64(_mix64_py(int(k)))
+    """The 64-bit key of one random stream of one cycle (used by kernels and twins): uint64
+    arithmetic modulo 2**64, in Python ints (numpy scalars need an errstate context per
+    call, which cost about 0.3 ms a cycle)."""
+    k = int(seed) * int(_GOLDEN) + int(cycle) * int(_M1) + int(stream) * int(_M2)
+    return np.uint64(_mix64_py(k & _MASK64))
 
 
 def counter_uniform_scalar(key: np.uint64, index: int = 0) -> float:
     """The uniform in [0, 1) of (key, index), as the kernels compute it."""
-    with np.errstate(over="ignore"):
-        h = int(key) ^ ((index * int(_GOLDEN)) & ((1 << 64) - 1))
+    h = int(key) ^ ((index * int(_GOLDEN)) & _MASK64)
     return float(_mix64_py(h) >> 11) * _INV53
 
 
 def _mix64_py(x: int) -> int:
-    m = (1 << 64) - 1
+    m = _MASK64
     x &= m
     x ^= x >> 30
     x = (x * 0xBF58476D1CE4E5B9) & m

@@ -38,6 +38,7 @@ from data_schemas.v1.attributes import (
 )
 from data_schemas.v1.codecs import (
     BLOSC_LZ4,
+    BLOSC_ZSTD1,
     BLOSC_ZSTD3,
     CHUNK_KEY_SEPARATOR,
     CodecSpec,
@@ -105,6 +106,7 @@ __all__ = [
     "ORACLE_SEMANTICS",
     "semantics_label",
     "BLOSC_LZ4",
+    "BLOSC_ZSTD1",
     "BLOSC_ZSTD3",
     "CHECKSUMMED_WINDOW_ARRAYS",
     "CHECKSUM_ATTRIBUTE",

@@ -20,7 +20,14 @@ from data_schemas.v1.attributes import (
     OPTIONAL_ROOT_ATTRIBUTES,
     ROOT_ATTRIBUTES,
 )
-from data_schemas.v1.codecs import BLOSC_LZ4, BLOSC_ZSTD3, CHUNK_KEY_SEPARATOR, CodecSpec
+from data_schemas.v1.codecs import (
+    BLOSC_LZ4,
+    BLOSC_ZSTD1,
+    BLOSC_ZSTD3,
+    CHUNK_KEY_SEPARATOR,
+    WRITER_LEVELS,
+    CodecSpec,
+)
 from data_schemas.v1.layout import (
     COVARIANCE_FIELDS,
     FLOW_TIME_OFFSETS,
@@ -323,6 +330,7 @@ SCENE_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value=0.0,
         sentinel="none (every keyframe written)",
         description="DOGM probabilities free, static, dynamic, unknown; sum to 1",
+        compressor=BLOSC_ZSTD1,
     ),
     ArraySpec(
         name="velocity",
@@ -334,6 +342,7 @@ SCENE_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value=0.0,
         sentinel="0 where not velocity_valid",
         description="DOGM velocity mean, world-referenced, filter grid axes (col, row)",
+        compressor=BLOSC_ZSTD1,
     ),
     ArraySpec(
         name="velocity_cov",
@@ -345,6 +354,7 @@ SCENE_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value=0.0,
         sentinel="0 where not velocity_valid",
         description="DOGM velocity covariance var_u, var_v, cov_uv",
+        compressor=BLOSC_ZSTD1,
     ),
     ArraySpec(
         name="velocity_valid",
@@ -356,6 +366,7 @@ SCENE_ARRAYS: tuple[ArraySpec, ...] = (
         fill_value=False,
         sentinel="false = no velocity estimate",
         description="cells with a velocity estimate",
+        compressor=BLOSC_ZSTD1,
     ),
     ArraySpec(
         name="vehicle",
@@ -522,6 +533,9 @@ def schema_as_dict() -> dict[str, Any]:
         "pose_fields": list(POSE_FIELDS),
         "covariance_fields": list(COVARIANCE_FIELDS),
         "chunk_key_separator": CHUNK_KEY_SEPARATOR,
+        "writer_choice_compressor_settings": {
+            k: [r.start, r.stop - 1] for k, r in WRITER_LEVELS.items()
+        },
         "window_dimensions": [asdict(d) for d in WINDOW_DIMENSIONS],
         "scene_dimensions": [asdict(d) for d in SCENE_DIMENSIONS],
         "arrays": [_spec_as_dict(a) for a in all_arrays()],

@@ -59,6 +59,20 @@ BLOSC_ZSTD3 = CodecSpec(
     name="blosc",
     configuration=(("cname", "zstd"), ("clevel", 3), ("shuffle", "shuffle"), ("blocksize", 0)),
 )
+#: The compressor of the four filter-resolution grids of a scene (states, velocity,
+#: velocity_cov, velocity_valid; 800 x 800 per keyframe, most of what preprocessing writes):
+#: level 1 encodes them about 3x faster than level 3 for about 0.5 % more bytes
+#: (docs/throughput.md), so that writing keeps up with the filter.
+BLOSC_ZSTD1 = CodecSpec(
+    name="blosc",
+    configuration=(("cname", "zstd"), ("clevel", 1), ("shuffle", "shuffle"), ("blocksize", 0)),
+)
+
+#: Compressor settings that are the writer's choice: a chunk's blosc header says how to
+#: decode it whatever the level, so validation accepts any level blosc knows (1-9), and the
+#: level declared above is what this writer uses. (Stores written before 2026-12-18 have
+#: level 3 on the scene grids; they validate and read the same.)
+WRITER_LEVELS = {"clevel": range(1, 10)}
 
 
 def itemsize(dtype: str) -> int:
@@ -101,10 +115,16 @@ def codec_problems(
     else:
         conf = found.get("configuration") or {}
         for key, value in want["configuration"].items():
-            if conf.get(key) != value:
-                problems.append(
-                    f"compressor {want['name']} {key} = {conf.get(key)!r}, expected {value!r}"
-                )
+            got = conf.get(key)
+            if key in WRITER_LEVELS:
+                allowed = WRITER_LEVELS[key]
+                if type(got) is not int or got not in allowed:
+                    problems.append(
+                        f"compressor {want['name']} {key} = {got!r}, expected an integer "
+                        f"{allowed.start}..{allowed.stop - 1}"
+                    )
+            elif got != value:
+                problems.append(f"compressor {want['name']} {key} = {got!r}, expected {value!r}")
     return problems
 
 

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -164,3 +165,31 @@ def test_window_value_checks() -> None:
     msgs = [str(p) for p in v1.check_window_values(bad, 4)]
     assert any(m.startswith("windows/inputs[4]: probability channels outside") for m in msgs)
     assert any(m.startswith("windows/instance[4]: ids outside") for m in msgs)
+
+
+@pytest.mark.parametrize("level", [1, 3, 5, 9])
+def test_the_compression_level_is_the_writers_choice(level: int) -> None:
+    """A blosc chunk's header says how to decode it whatever the level, so any level 1-9
+    validates (stores of before 2026-12-18 have level 3 on the scene grids, the writer now
+    level 1); the other compressor settings are compared as declared."""
+    nodes = _metadata_for(2)
+    for name in ("scenes/s/states", "windows/inputs", "windows/vehicle"):
+        nodes[name]["codecs"][1]["configuration"]["clevel"] = level
+    assert v1.validate_metadata(json.loads(json.dumps(nodes))) == []
+
+
+@pytest.mark.parametrize("level", [0, 10, "3", 3.0, True, None])
+def test_a_compression_level_blosc_does_not_know_is_named(level: object) -> None:
+    nodes = _metadata_for(2)
+    nodes["scenes/s/velocity"]["codecs"][1]["configuration"]["clevel"] = level
+    problems = v1.validate_metadata(json.loads(json.dumps(nodes)))
+    assert [p.location for p in problems] == ["scenes/s/velocity"], problems
+    assert "clevel" in str(problems[0]) and "1..9" in str(problems[0])
+
+
+def test_the_scene_grids_are_written_at_level_1_the_rest_at_their_declared_level() -> None:
+    levels = {a.name: a.compressor.config["clevel"] for a in v1.SCENE_ARRAYS}
+    assert {n for n, lv in levels.items() if lv == 1} == {
+        "states", "velocity", "velocity_cov", "velocity_valid",
+    }  # fmt: skip
+    assert v1.window_array("inputs").compressor == v1.BLOSC_LZ4

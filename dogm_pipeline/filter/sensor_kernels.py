@@ -90,9 +90,11 @@ def ground_kernel(rel, keep, ng, cell_m, percentile, min_points, max_step_m, rej
         lo = counts[c]
         hi = counts[c + 1]
         if hi - lo >= min_points:
-            zsorted = np.sort(zs[lo:hi])
             k = int(math.floor(percentile / 100.0 * (hi - lo - 1) + 0.5))
-            raw[c] = zsorted[k]
+            # the k-th smallest by selection, not a sort: the same value, O(n) (a full
+            # sort per cell was two thirds of this kernel: cells near the sensor hold
+            # thousands of returns)
+            raw[c] = np.partition(zs[lo:hi], k)[k]
     g = raw.reshape(ng, ng)
     if reject_low:
         # a low outlier would otherwise become the "lowest" of its 8 neighbours below

@@ -192,7 +192,12 @@ def _ground_at(ground, ng, cell_m, x, y):
     )
 
 
-@njit(cache=True)
+#: chunks of points of polar_extremes_kernel (a constant: a thread count read inside a
+#: kernel would keep numba from caching it)
+EXTREMES_CHUNKS = 8
+
+
+@njit(parallel=True, cache=True)
 def polar_extremes_kernel(
     rel, keep, ground, cell_m, min_h, max_h, below_m, az_res_rad, fill_bins, r_obs, r_gnd,
     dr_m, occ_mass, sigma_m, occ_polar,
@@ -205,41 +210,61 @@ def polar_extremes_kernel(
     ``occ_polar`` (NA, NR) float32, unless empty: the occupied mass of every obstacle return,
     not only the nearest: range bin k (centre (k + 0.5) * ``dr_m``) of azimuth bin a gets
     the largest ``occ_mass`` * exp(-d^2 / (2 ``sigma_m``^2)) over the returns of the bin at
-    a range distance |d| < 5 sigma (0 elsewhere)."""
+    a range distance |d| < 5 sigma (0 elsewhere).
+
+    The points run in up to EXTREMES_CHUNKS chunks (spread over the threads), each into its
+    own extremes, merged by min / max: exact and independent of the order, so any thread
+    count gives the same bits."""
     na = r_obs.shape[0]
     ng = ground.shape[0]
     multi = occ_polar.shape[0] > 0
     nr = occ_polar.shape[1]
-    if multi:
-        occ_polar[:] = 0.0
     inv2s2 = 0.5 / (sigma_m * sigma_m)
     reach = 5.0 * sigma_m
-    r_obs[:] = math.inf
-    r_gnd[:] = -1.0
-    for i in range(rel.shape[0]):
-        if not keep[i]:
-            continue
-        x = rel[i, 0]
-        y = rel[i, 1]
-        h = rel[i, 2] - _ground_at(ground, ng, cell_m, x, y)
-        if h < -below_m or h > max_h:
-            continue
-        a = int(math.floor((math.atan2(y, x) + math.pi) / az_res_rad)) % na
-        r = math.sqrt(x * x + y * y)
-        if h >= min_h:
-            if r < r_obs[a]:
-                r_obs[a] = r
-            if multi:
-                k0 = max(int(math.floor((r - reach) / dr_m)), 0)
-                k1 = min(int(math.floor((r + reach) / dr_m)), nr - 1)
-                for k in range(k0, k1 + 1):
-                    d = (k + 0.5) * dr_m - r
-                    if abs(d) < reach:
-                        m = np.float32(occ_mass * math.exp(-d * d * inv2s2))
-                        if m > occ_polar[a, k]:
-                            occ_polar[a, k] = m
-        elif r > r_gnd[a]:
-            r_gnd[a] = r
+    n = rel.shape[0]
+    nch = max(1, min(EXTREMES_CHUNKS, n // 4096))
+    ro = np.full((nch, na), math.inf)
+    rg = np.full((nch, na), -1.0)
+    op = np.zeros((nch, na, nr) if multi else (nch, 0, 0), np.float32)
+    for ch in prange(nch):
+        for i in range(n * ch // nch, n * (ch + 1) // nch):
+            if not keep[i]:
+                continue
+            x = rel[i, 0]
+            y = rel[i, 1]
+            h = rel[i, 2] - _ground_at(ground, ng, cell_m, x, y)
+            if h < -below_m or h > max_h:
+                continue
+            a = int(math.floor((math.atan2(y, x) + math.pi) / az_res_rad)) % na
+            r = math.sqrt(x * x + y * y)
+            if h >= min_h:
+                if r < ro[ch, a]:
+                    ro[ch, a] = r
+                if multi:
+                    k0 = max(int(math.floor((r - reach) / dr_m)), 0)
+                    k1 = min(int(math.floor((r + reach) / dr_m)), nr - 1)
+                    for k in range(k0, k1 + 1):
+                        d = (k + 0.5) * dr_m - r
+                        if abs(d) < reach:
+                            m = np.float32(occ_mass * math.exp(-d * d * inv2s2))
+                            if m > op[ch, a, k]:
+                                op[ch, a, k] = m
+            elif r > rg[ch, a]:
+                rg[ch, a] = r
+    for a in prange(na):
+        lo = math.inf
+        hi = -1.0
+        for ch in range(nch):
+            lo = min(lo, ro[ch, a])
+            hi = max(hi, rg[ch, a])
+        r_obs[a] = lo
+        r_gnd[a] = hi
+        if multi:
+            for k in range(nr):
+                m = np.float32(0.0)
+                for ch in range(nch):
+                    m = max(m, op[ch, a, k])
+                occ_polar[a, k] = m
     if fill_bins > 0:
         src_o = r_obs.copy()
         src_g = r_gnd.copy()

@@ -210,6 +210,14 @@ def test_sensor_kernels_match_twins(model):
         rel, keep, ground, *args, r_obs, r_gnd, *gauss, np.zeros((0, 0), np.float32)
     )
     np.testing.assert_array_equal(r_obs, ro)
+    # the points run in chunks merged by min / max: any order of the points gives the
+    # same bits (so does any thread count)
+    perm = np.random.default_rng(1).permutation(len(rel))
+    ro2, rg2, op2 = np.zeros(na), np.zeros(na), np.zeros((na, nr), np.float32)
+    S.polar_extremes_kernel(rel[perm], keep[perm], ground, *args, ro2, rg2, *gauss, op2)
+    S.polar_extremes_kernel(rel, keep, ground, *args, r_obs, r_gnd, *gauss, occ_polar)
+    for got, want_ in ((ro2, r_obs), (rg2, r_gnd), (op2, occ_polar)):
+        np.testing.assert_array_equal(got, want_)
     polar = np.zeros((model.num_range, na, 2), np.float32)
     margs = (
         sc.range_resolution_m,

@@ -54,7 +54,7 @@ def points_kernel(points, ego_from_lidar, rel_from_lidar, ego_box, min_range_m, 
         keep[i] = ok and not inside and not close
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def ground_kernel(rel, keep, ng, cell_m, percentile, min_points, max_step_m, reject_low, ground):
     """Coarse ground height (ng, ng) float64 around the virtual sensor (cell (i, j) covers
     x in [-ng/2 + i, ...) * cell_m, y likewise): the ``percentile`` of z per cell with at least
@@ -86,7 +86,7 @@ def ground_kernel(rel, keep, ng, cell_m, percentile, min_points, max_step_m, rej
             zs[fill[c]] = rel[i, 2]
             fill[c] += 1
     raw = np.full(ncell, np.nan)
-    for c in range(ncell):
+    for c in prange(ncell):  # cells apart: the same values on any thread count
         lo = counts[c]
         hi = counts[c + 1]
         if hi - lo >= min_points:

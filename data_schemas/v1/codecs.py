@@ -61,8 +61,8 @@ BLOSC_ZSTD3 = CodecSpec(
 )
 #: The compressor of the four filter-resolution grids of a scene (states, velocity,
 #: velocity_cov, velocity_valid; 800 x 800 per keyframe, most of what preprocessing writes):
-#: level 1 encodes them about 3x faster than level 3 for about 0.5 % more bytes
-#: (docs/throughput.md), so that writing keeps up with the filter.
+#: level 1 instead of 3 made scene-0916's scene groups 0.12 % larger and cut the CPU of
+#: preprocessing's write stage by about 30 % (docs/storage.md).
 BLOSC_ZSTD1 = CodecSpec(
     name="blosc",
     configuration=(("cname", "zstd"), ("clevel", 1), ("shuffle", "shuffle"), ("blocksize", 0)),

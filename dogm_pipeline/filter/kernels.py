@@ -204,25 +204,6 @@ def predict_kernel(
 
 
 @njit(parallel=True, cache=True)
-def shift_grid_kernel(grid, dkx, dky, out):  # type: ignore[no-untyped-def]
-    """:func:`~dogm_pipeline.filter.particle_filter.shift_grid` into ``out`` (same (H, W)
-    shape and dtype as ``grid``, not aliasing it): out[r, c] = grid[r - dkx, c - dky], 0
-    where that lies outside. Exact; no allocation (two grids a cycle)."""
-    h, w = grid.shape
-    zero = out.dtype.type(0)
-    c0 = min(max(dky, 0), w)
-    c1 = max(min(w + dky, w), c0)
-    for r in prange(h):
-        rs = r - dkx
-        if rs < 0 or rs >= h:
-            out[r, :] = zero
-            continue
-        out[r, :c0] = zero
-        out[r, c0:c1] = grid[rs, c0 - dky : c1 - dky]
-        out[r, c1:] = zero
-
-
-@njit(parallel=True, cache=True)
 def sort_offsets_kernel(hist, cell_start, block_tot):
     """Turn per-chunk histograms (nchunks, ncells) into scatter offsets, in place.
 

@@ -58,15 +58,26 @@ class GridAnchor:
         return (self.origin_x_m + kx * self.resolution_m, self.origin_y_m + ky * self.resolution_m)
 
 
-def shift_grid(grid: NDArray[_G], dkx: int, dky: int) -> NDArray[_G]:
+def shift_grid(
+    grid: NDArray[_G], dkx: int, dky: int, out: NDArray[_G] | None = None
+) -> NDArray[_G]:
     """Move an (H, W) grid into a grid whose centre moved by (dkx, dky) cells along world
-    (+x, +y): new[r, c] = old[r - dkx, c - dky]; cells entering the grid are 0. Exact."""
+    (+x, +y): new[r, c] = old[r - dkx, c - dky]; cells entering the grid are 0. Exact.
+
+    ``out``: an (H, W) array of the same dtype, not aliasing ``grid``, to write into (the
+    filter reuses one a cycle: a new zeroed grid each time cost an allocation and its page
+    faults). Every cell of ``out`` is written."""
     h, w = grid.shape
-    out = np.zeros_like(grid)
+    out = np.empty_like(grid) if out is None else out
     if abs(dkx) >= h or abs(dky) >= w:
+        out[...] = 0
         return out
     r0, r1 = max(0, dkx), min(h, h + dkx)
     c0, c1 = max(0, dky), min(w, w + dky)
+    out[:r0] = 0
+    out[r1:] = 0
+    out[r0:r1, :c0] = 0
+    out[r0:r1, c1:] = 0
     out[r0:r1, c0:c1] = grid[r0 - dkx : r1 - dkx, c0 - dky : c1 - dky]
     return out
 
@@ -211,15 +222,11 @@ class ParticleFilter:
         pos_std = math.sqrt(q * dt**3 / 12.0)
         # last cycle's masses moved into this grid, into buffers reused every cycle
         m_free_prev = self._m_free_prev
-        K.shift_grid_kernel(
-            self.m_free.reshape(size, size), dkx, dky, m_free_prev.reshape(size, size)
-        )
+        shift_grid(self.m_free.reshape(size, size), dkx, dky, m_free_prev.reshape(size, size))
         m_occ_prev = self._empty_grid
         if cfg.first_sight_birth:
             m_occ_prev = self._m_occ_prev
-            K.shift_grid_kernel(
-                self.m_occ.reshape(size, size), dkx, dky, m_occ_prev.reshape(size, size)
-            )
+            shift_grid(self.m_occ.reshape(size, size), dkx, dky, m_occ_prev.reshape(size, size))
         x, y, vx, vy, w = self._p
         # constant acceleration: an Ornstein-Uhlenbeck step over dt, exact, whose std over
         # 0.1 s is accel_walk_mps2 (the same stationary spread at 20 Hz and at 2 Hz)

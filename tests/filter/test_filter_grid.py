@@ -80,16 +80,14 @@ def test_shift_grid_round_trip_and_fill():
 
 
 @pytest.mark.parametrize("dtype", [np.float32, np.uint8])
-def test_shift_grid_kernel_equals_shift_grid(dtype):
-    """The kernel the filter moves its grids with (into a reused buffer) is shift_grid,
+def test_shift_grid_into_a_reused_buffer_equals_a_new_grid(dtype):
+    """The filter moves its grids into a buffer it reuses: the same result as a new grid,
     for shifts inside, at and beyond the grid size, into a buffer holding old values."""
-    from dogm_pipeline.filter.kernels import shift_grid_kernel
-
     g = np.random.default_rng(0).integers(1, 200, (7, 9)).astype(dtype)
     out = np.full_like(g, 99)
     for dkx in (-8, -7, -3, -1, 0, 1, 2, 6, 7, 12):
         for dky in (-10, -9, -4, 0, 3, 8, 9, 11):
-            shift_grid_kernel(g, dkx, dky, out)
+            assert shift_grid(g, dkx, dky, out) is out
             np.testing.assert_array_equal(out, shift_grid(g, dkx, dky), err_msg=f"{dkx}, {dky}")
 
 

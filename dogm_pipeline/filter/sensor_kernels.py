@@ -212,9 +212,9 @@ def polar_extremes_kernel(
     the largest ``occ_mass`` * exp(-d^2 / (2 ``sigma_m``^2)) over the returns of the bin at
     a range distance |d| < 5 sigma (0 elsewhere).
 
-    The points run in up to EXTREMES_CHUNKS chunks (spread over the threads), each into its
-    own extremes, merged by min / max: exact and independent of the order, so any thread
-    count gives the same bits."""
+    The points run in up to EXTREMES_CHUNKS chunks (spread over the threads; one with
+    ``occ_polar``), each into its own extremes, merged by min / max: exact and independent
+    of the order, so any thread count gives the same bits."""
     na = r_obs.shape[0]
     ng = ground.shape[0]
     multi = occ_polar.shape[0] > 0
@@ -222,7 +222,9 @@ def polar_extremes_kernel(
     inv2s2 = 0.5 / (sigma_m * sigma_m)
     reach = 5.0 * sigma_m
     n = rel.shape[0]
-    nch = max(1, min(EXTREMES_CHUNKS, n // 4096))
+    # with the every-return grid one chunk: a grid per chunk would be NA x NR each (3.5 MB
+    # at the default config) to zero and merge every sweep
+    nch = 1 if multi else max(1, min(EXTREMES_CHUNKS, n // 4096))
     ro = np.full((nch, na), math.inf)
     rg = np.full((nch, na), -1.0)
     op = np.zeros((nch, na, nr) if multi else (nch, 0, 0), np.float32)

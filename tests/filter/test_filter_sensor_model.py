@@ -218,6 +218,12 @@ def test_sensor_kernels_match_twins(model):
     S.polar_extremes_kernel(rel, keep, ground, *args, r_obs, r_gnd, *gauss, occ_polar)
     for got, want_ in ((ro2, r_obs), (rg2, r_gnd), (op2, occ_polar)):
         np.testing.assert_array_equal(got, want_)
+    # without the every-return grid the points run in several chunks (len(rel) > 8192)
+    assert len(rel) > 2 * 4096
+    no_grid = np.zeros((0, 0), np.float32)
+    S.polar_extremes_kernel(rel[perm], keep[perm], ground, *args, ro2, rg2, *gauss, no_grid)
+    np.testing.assert_array_equal(ro2, r_obs)
+    np.testing.assert_array_equal(rg2, r_gnd)
     polar = np.zeros((model.num_range, na, 2), np.float32)
     margs = (
         sc.range_resolution_m,

@@ -287,7 +287,8 @@ def ds_combine(mo_p: float, mf_p: float, mo_z: float, mf_z: float) -> tuple[floa
 def update_kernel(
     cell_start, w, m_free_prev, z_occ, z_free, alpha, survival, birth_prob, birth_min_occ,
     m_occ_prev, known_mass, m_occ_out, m_free_out, m_occ_pred_out, rho_b_out, rho_p_out,
-    ratio_out,
+    ratio_out, with_moments, vx, vy, dyn_speed, maha_sq, cov_floor, mean_out, cov_out,
+    count_out, pi_dyn_out,
 ):  # fmt: skip
     """Occupancy prediction, Dempster update and persistent/new-born split in every cell.
 
@@ -305,15 +306,29 @@ def update_kernel(
     m_free_prev + m_O,pred) / ``known_mass``, 0, 1): 0 where the previous posterior and the
     prediction knew at least ``known_mass`` of the cell, 1 where they knew nothing, and
     there the persistent particles keep m_O times the mass they predicted, no more.
+
+    With ``with_moments`` the cell's velocity moments are taken in the same pass, while its
+    particles are in cache (the arguments and outputs of :func:`moments_kernel`, same
+    values); the particles' weights must not change after it (or recompute those cells
+    with :func:`moments_cells_kernel`).
     """
     ncells = m_free_prev.shape[0]
     first_sight = m_occ_prev.shape[0] > 0
+    vmin2 = dyn_speed * dyn_speed
     for c in prange(ncells):
         lo = cell_start[c]
         hi = cell_start[c + 1]
-        s = 0.0
-        for k in range(np.uint64(lo), np.uint64(hi)):
-            s += float(w[k])
+        # the weight sum, and with the moments their sums in the same loop (its sw is the
+        # same sum, in the same order)
+        z = 0.0
+        ax, ay, sw, sx, sy, sxx, syy, sxy, sf = z, z, z, z, z, z, z, z, z
+        if with_moments and hi - lo >= 2:
+            ax, ay, sw, sx, sy, sxx, syy, sxy, sf = _moment_sums(lo, hi, vx, vy, w, vmin2)
+            s = sw
+        else:
+            s = 0.0
+            for k in range(np.uint64(lo), np.uint64(hi)):
+                s += float(w[k])
         mo_p = min(s, survival)
         mf_p = min(alpha * float(m_free_prev[c]), 1.0 - mo_p)
         mo, mf = ds_combine(mo_p, mf_p, float(z_occ[c]), float(z_free[c]))
@@ -327,7 +342,17 @@ def update_kernel(
         # a cell without predicted particles carries only its new-born mass (none below
         # birth_min_occ: that little mass is reported in m_occ but no particle keeps it)
         rho_p = max(mo - rho_b, 0.0) if s > 0.0 else 0.0
-        ratio_out[c] = rho_p / s if s > 0.0 else 0.0
+        ratio_c = rho_p / s if s > 0.0 else 0.0
+        ratio_out[c] = ratio_c
+        if with_moments:
+            count_out[c] = hi - lo
+            if hi - lo < 2 or ratio_c <= 0.0:
+                _zero_moments(c, mean_out, cov_out, pi_dyn_out)
+            else:
+                _store_moments(
+                    c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor, mean_out,
+                    cov_out, pi_dyn_out,
+                )  # fmt: skip
         m_occ_out[c] = mo
         m_free_out[c] = mf
         m_occ_pred_out[c] = mo_p
@@ -438,6 +463,82 @@ def _zero_moments(c, mean_out, cov_out, pi_dyn_out):  # type: ignore[no-untyped-
     pi_dyn_out[c] = 0.0
 
 
+@njit(cache=True, inline="always")
+def _moment_sums(lo, hi, vx, vy, w, vmin2):  # type: ignore[no-untyped-def]
+    """One pass of float64 sums over particles lo..hi (hi > lo) about the first one's
+    velocity (shifted data keeps the second moments well conditioned): (ax, ay, sw, sx, sy,
+    sxx, syy, sxy, sf), sw the sum of the weights, sf that of the particles faster than
+    sqrt(vmin2)."""
+    ax = np.float64(vx[lo])  # np.float64: float() of a float32 stays float32 in numba
+    ay = np.float64(vy[lo])
+    zero = np.float64(0.0)
+    sw = zero
+    sx = zero
+    sy = zero
+    sxx = zero
+    syy = zero
+    sxy = zero
+    sf = zero
+    for k in range(np.uint64(lo), np.uint64(hi)):
+        wk = np.float64(w[k])
+        a = np.float64(vx[k])
+        b = np.float64(vy[k])
+        sf += wk if a * a + b * b > vmin2 else zero  # a select, not a branch
+        a -= ax
+        b -= ay
+        sw += wk
+        sx += wk * a
+        sy += wk * b
+        sxx += wk * a * a
+        syy += wk * b * b
+        sxy += wk * a * b
+    return ax, ay, sw, sx, sy, sxx, syy, sxy, sf
+
+
+@njit(cache=True, inline="always")
+def _store_moments(  # type: ignore[no-untyped-def]
+    c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor, mean_out, cov_out, pi_dyn_out
+):
+    """Cell ``c``'s moments from its :func:`_moment_sums` (zeros when sw <= 0)."""
+    if sw <= 0.0:
+        _zero_moments(c, mean_out, cov_out, pi_dyn_out)
+        return
+    dx = sx / sw
+    dy = sy / sw
+    cxx = max(sxx / sw - dx * dx, 0.0)
+    cyy = max(syy / sw - dy * dy, 0.0)
+    cxy = sxy / sw - dx * dy
+    mx = ax + dx
+    my = ay + dy
+    mean_out[0, c] = mx
+    mean_out[1, c] = my
+    cov_out[0, c] = cxx
+    cov_out[1, c] = cyy
+    cov_out[2, c] = cxy
+    a11 = cxx + cov_floor
+    a22 = cyy + cov_floor
+    det = a11 * a22 - cxy * cxy
+    num = a22 * mx * mx - 2.0 * cxy * mx * my + a11 * my * my
+    d2 = num / det if det > 0.0 else (math.inf if num > 0.0 else 0.0)
+    pi_dyn_out[c] = sf / sw if d2 >= maha_sq else 0.0
+
+
+@njit(cache=True, inline="always")
+def _cell_moments(  # type: ignore[no-untyped-def]
+    c, lo, hi, vx, vy, w, ratio_c, vmin2, maha_sq, cov_floor, mean_out, cov_out, pi_dyn_out
+):
+    """The velocity moments of cell ``c`` from its particles lo..hi (see
+    :func:`moments_kernel`); zeros with < 2 particles or no persistent weight."""
+    if hi - lo < 2 or ratio_c <= 0.0:
+        _zero_moments(c, mean_out, cov_out, pi_dyn_out)
+        return
+    ax, ay, sw, sx, sy, sxx, syy, sxy, sf = _moment_sums(lo, hi, vx, vy, w, vmin2)
+    _store_moments(
+        c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor, mean_out, cov_out,
+        pi_dyn_out,
+    )  # fmt: skip
+
+
 @njit(parallel=True, cache=True)
 def moments_kernel(
     cell_start, vx, vy, w, ratio, dyn_speed, maha_sq, cov_floor,
@@ -450,7 +551,8 @@ def moments_kernel(
     world (vx, vy) m/s; cov_out (3, ncells) (var_x, var_y, cov_xy) (m/s)^2, weighted and
     biased; count_out (ncells,) int32; pi_dyn_out (ncells,) the weight
     fraction faster than ``dyn_speed`` when mu^T (Sigma + floor I)^-1 mu >= ``maha_sq``, else
-    0. Cells with < 2 particles or zero weight get zeros.
+    0. Cells with < 2 particles or zero weight get zeros. :func:`update_kernel` computes the
+    same in its own pass over the cells (``with_moments``).
     """
     ncells = count_out.shape[0]
     vmin2 = dyn_speed * dyn_speed
@@ -458,55 +560,26 @@ def moments_kernel(
         lo = cell_start[c]
         hi = cell_start[c + 1]
         count_out[c] = hi - lo
-        if hi - lo < 2 or ratio[c] <= 0.0:
-            _zero_moments(c, mean_out, cov_out, pi_dyn_out)
-            continue
-        # one pass of float64 sums about the first particle's velocity (shifted data keeps
-        # the second moments well conditioned)
-        ax = np.float64(vx[lo])  # np.float64: float() of a float32 stays float32 in numba
-        ay = np.float64(vy[lo])
-        zero = np.float64(0.0)
-        sw = zero
-        sx = zero
-        sy = zero
-        sxx = zero
-        syy = zero
-        sxy = zero
-        sf = zero
-        for k in range(np.uint64(lo), np.uint64(hi)):
-            wk = np.float64(w[k])
-            a = np.float64(vx[k])
-            b = np.float64(vy[k])
-            sf += wk if a * a + b * b > vmin2 else zero  # a select, not a branch
-            a -= ax
-            b -= ay
-            sw += wk
-            sx += wk * a
-            sy += wk * b
-            sxx += wk * a * a
-            syy += wk * b * b
-            sxy += wk * a * b
-        if sw <= 0.0:
-            _zero_moments(c, mean_out, cov_out, pi_dyn_out)
-            continue
-        dx = sx / sw
-        dy = sy / sw
-        cxx = max(sxx / sw - dx * dx, 0.0)
-        cyy = max(syy / sw - dy * dy, 0.0)
-        cxy = sxy / sw - dx * dy
-        mx = ax + dx
-        my = ay + dy
-        mean_out[0, c] = mx
-        mean_out[1, c] = my
-        cov_out[0, c] = cxx
-        cov_out[1, c] = cyy
-        cov_out[2, c] = cxy
-        a11 = cxx + cov_floor
-        a22 = cyy + cov_floor
-        det = a11 * a22 - cxy * cxy
-        num = a22 * mx * mx - 2.0 * cxy * mx * my + a11 * my * my
-        d2 = num / det if det > 0.0 else (math.inf if num > 0.0 else 0.0)
-        pi_dyn_out[c] = sf / sw if d2 >= maha_sq else 0.0
+        _cell_moments(
+            c, lo, hi, vx, vy, w, ratio[c], vmin2, maha_sq, cov_floor, mean_out, cov_out,
+            pi_dyn_out,
+        )  # fmt: skip
+
+
+@njit(parallel=True, cache=True)
+def moments_cells_kernel(
+    cells, cell_start, vx, vy, w, ratio, dyn_speed, maha_sq, cov_floor,
+    mean_out, cov_out, pi_dyn_out,
+):  # fmt: skip
+    """:func:`moments_kernel` again for the flat cell indices ``cells`` (distinct) only: the
+    cells whose weights changed after the update (the refutation's)."""
+    vmin2 = dyn_speed * dyn_speed
+    for i in prange(cells.shape[0]):
+        c = cells[i]
+        _cell_moments(
+            c, cell_start[c], cell_start[c + 1], vx, vy, w, ratio[c], vmin2, maha_sq,
+            cov_floor, mean_out, cov_out, pi_dyn_out,
+        )  # fmt: skip
 
 
 @njit(parallel=True, cache=True)

@@ -254,11 +254,14 @@ class ParticleFilter:
         t2 = time.perf_counter()
         t["sort"] = t2 - t1
 
-        # occupancy prediction, Dempster update, birth/persistent split (every cell)
+        # occupancy prediction, Dempster update, birth/persistent split (every cell); the
+        # velocity moments of the persistent particles in the same pass when asked for
         K.update_kernel(
             self.cell_start, sw, m_free_prev, zo, zf, alpha, survival, cfg.birth_prob,
             cfg.birth_min_occ, m_occ_prev, cfg.first_sight_known_mass,
             self.m_occ, self.m_free, self.m_occ_pred, self.rho_b, self.rho_p, self.ratio,
+            compute_moments, svx, svy, cfg.dynamic_speed_mps, cfg.dynamic_mahalanobis_sq,
+            cfg.velocity_cov_floor_mps2, self._mean, self._cov, self._count, self._pi,
         )  # fmt: skip
         t3 = time.perf_counter()
         t["update"] = t3 - t2
@@ -280,9 +283,10 @@ class ParticleFilter:
         t["birth"] = t4 - t3
 
         # object-level refutation of the static hypotheses of regions that moved
-        if self.refuter is not None and self.refuter.find(
+        refuted = self.refuter is not None and self.refuter.find(
             zo, m_free_prev, timestamp_us, self.kx, self.ky
-        ):
+        )
+        if refuted and self.refuter is not None:
             R.refute_static_kernel(
                 self.refuter.cells, self.cell_start, svx, svy, sw, self.rho_p, self.born_start,
                 bvx, bvy, bw, self.rho_b, cfg.dynamic_speed_mps, self.refuter.cell_vx,
@@ -292,11 +296,16 @@ class ParticleFilter:
         t["refute"] = t4r - t4
         t4 = t4r
 
-        # velocity moments of the persistent particles
+        # the moments of the cells whose weights the refutation changed, again
+        self.moments = None
         if compute_moments:
-            self.compute_moments()
-        else:
-            self.moments = None
+            if refuted and self.refuter is not None:
+                K.moments_cells_kernel(
+                    self.refuter.cells, self.cell_start, svx, svy, sw, self.ratio,
+                    cfg.dynamic_speed_mps, cfg.dynamic_mahalanobis_sq,
+                    cfg.velocity_cov_floor_mps2, self._mean, self._cov, self._pi,
+                )  # fmt: skip
+            self.moments = self._cell_moments()
         t5 = time.perf_counter()
         t["moments"] = t5 - t4
 
@@ -337,10 +346,13 @@ class ParticleFilter:
             cfg.dynamic_mahalanobis_sq, cfg.velocity_cov_floor_mps2,
             self._mean, self._cov, self._count, self._pi,
         )  # fmt: skip
-        self.moments = CellMoments(
+        self.moments = self._cell_moments()
+        return self.moments
+
+    def _cell_moments(self) -> CellMoments:
+        return CellMoments(
             mean_world_mps=self._mean, cov_world_mps2=self._cov, count=self._count, pi_dyn=self._pi
         )
-        return self.moments
 
     # -- views for tests and output -------------------------------------------------------
     def particles(self) -> tuple[NDArray[np.float32], ...]:

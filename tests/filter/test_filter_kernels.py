@@ -214,6 +214,14 @@ def _update_inputs(seed: int = 2):
     return (x, y, vx, vy, w), cell_start, m_free_prev, z_occ, z_free
 
 
+def _no_moments(ncells=NCELLS):
+    """update_kernel's trailing arguments without the fused moments."""
+    e = np.zeros(0, np.float32)
+    return (False, e, e, 0.5, 4.0, 0.01, np.zeros((2, ncells), np.float32),
+            np.zeros((3, ncells), np.float32), np.zeros(ncells, np.int32),
+            np.zeros(ncells, np.float32))  # fmt: skip
+
+
 def _run_update(
     w, cell_start, m_free_prev, z_occ, z_free, alpha=0.9, ps=0.99, pb=0.02, min_occ=0.0,
     m_occ_prev=None,
@@ -225,7 +233,7 @@ def _run_update(
     prev = np.zeros(0, np.float32) if m_occ_prev is None else m_occ_prev
     K.update_kernel(
         cell_start, wk, m_free_prev, z_occ, z_free, alpha, ps, pb, min_occ, prev, 0.2, *outs,
-        ratio,
+        ratio, *_no_moments(),
     )  # fmt: skip
     np.testing.assert_array_equal(wk, w)  # the weights themselves are not rewritten
     cid = np.repeat(np.arange(NCELLS), np.diff(cell_start))
@@ -317,7 +325,7 @@ def test_birth_persistent_split_identities(m_o, m_pred, p_b):
     # a measurement that gives m_O exactly m_o when nothing else is known
     K.update_kernel(cs, w, np.zeros(1, np.float32), np.array([m_o], np.float32),
                     np.zeros(1, np.float32), 1.0, 0.99, p_b, 0.0, np.zeros(0, np.float32),
-                    0.2, *outs, np.zeros(1))  # fmt: skip
+                    0.2, *outs, np.zeros(1), *_no_moments(1))  # fmt: skip
     mo, _, mo_pred, rho_b, rho_p = (float(o[0]) for o in outs)
     assert math.isclose(rho_b + rho_p, mo, abs_tol=1e-6)
     want_b = mo * p_b * (1 - mo_pred) / (mo_pred + p_b * (1 - mo_pred))
@@ -338,7 +346,7 @@ def test_first_sight_birth_keeps_the_persistent_mass_to_what_it_predicted(m_o, m
     prev = np.array([known], np.float32)  # previous m_occ, no free mass
     K.update_kernel(cs, w, np.zeros(1, np.float32), np.array([m_o], np.float32),
                     np.zeros(1, np.float32), 1.0, 0.99, p_b, 0.0, prev, 0.2, *outs,
-                    np.zeros(1))  # fmt: skip
+                    np.zeros(1), *_no_moments(1))  # fmt: skip
     mo, _, mo_pred, rho_b, rho_p = (float(o[0]) for o in outs)
     pb = p_b + (1 - p_b) * min(max(1 - (float(prev[0]) + mo_pred) / 0.2, 0.0), 1.0)
     want_p = mo * mo_pred / (mo_pred + pb * (1 - mo_pred)) if m_pred > 0 else 0.0
@@ -447,6 +455,44 @@ def test_moments_kernel_matches_numpy():
     np.testing.assert_allclose(mean[:, c], np.average(v, axis=1, weights=ww), rtol=1e-5)
     full = np.cov(v, aweights=ww, bias=True)
     np.testing.assert_allclose(cov[:, c], [full[0, 0], full[1, 1], full[0, 1]], rtol=1e-4)
+
+
+def test_update_with_moments_gives_the_moments_kernels_bits():
+    # the moments taken in the update's pass are those of the moments kernel run after it,
+    # bit for bit, and the update's own outputs do not change; after the weights of a few
+    # cells change, moments_cells_kernel brings those cells to the moments kernel's bits
+    (x, y, vx, vy, w), cs = _sorted_state(seed=7)
+    _, _, mfp, zo, zf = _update_inputs(seed=7)
+    plain = [np.zeros(NCELLS, np.float32) for _ in range(5)]
+    plain_ratio = np.zeros(NCELLS, np.float64)
+    args = (cs, w, mfp, zo, zf, 0.9, 0.99, 0.02, 0.1, np.zeros(0, np.float32), 0.2)
+    K.update_kernel(*args, *plain, plain_ratio, *_no_moments())
+    outs = [np.zeros(NCELLS, np.float32) for _ in range(5)]
+    ratio = np.zeros(NCELLS, np.float64)
+    fused = _no_moments()[6:]
+    K.update_kernel(*args, *outs, ratio, True, vx, vy, 0.5, 4.0, 0.01, *fused)
+    np.testing.assert_array_equal(ratio, plain_ratio)
+    for got, want in zip(outs, plain, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert (ratio > 0).sum() > NCELLS // 4 and (ratio == 0).any()  # both kinds of cell
+    alone = _no_moments()[6:]
+    K.moments_kernel(cs, vx, vy, w, ratio, 0.5, 4.0, 0.01, *alone)
+    assert alone[0].any() and alone[3].any()
+    for got, want in zip(fused, alone, strict=True):
+        np.testing.assert_array_equal(got, want)
+    # new weights in some cells: only those are taken again
+    cells = np.flatnonzero(np.diff(cs) >= 3)[::5].astype(np.int64)
+    w2 = w.copy()
+    for c in cells:
+        w2[cs[c]] *= np.float32(4.0)
+    again = [a.copy() for a in fused]
+    K.moments_cells_kernel(cells, cs, vx, vy, w2, ratio, 0.5, 4.0, 0.01, again[0], again[1],
+                           again[3])  # fmt: skip
+    full = _no_moments()[6:]
+    K.moments_kernel(cs, vx, vy, w2, ratio, 0.5, 4.0, 0.01, *full)
+    for got, want in zip(again, full, strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert not np.array_equal(again[0], fused[0])
 
 
 def test_resample_kernel_matches_twin_and_cell_mass(normals, disk):

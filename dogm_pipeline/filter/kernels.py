@@ -108,7 +108,7 @@ def unpack_accel(packed: np.ndarray, max_accel: float) -> tuple[np.ndarray, np.n
 
 @njit(parallel=True, cache=True)
 def predict_kernel(
-    x, y, vx, vy, w, n, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
+    x, y, vx, vy, n, shift_x_m, shift_y_m, dt_s, vel_std, pos_corr, pos_std,
     max_speed, keep_static, normals, key, half_m, inv_res, size, cell_out, hist,
     acc, accel_decay, accel_std, max_accel,
 ):  # fmt: skip
@@ -125,9 +125,10 @@ def predict_kernel(
     exactly where and what they are (the static hypothesis of the birth prior).
 
     Also moves particles into the shifted grid (``shift_*_m``: new centre - old centre,
-    metres), multiplies weights by ``survival``, writes each particle's new cell (-1 when it
-    left the grid) to ``cell_out`` and per-chunk cell histograms to ``hist``
-    (nchunks, ncells) int32 for the counting sort; chunks are whole particle blocks.
+    metres), writes each particle's new cell (-1 when it left the grid) to ``cell_out`` and
+    per-chunk cell histograms to ``hist`` (nchunks, ncells) int32 for the counting sort;
+    chunks are whole particle blocks. The weights are not touched: the survival factor is
+    applied by :func:`scatter_kernel`, which reads and writes every weight anyway.
     """
     nchunks = hist.shape[0]
     nblocks = (n + PARTICLE_BLOCK - 1) // PARTICLE_BLOCK
@@ -136,7 +137,6 @@ def predict_kernel(
     sx = np.float32(shift_x_m)
     sy = np.float32(shift_y_m)
     dt = np.float32(dt_s)
-    ps = np.float32(survival)
     vs = np.float32(vel_std)
     pc = np.float32(pos_corr)
     pp = np.float32(pos_std)
@@ -196,7 +196,6 @@ def predict_kernel(
                 y[i] = pyf
                 vx[i] = nvx
                 vy[i] = nvy
-                w[i] = w[i] * ps
                 c = _cell_of(float(pxf), float(pyf), half_m, inv_res, size)
                 cell_out[i] = c
                 if c >= 0:
@@ -240,10 +239,14 @@ def sort_offsets_kernel(hist, cell_start, block_tot):
 
 
 @njit(parallel=True, cache=True)
-def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow, acc, oacc):
+def scatter_kernel(
+    x, y, vx, vy, w, cell, n, survival, offsets, ox, oy, ovx, ovy, ow, acc, oacc
+):  # fmt: skip
     """Stable scatter of the first ``n`` particles into cell order (``offsets`` from
-    :func:`sort_offsets_kernel`, consumed). Particles with cell -1 are dropped. The packed
-    accelerations ``acc`` go along into ``oacc`` unless they are empty."""
+    :func:`sort_offsets_kernel`, consumed); the weights are multiplied by ``survival`` on
+    the way (the prediction's factor, float32). Particles with cell -1 are dropped. The
+    packed accelerations ``acc`` go along into ``oacc`` unless they are empty."""
+    ps = np.float32(survival)
     nchunks = offsets.shape[0]
     ca = acc.shape[0] > 0
     nblocks = (n + PARTICLE_BLOCK - 1) // PARTICLE_BLOCK
@@ -264,7 +267,7 @@ def scatter_kernel(x, y, vx, vy, w, cell, n, offsets, ox, oy, ovx, ovy, ow, acc,
             oy[k] = y[i]
             ovx[k] = vx[i]
             ovy[k] = vy[i]
-            ow[k] = w[i]
+            ow[k] = w[i] * ps
             if ca:
                 oacc[k] = acc[i]
 

@@ -64,13 +64,13 @@ def _clamp_norm_reference(a: np.ndarray, b: np.ndarray, limit: float) -> tuple[n
 
 
 def predict_reference(
-    x, y, vx, vy, w, shift_x_m, shift_y_m, dt_s, survival, vel_std, pos_corr, pos_std,
+    x, y, vx, vy, shift_x_m, shift_y_m, dt_s, vel_std, pos_corr, pos_std,
     max_speed, keep_static, normals, key, half_m, inv_res, size,
     acc=None, accel_decay=1.0, accel_std=0.0, max_accel=1.0,
 ):  # fmt: skip
-    """Returns (x, y, vx, vy, w, cell) after the prediction of every given particle; with
+    """Returns (x, y, vx, vy, cell) after the prediction of every given particle; with
     packed accelerations ``acc`` (constant acceleration; kernels.pack_accel),
-    (x, y, vx, vy, w, cell, acc)."""
+    (x, y, vx, vy, cell, acc). (The survival factor of the weights is the scatter's.)"""
     i = np.arange(x.shape[0], dtype=np.int64)
     base = (counter_hash(key, i // PARTICLE_BLOCK) & np.uint64(NORMAL_TABLE_SIZE - 1)).astype(
         np.int64
@@ -107,11 +107,10 @@ def predict_reference(
         nay = oay * f32(accel_decay) + f32(accel_std) * m1
         nax, nay = _clamp_norm_reference(nax, nay, max_accel)
     nvx, nvy = _clamp_norm_reference(nvx, nvy, max_speed)
-    nw = w.astype(f32) * f32(survival)
     cells = cell_of(px, py, half_m, inv_res, size)
     if acc is not None:
-        return px, py, nvx, nvy, nw, cells, pack_accel(nax, nay, max_accel)
-    return px, py, nvx, nvy, nw, cells
+        return px, py, nvx, nvy, cells, pack_accel(nax, nay, max_accel)
+    return px, py, nvx, nvy, cells
 
 
 def sort_reference(cell: np.ndarray, ncells: int) -> tuple[np.ndarray, np.ndarray]:

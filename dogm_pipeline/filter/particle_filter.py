@@ -236,7 +236,7 @@ class ParticleFilter:
             -math.expm1(-2.0 * dt / tau) / -math.expm1(-2.0 * RATE_REFERENCE_S / tau)
         )
         K.predict_kernel(
-            x, y, vx, vy, w, self.n, dkx * res, dky * res, dt, survival, vel_std, pos_corr,
+            x, y, vx, vy, self.n, dkx * res, dky * res, dt, vel_std, pos_corr,
             pos_std, cfg.max_speed_mps, cfg.static_particles, self.normals,
             K.stream_key(seed, cyc, STREAM_PREDICT), half, 1.0 / res, size, self._cell, self._hist,
             self._a, accel_decay, accel_std, cfg.max_accel_mps2,
@@ -248,7 +248,7 @@ class ParticleFilter:
         K.sort_offsets_kernel(self._hist, self.cell_start, self._block_i)
         sx, sy, svx, svy, sw = self._s
         K.scatter_kernel(
-            x, y, vx, vy, w, self._cell, self.n, self._hist, sx, sy, svx, svy, sw,
+            x, y, vx, vy, w, self._cell, self.n, survival, self._hist, sx, sy, svx, svy, sw,
             self._a, self._sa,
         )  # fmt: skip
         t2 = time.perf_counter()

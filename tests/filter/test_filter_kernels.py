@@ -59,23 +59,23 @@ def test_predict_kernel_matches_twin(normals, keep_static):
     p = _particles(5000)
     p[2][::3] = 0.0  # every third particle exactly static
     p[3][::3] = 0.0
-    args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, survival=0.995, vel_std=0.3,
+    args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, vel_std=0.3,
                 pos_corr=0.01, pos_std=0.002, max_speed=12.0, keep_static=keep_static)  # fmt: skip
     key = K.stream_key(5, 7, 1)
     ref = R.predict_reference(
-        *[a.copy() for a in p], *args.values(), normals, key, HALF, 1 / RES, SIZE
+        *[a.copy() for a in p[:4]], *args.values(), normals, key, HALF, 1 / RES, SIZE
     )
     cell = np.zeros(5000, np.int32)
     hist = np.zeros((3, NCELLS), np.int32)
-    work = [a.copy() for a in p]
+    work = [a.copy() for a in p[:4]]
     K.predict_kernel(
         *work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist, *NO_ACCEL,
     )  # fmt: skip
     # float32 arithmetic in the same order (the speed clamp in float64): bit-identical
-    for got, want in zip(work, ref[:5], strict=True):
+    for got, want in zip(work, ref[:4], strict=True):
         np.testing.assert_array_equal(got, want)
-    np.testing.assert_array_equal(cell, ref[5])
-    np.testing.assert_array_equal(hist.sum(0), np.bincount(ref[5][ref[5] >= 0], minlength=NCELLS))
+    np.testing.assert_array_equal(cell, ref[4])
+    np.testing.assert_array_equal(hist.sum(0), np.bincount(ref[4][ref[4] >= 0], minlength=NCELLS))
     assert np.hypot(work[2], work[3]).max() <= 12.0 + 1e-4
     static = (p[2] == 0) & (p[3] == 0)
     if keep_static:
@@ -88,18 +88,17 @@ def test_predict_kernel_matches_twin(normals, keep_static):
 
 
 def test_zero_noise_prediction_is_exact_constant_velocity(normals):
-    x, y, vx, vy, w = _particles(1000)
-    work = [a.copy() for a in (x, y, vx, vy, w)]
+    x, y, vx, vy, _ = _particles(1000)
+    work = [a.copy() for a in (x, y, vx, vy)]
     cell = np.zeros(1000, np.int32)
     hist = np.zeros((1, NCELLS), np.int32)
-    K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, True, normals,
+    K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1e9, True, normals,
                      K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist, *NO_ACCEL)  # fmt: skip
     # float32 arithmetic, like the state
     np.testing.assert_array_equal(work[0], x + vx * np.float32(0.1))
     np.testing.assert_array_equal(work[1], y + vy * np.float32(0.1))
     np.testing.assert_array_equal(work[2], vx)
     np.testing.assert_array_equal(work[3], vy)
-    np.testing.assert_array_equal(work[4], w)
 
 
 @pytest.mark.parametrize("keep_static", [False, True])
@@ -112,18 +111,18 @@ def test_predict_kernel_constant_acceleration_matches_twin(normals, keep_static)
     a[0][1::7] = 30.0  # beyond max_accel: clamped
     for k in range(2):
         a[k][::3] = 0.0
-    args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, survival=0.995, vel_std=0.3,
+    args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, vel_std=0.3,
                 pos_corr=0.01, pos_std=0.002, max_speed=12.0, keep_static=keep_static)  # fmt: skip
     acc = dict(accel_decay=0.97, accel_std=0.25, max_accel=4.0)
     packed = K.pack_accel(*a, 4.0)  # the component beyond 4 is stored as 4
     key = K.stream_key(5, 7, 1)
     ref = R.predict_reference(
-        *[v.copy() for v in p], *args.values(), normals, key, HALF, 1 / RES, SIZE,
+        *[v.copy() for v in p[:4]], *args.values(), normals, key, HALF, 1 / RES, SIZE,
         packed.copy(), *acc.values(),
     )  # fmt: skip
     cell = np.zeros(5000, np.int32)
     hist = np.zeros((3, NCELLS), np.int32)
-    work = [v.copy() for v in p]
+    work = [v.copy() for v in p[:4]]
     wacc = packed.copy()
     K.predict_kernel(
         *work, 5000, *args.values(), normals, key, HALF, 1 / RES, SIZE, cell, hist, wacc,
@@ -142,15 +141,15 @@ def test_predict_kernel_constant_acceleration_matches_twin(normals, keep_static)
 
 
 def test_zero_noise_prediction_is_exact_constant_acceleration(normals):
-    x, y, vx, vy, w = _particles(1000)
+    x, y, vx, vy, _ = _particles(1000)
     rng = np.random.default_rng(2)
     packed = K.pack_accel(rng.uniform(-2, 2, 1000), rng.uniform(-2, 2, 1000), 4.0)
     ax, ay = K.unpack_accel(packed, 4.0)  # the stored (quantized) accelerations
-    work = [a.copy() for a in (x, y, vx, vy, w)]
+    work = [a.copy() for a in (x, y, vx, vy)]
     wacc = packed.copy()
     cell = np.zeros(1000, np.int32)
     hist = np.zeros((1, NCELLS), np.int32)
-    K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0, 1e9, False, normals,
+    K.predict_kernel(*work, 1000, 0.0, 0.0, 0.1, 0.0, 0.0, 0.0, 1e9, False, normals,
                      K.stream_key(0, 0, 1), HALF, 1 / RES, SIZE, cell, hist, wacc, 1.0, 0.0,
                      4.0)  # fmt: skip
     f32 = np.float32
@@ -186,11 +185,12 @@ def test_counting_sort_matches_stable_argsort(nchunks, normals):
     blocks = np.zeros((NCELLS + K.SCAN_BLOCK - 1) // K.SCAN_BLOCK, np.int64)
     K.sort_offsets_kernel(hist, cell_start, blocks)
     out = [np.zeros(n, np.float32) for _ in range(5)]
-    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist, *out, *EMPTY2)
+    K.scatter_kernel(x, y, vx, vy, w, cell, n, 0.995, hist, *out, *EMPTY2)
     order, ref_start = R.sort_reference(cell.astype(np.int64), NCELLS)
     np.testing.assert_array_equal(cell_start, ref_start)
     m = order.size
-    for got, src in zip(out, (x, y, vx, vy, w), strict=True):
+    # the weights get the survival factor on the way (float32, as predicted weights)
+    for got, src in zip(out, (x, y, vx, vy, w * np.float32(0.995)), strict=True):
         np.testing.assert_array_equal(got[:m], src[order])
     # accelerations go along when given
     acc = K.pack_accel(vx * np.float32(0.1), vy * np.float32(-0.05), 4.0)
@@ -198,7 +198,7 @@ def test_counting_sort_matches_stable_argsort(nchunks, normals):
     hist2 = _chunk_histograms(cell, nchunks)
     K.sort_offsets_kernel(hist2, cell_start, blocks)
     out2 = [np.zeros(n, np.float32) for _ in range(5)]
-    K.scatter_kernel(x, y, vx, vy, w, cell, n, hist2, *out2, acc, oacc)
+    K.scatter_kernel(x, y, vx, vy, w, cell, n, 1.0, hist2, *out2, acc, oacc)
     np.testing.assert_array_equal(oacc[:m], acc[order])
 
 

@@ -17,15 +17,12 @@ from dogm_pipeline.evaluation.frame import (
     TruthObject,
     score_frame,
     speed_rate_mps2,
+    vehicle_kind,
 )
 from dogm_pipeline.evaluation.pictures import KeyframePictures
 from dogm_pipeline.filter.errors import FilterError
 from dogm_pipeline.filter.frames import DogmFrame
 from dogm_pipeline.sensors.records import SceneRecord
-
-#: a vehicle annotation is scored from this many LiDAR points on
-MIN_LIDAR_POINTS = 20
-
 
 #: the real static world: occupied cells outside every annotation box grown by this much
 STATIC_OUTSIDE_M = 1.0
@@ -78,11 +75,10 @@ def score_annotations(
             old = in_view_us >= FIRST_SECOND_US
             is_vehicle = b.category_name in VEHICLE_CATEGORIES
             kind = "other"
-            if is_vehicle and old and b.num_lidar_pts >= MIN_LIDAR_POINTS:
-                if "vehicle.parked" in b.attribute_names:
-                    kind = "parked"
-                elif np.isfinite(v).all() and math.hypot(*v) >= v1.DYNAMIC_SPEED_MPS:
-                    kind = "moving"
+            if is_vehicle and old:
+                parked = "vehicle.parked" in b.attribute_names
+                moving = np.isfinite(v).all() and math.hypot(*v) >= v1.DYNAMIC_SPEED_MPS
+                kind = vehicle_kind(parked, bool(moving), b.num_lidar_pts)
             accel = float("nan")
             if kind == "moving" and b.instance_token in track:
                 tv = np.array(track[b.instance_token], dtype=np.float64)

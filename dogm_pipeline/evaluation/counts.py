@@ -1,8 +1,11 @@
 """Pooled counts of the filter evaluation over scenes, and the report they give.
 
-Definitions (objects whose centre lies in the grid; cells in the filter grid; a cell is *occupied* when P_S + P_D >= 0.5 and
-*dynamic* when P_D > P_S; box footprints are grown by ``margin_m`` for occupied cells,
-since LiDAR evidence spreads past the box edge):
+Definitions (vehicles whose centre lies in the grid and that the keyframe's sweep hits with
+at least ``frame.MIN_LIDAR_POINTS`` returns, real and synthetic alike; the moving ones
+below that are reported as ``moving_vehicle_keyframes_few_lidar_points``; cells in the
+filter grid; a cell is *occupied* when P_S + P_D >= 0.5 and *dynamic* when P_D > P_S; box
+footprints are grown by ``margin_m`` for occupied cells, since LiDAR evidence spreads past
+the box edge):
     dynamic_detection_rate: of moving-vehicle keyframes with >= 1 occupied footprint cell
         (observed; the others are reported as ``moving_vehicle_keyframes_unobserved``), the
         fraction whose occupied cells have a dynamic share sum(P_D) / sum(P_S + P_D) >= 0.5;
@@ -62,6 +65,8 @@ class EvalCounts:
     moving_seen: int = 0
     moving_detected: int = 0
     moving_unobserved: int = 0
+    #: moving-vehicle keyframes left out for fewer than MIN_LIDAR_POINTS returns
+    moving_few_points: int = 0
     velocity_errors: list[NDArray[np.float64]] = field(default_factory=list)
     along_errors: list[NDArray[np.float64]] = field(default_factory=list)
     cross_errors: list[NDArray[np.float64]] = field(default_factory=list)
@@ -116,6 +121,7 @@ class EvalCounts:
             "free_agreement": rate(self.free_outside_truth, self.free_cells),
             "moving_vehicle_keyframes": self.moving_seen,
             "moving_vehicle_keyframes_unobserved": self.moving_unobserved,
+            "moving_vehicle_keyframes_few_lidar_points": self.moving_few_points,
             "velocity_cells": cells(self.velocity_errors),
             "velocity_cells_dynamic": cells(self.velocity_errors_dynamic),
             "velocity_cells_static": cells(self.velocity_errors_static),

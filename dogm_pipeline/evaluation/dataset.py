@@ -75,8 +75,18 @@ def evaluate_dataset(
         scene = reader.scene(name, lidar_rate=rate)
         frames = iter_scene(scene, config, on_measure=keep)  # scored as they come, not kept
         if synthetic:
+            # the keyframe sweep's returns on each object (the annotations' num_lidar_pts)
+            hits = {
+                kf.timestamp_us: {b.instance_token: b.num_lidar_pts for b in kf.boxes}
+                for kf in scene.keyframes
+            }
             score_synthetic(
-                frames, truth_dir / f"{name}.npz", counts, measured=measured, pictures=pictures
+                frames,
+                truth_dir / f"{name}.npz",
+                counts,
+                measured=measured,
+                pictures=pictures,
+                lidar_points=hits,
             )
         else:
             score_annotations(frames, scene, counts, measured=measured, pictures=pictures)

@@ -22,10 +22,25 @@ from dogm_pipeline.geometry import grid_channels_to_world_vectors
 
 #: an object counts from its first second in view on
 FIRST_SECOND_US = 1_000_000
+#: a vehicle is scored at a keyframe from this many LiDAR returns of that keyframe's sweep
+#: on it (nuScenes' ``num_lidar_pts``; the synthetic worlds count their own the same way)
+MIN_LIDAR_POINTS = 20
+#: the kind of a moving vehicle that its keyframe's sweep hits with fewer returns: counted
+#: (``moving_vehicle_keyframes_few_lidar_points``), not scored
+FEW_POINTS = "moving_few_points"
 #: motion phases of the velocity error: |d speed / dt| below this is steady, m/s^2
 ACCEL_THRESHOLD_MPS2 = 0.5
 #: half-width of the central difference that gives d speed / dt, seconds
 ACCEL_WINDOW_S = 0.5
+
+
+def vehicle_kind(parked: bool, moving: bool, lidar_points: int) -> str:
+    """The scoring kind of a vehicle that has been in view for FIRST_SECOND_US: "parked" or
+    "moving" from MIN_LIDAR_POINTS returns of the keyframe's sweep on, else FEW_POINTS for
+    a moving one and "other"; "other" also for a vehicle neither parked nor moving."""
+    if lidar_points >= MIN_LIDAR_POINTS:
+        return "parked" if parked else ("moving" if moving else "other")
+    return FEW_POINTS if moving and not parked else "other"
 
 
 def motion_phase(accel_mps2: float) -> str | None:
@@ -66,7 +81,7 @@ class TruthObject:
 
     box: NDArray[np.float64]  # (5,) x, y, yaw, length, width (world)
     velocity: NDArray[np.float64]  # (2,) world m/s
-    kind: str  # "moving", "parked", "other"
+    kind: str  # "moving", "parked", "other", FEW_POINTS
     key: str
     #: d speed / dt of the truth, m/s^2 (NaN: unknown)
     accel_mps2: float = float("nan")
@@ -119,6 +134,9 @@ def score_frame(
             continue
         if abs(ob.box[0] - center[0]) >= half or abs(ob.box[1] - center[1]) >= half:
             continue  # centre outside the grid
+        if ob.kind == FEW_POINTS:
+            counts.moving_few_points += 1
+            continue
         m = box_mask(grid, center, grown_boxes(ob.box, margin_m)) & occ
         if ob.kind == "moving":
             counts.moving_seen += 1

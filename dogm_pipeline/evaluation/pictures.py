@@ -103,6 +103,7 @@ class KeyframePictures:
         out_dir.mkdir(parents=True, exist_ok=True)
         paths = []
         summary = []
+        # any other kind (the few-point movers: not scored) grey like "other"
         colours = {"moving": "#00ff00", "parked": "#00ffff", "other": "#909090"}
         for rank, k in enumerate(sorted(self._heap, reverse=True)):
             fig, ax = plt.subplots(figsize=(10, 10), dpi=100)
@@ -113,7 +114,9 @@ class KeyframePictures:
                     marker="s", linewidths=0, label="false-dynamic static cells",
                 )  # fmt: skip
             for kind, detected, corners in k.boxes:
-                colour = "#ff2020" if kind == "moving" and not detected else colours[kind]
+                colour = (
+                    "#ff2020" if kind == "moving" and not detected else colours.get(kind, "#909090")
+                )
                 loop = np.vstack([corners, corners[:1]])
                 ax.plot(loop[:, 0], loop[:, 1], color=colour, lw=1.2 if kind != "other" else 0.6)
             h, w = k.rgb.shape[:2]

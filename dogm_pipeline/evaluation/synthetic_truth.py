@@ -14,11 +14,13 @@ from dogm_pipeline.categories import VEHICLE_CATEGORIES
 from dogm_pipeline.evaluation.counts import EvalCounts
 from dogm_pipeline.evaluation.frame import (
     FIRST_SECOND_US,
+    MIN_LIDAR_POINTS,
     FrameContext,
     TruthObject,
     grown_boxes,
     score_frame,
     speed_rate_mps2,
+    vehicle_kind,
 )
 from dogm_pipeline.evaluation.pictures import KeyframePictures
 from dogm_pipeline.filter.errors import FilterError
@@ -34,10 +36,14 @@ def score_synthetic(
     *,
     measured: Mapping[int, NDArray[np.bool_]] | None = None,
     pictures: KeyframePictures | None = None,
+    lidar_points: Mapping[int, Mapping[str, int]] | None = None,
 ) -> None:
     """Add one synthetic scene's frames (in time order; any iterable, read once) to
     ``counts`` (truth file of synthetic/writer). ``measured`` and ``pictures`` as in
-    :func:`.annotations.score_annotations`."""
+    :func:`.annotations.score_annotations`. ``lidar_points``: per keyframe timestamp, the
+    returns of its sweep on each instance token (the annotations' ``num_lidar_pts``; an
+    object not listed has none): vehicles are scored from MIN_LIDAR_POINTS on, as on real
+    scenes; None: every vehicle counts as hit."""
     if not truth_path.exists():
         raise FilterError(f"synthetic truth file {truth_path} is missing")
     t = np.load(truth_path)
@@ -48,6 +54,7 @@ def score_synthetic(
     vel = t["object_velocity_mps"]
     present = t["object_present"]
     parked = t["object_parked"]
+    tokens = t["object_instance_token"]
     sb = t["static_boxes"]
     static_boxes = (
         np.column_stack([sb[:, 0], sb[:, 1], sb[:, 2], sb[:, 3], sb[:, 4]]) if len(sb) else None
@@ -75,6 +82,7 @@ def score_synthetic(
         ti = int(idx[0])
         occ = (fr.states[1] + fr.states[2]) >= 0.5
         center = (fr.grid_pose.x_m, fr.grid_pose.y_m)
+        hits = None if lidar_points is None else lidar_points.get(fr.timestamp_us, {})
         for j in np.flatnonzero(present[ti] & (first_us == never)):
             box = np.array([pose[ti, j, 0], pose[ti, j, 1], pose[ti, j, 2], size[j, 1], size[j, 0]])
             if (box_mask(fr.grid, center, grown_boxes(box, margin_m)) & occ).any():
@@ -88,10 +96,9 @@ def score_synthetic(
             speed = float(np.hypot(*vel[ti, j]))
             old = fr.timestamp_us - first_us[j] >= FIRST_SECOND_US
             kind = "other"
-            if is_vehicle and old and bool(parked[j]):
-                kind = "parked"
-            elif is_vehicle and old and speed >= v1.DYNAMIC_SPEED_MPS:
-                kind = "moving"
+            if is_vehicle and old:
+                pts = MIN_LIDAR_POINTS if hits is None else hits.get(str(tokens[j]), 0)
+                kind = vehicle_kind(bool(parked[j]), speed >= v1.DYNAMIC_SPEED_MPS, pts)
             accel = float("nan")
             if kind == "moving":
                 here = present[:, j]

@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from dogm_pipeline.evaluation import EvalCounts, score_synthetic
-from dogm_pipeline.evaluation.frame import motion_phase, speed_rate_mps2
+from dogm_pipeline.evaluation.frame import (
+    FEW_POINTS,
+    MIN_LIDAR_POINTS,
+    motion_phase,
+    speed_rate_mps2,
+    vehicle_kind,
+)
 from dogm_pipeline.filter import DogmFrame
 from dogm_pipeline.filter.errors import FilterError
 from dogm_pipeline.filter.perfect_sensor import box_mask
@@ -85,6 +91,47 @@ def test_scores_of_a_perfect_and_a_wrong_filter(tmp_path):
     score_synthetic(bad, tmp_path / "t.npz", c, margin_m=0.0)
     rep = c.report()
     assert rep["dynamic_detection_rate"] == 0.0 and rep["parked_false_dynamic_rate"] == 1.0
+
+
+def test_synthetic_vehicles_are_scored_from_the_lidar_points_of_their_keyframe(tmp_path):
+    # as on real scenes: a moving vehicle the keyframe's sweep hits with fewer than
+    # MIN_LIDAR_POINTS returns is counted apart, not scored (here the filter missed it at
+    # those keyframes: remembered, static occupancy); a parked one is not scored either
+    stamps = [i * 500_000 for i in range(6)]
+    _truth(tmp_path / "t.npz", stamps)
+    frames = [_frame(t, (2.0 + 0.5 * i, 0.0), i != 3, i == 4) for i, t in enumerate(stamps)]
+    plenty = {t: {"a": 100, "b": 100} for t in stamps}
+    c = EvalCounts()
+    score_synthetic(frames, tmp_path / "t.npz", c, margin_m=0.0, lidar_points=plenty)
+    rep = c.report()
+    assert rep["moving_vehicle_keyframes"] == 4 and rep["dynamic_detection_rate"] == 0.75
+    assert rep["moving_vehicle_keyframes_few_lidar_points"] == 0
+    assert rep["parked_false_dynamic_rate"] > 0
+    # keyframe 3: the mover hidden (5 returns); keyframe 4: the parked car not listed (none)
+    few = {t: dict(v) for t, v in plenty.items()}
+    few[stamps[3]]["a"] = MIN_LIDAR_POINTS - 15
+    del few[stamps[4]]["b"]
+    c = EvalCounts()
+    score_synthetic(frames, tmp_path / "t.npz", c, margin_m=0.0, lidar_points=few)
+    rep = c.report()
+    assert rep["moving_vehicle_keyframes"] == 3 and rep["dynamic_detection_rate"] == 1.0
+    assert rep["moving_vehicle_keyframes_few_lidar_points"] == 1
+    assert rep["parked_false_dynamic_rate"] == 0.0
+    # without the counts (None) every vehicle counts as hit: the first figures
+    c = EvalCounts()
+    score_synthetic(frames, tmp_path / "t.npz", c, margin_m=0.0)
+    assert c.report()["dynamic_detection_rate"] == 0.75
+
+
+@pytest.mark.parametrize(
+    ("parked", "moving", "points", "kind"),
+    [(True, False, 20, "parked"), (True, True, 20, "parked"), (False, True, 20, "moving"),
+     (False, False, 20, "other"), (False, True, 19, FEW_POINTS), (True, False, 19, "other"),
+     (False, False, 0, "other")],
+)  # fmt: skip
+def test_vehicle_kind(parked, moving, points, kind):
+    assert MIN_LIDAR_POINTS == 20
+    assert vehicle_kind(parked, moving, points) == kind
 
 
 def _without_nan(value):  # type: ignore[no-untyped-def]

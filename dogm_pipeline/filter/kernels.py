@@ -349,13 +349,10 @@ def update_kernel(
         ratio_out[c] = ratio_c
         if with_moments:
             count_out[c] = hi - lo
-            if hi - lo < 2 or ratio_c <= 0.0:
-                _zero_moments(c, mean_out, cov_out, pi_dyn_out)
-            else:
-                _store_moments(
-                    c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor, mean_out,
-                    cov_out, pi_dyn_out,
-                )  # fmt: skip
+            _store_moments(
+                c, hi - lo, ratio_c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor,
+                mean_out, cov_out, pi_dyn_out,
+            )  # fmt: skip
         m_occ_out[c] = mo
         m_free_out[c] = mf
         m_occ_pred_out[c] = mo_p
@@ -500,10 +497,12 @@ def _moment_sums(lo, hi, vx, vy, w, vmin2):  # type: ignore[no-untyped-def]
 
 @njit(cache=True, inline="always")
 def _store_moments(  # type: ignore[no-untyped-def]
-    c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor, mean_out, cov_out, pi_dyn_out
-):
-    """Cell ``c``'s moments from its :func:`_moment_sums` (zeros when sw <= 0)."""
-    if sw <= 0.0:
+    c, count, ratio_c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor, mean_out,
+    cov_out, pi_dyn_out,
+):  # fmt: skip
+    """Cell ``c``'s moments from the :func:`_moment_sums` of its ``count`` particles: zeros
+    with fewer than 2 of them, without persistent weight (``ratio_c`` <= 0) or sw <= 0."""
+    if count < 2 or ratio_c <= 0.0 or sw <= 0.0:
         _zero_moments(c, mean_out, cov_out, pi_dyn_out)
         return
     dx = sx / sw
@@ -532,13 +531,13 @@ def _cell_moments(  # type: ignore[no-untyped-def]
 ):
     """The velocity moments of cell ``c`` from its particles lo..hi (see
     :func:`moments_kernel`); zeros with < 2 particles or no persistent weight."""
-    if hi - lo < 2 or ratio_c <= 0.0:
-        _zero_moments(c, mean_out, cov_out, pi_dyn_out)
-        return
-    ax, ay, sw, sx, sy, sxx, syy, sxy, sf = _moment_sums(lo, hi, vx, vy, w, vmin2)
+    z = 0.0
+    ax, ay, sw, sx, sy, sxx, syy, sxy, sf = z, z, z, z, z, z, z, z, z
+    if hi - lo >= 2 and ratio_c > 0.0:  # the sums only where they are used
+        ax, ay, sw, sx, sy, sxx, syy, sxy, sf = _moment_sums(lo, hi, vx, vy, w, vmin2)
     _store_moments(
-        c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor, mean_out, cov_out,
-        pi_dyn_out,
+        c, hi - lo, ratio_c, ax, ay, sw, sx, sy, sxx, syy, sxy, sf, maha_sq, cov_floor,
+        mean_out, cov_out, pi_dyn_out,
     )  # fmt: skip
 
 

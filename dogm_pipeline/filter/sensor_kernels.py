@@ -222,12 +222,14 @@ def polar_extremes_kernel(
     inv2s2 = 0.5 / (sigma_m * sigma_m)
     reach = 5.0 * sigma_m
     n = rel.shape[0]
-    # with the every-return grid one chunk: a grid per chunk would be NA x NR each (3.5 MB
-    # at the default config) to zero and merge every sweep
+    # with the every-return grid one chunk, which writes occ_polar itself: a grid per chunk
+    # would be NA x NR each (3.5 MB at the default config) to zero and merge every sweep
     nch = 1 if multi else max(1, min(EXTREMES_CHUNKS, n // 4096))
     ro = np.full((nch, na), math.inf)
     rg = np.full((nch, na), -1.0)
-    op = np.zeros((nch, na, nr) if multi else (nch, 0, 0), np.float32)
+    if multi:
+        occ_polar[:] = 0.0
+    op = occ_polar.reshape((1, na, nr))  # chunk 0's view (empty without the grid)
     for ch in prange(nch):
         for i in range(n * ch // nch, n * (ch + 1) // nch):
             if not keep[i]:
@@ -261,12 +263,6 @@ def polar_extremes_kernel(
             hi = max(hi, rg[ch, a])
         r_obs[a] = lo
         r_gnd[a] = hi
-        if multi:
-            for k in range(nr):
-                m = np.float32(0.0)
-                for ch in range(nch):
-                    m = max(m, op[ch, a, k])
-                occ_polar[a, k] = m
     if fill_bins > 0:
         src_o = r_obs.copy()
         src_g = r_gnd.copy()

@@ -283,14 +283,17 @@ class ParticleFilter:
         t["birth"] = t4 - t3
 
         # object-level refutation of the static hypotheses of regions that moved
-        refuted = self.refuter is not None and self.refuter.find(
+        # (the refuter when it found regions that moved, else None)
+        refuted = self.refuter
+        if refuted is not None and not refuted.find(
             zo, m_free_prev, timestamp_us, self.kx, self.ky
-        )
-        if refuted and self.refuter is not None:
+        ):
+            refuted = None
+        if refuted is not None:
             R.refute_static_kernel(
-                self.refuter.cells, self.cell_start, svx, svy, sw, self.rho_p, self.born_start,
-                bvx, bvy, bw, self.rho_b, cfg.dynamic_speed_mps, self.refuter.cell_vx,
-                self.refuter.cell_vy, self.refuter.gate_mps,
+                refuted.cells, self.cell_start, svx, svy, sw, self.rho_p, self.born_start,
+                bvx, bvy, bw, self.rho_b, cfg.dynamic_speed_mps, refuted.cell_vx,
+                refuted.cell_vy, refuted.gate_mps,
             )  # fmt: skip
         t4r = time.perf_counter()
         t["refute"] = t4r - t4
@@ -299,9 +302,9 @@ class ParticleFilter:
         # the moments of the cells whose weights the refutation changed, again
         self.moments = None
         if compute_moments:
-            if refuted and self.refuter is not None:
+            if refuted is not None:
                 K.moments_cells_kernel(
-                    self.refuter.cells, self.cell_start, svx, svy, sw, self.ratio,
+                    refuted.cells, self.cell_start, svx, svy, sw, self.ratio,
                     cfg.dynamic_speed_mps, cfg.dynamic_mahalanobis_sq,
                     cfg.velocity_cov_floor_mps2, self._mean, self._cov, self._pi,
                 )  # fmt: skip

@@ -45,6 +45,9 @@ def train_cmd(
     max_keyframes: int | None = typer.Option(
         None, "--max-keyframes", help="Train on the first N keyframes of the split only."
     ),
+    workers: int = typer.Option(
+        0, "--workers", help="DataLoader worker processes decoding the images (0: in process)."
+    ),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Write no event files."),
 ) -> None:
     """Train the camera model on a split (DDP when launched with torchrun)."""
@@ -61,6 +64,7 @@ def train_cmd(
         epochs=epochs,
         seed=seed,
         checkpoint_every=checkpoint_every,
+        workers=workers,
         device=device,
         tensorboard=not no_tensorboard,
         resume=resume,

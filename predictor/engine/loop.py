@@ -272,6 +272,11 @@ def fit(
             batches = epoch_batches(
                 num_samples, batch_size, config.seed, epoch, dist_info.rank, dist_info.world_size
             )
+            # a dataset that draws per-epoch randomness (augmentation) learns the epoch
+            # before the workers of this epoch's loader start
+            set_epoch = getattr(dataset, "set_epoch", None)
+            if callable(set_epoch):
+                set_epoch(epoch)
             loader = DataLoader(
                 dataset,
                 batch_sampler=batches[batch_in_epoch:],

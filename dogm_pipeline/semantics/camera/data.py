@@ -116,10 +116,11 @@ class CameraKeyframes(Dataset):
         max_keyframes: keep only the first N keyframes (in scene order).
         depth_targets: also make the LiDAR depth-bin targets of the feature pixels
             (training with ``optim.depth_weight > 0``); else they are all ``NO_DEPTH``.
+        seed: seed of the augmentation.
 
-    Training draws its augmentation from the global torch RNG (one seed per sample), which
-    the training checkpoint holds: a resumed run draws the same augmentation (exact with
-    DataLoader workers 0).
+    The augmentation of a sample is drawn from (``seed``, epoch, index) alone (the training
+    loop calls :meth:`set_epoch`): the same in any DataLoader worker and after a resume,
+    whatever the number of workers.
     """
 
     def __init__(
@@ -131,8 +132,11 @@ class CameraKeyframes(Dataset):
         augment: bool = False,
         max_keyframes: int | None = None,
         depth_targets: bool = False,
+        seed: int = 0,
     ):
         self.reader = reader
+        self.seed = int(seed)
+        self.epoch = 0
         self.run = run
         self.augment = augment
         self.depth_targets = depth_targets
@@ -146,6 +150,10 @@ class CameraKeyframes(Dataset):
 
     def __len__(self) -> int:
         return len(self.refs)
+
+    def set_epoch(self, epoch: int) -> None:
+        """The epoch whose augmentation :meth:`__getitem__` draws."""
+        self.epoch = int(epoch)
 
     def keyframe(self, i: int) -> Keyframe:
         name, k = self.refs[i]
@@ -167,7 +175,7 @@ class CameraKeyframes(Dataset):
         cams = self.cameras(keyframe)
         lift, aug = self.run.model.lift, self.run.augment
         if self.augment:
-            rng = np.random.default_rng(int(torch.randint(0, 2**62, (1,)).item()))
+            rng = np.random.default_rng((self.seed, self.epoch, i))
             keep = np.sort(rng.choice(len(cams), size=aug.cameras_kept, replace=False))
             cams = tuple(cams[j] for j in keep)
             transforms = [sample_transform((c.width_px, c.height_px), lift, aug, rng) for c in cams]

@@ -194,6 +194,7 @@ def train_camera(
         augment=True,
         max_keyframes=max_keyframes,
         depth_targets=run.optim.depth_weight > 0,
+        seed=config.seed,
     )
     result = fit(
         CameraTask(run, total_steps=run_steps(config, len(dataset), run.optim.batch_size)),

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import pytest
 import torch
 
@@ -48,3 +49,46 @@ def test_tiny_overfits_a_handful_of_keyframes(tmp_path, tmp_path_factory) -> Non
     report = evaluate_camera(result.model, run, few, EvalConfig(device="cpu"), split=None)  # type: ignore[arg-type]
     assert report["keyframes"] == 2 and report["union"] > 0
     assert report["iou"] > 0.8, (report["iou"], result.losses[::10])
+
+
+def test_resume_with_loader_workers_is_exact(tmp_path, tmp_path_factory) -> None:
+    """The augmentation comes from (seed, epoch, index) alone: 4 steps in process and 2 + 2
+    steps with a DataLoader worker, resumed, give the same weights bit for bit."""
+    world = synthetic_world("one-scene-4s", tmp_path_factory)
+    run = camera_preset("tiny").with_batch_size(2)
+    reader = NuScenesReader(world.dataroot, SYNTH_VERSION)
+
+    def train(out: str, steps: int, workers: int, resume: bool = False) -> dict[str, torch.Tensor]:
+        data = CameraKeyframes(reader, run, max_keyframes=5, augment=True, seed=3)
+        config = TrainConfig(
+            steps=steps, seed=3, workers=workers, resume=resume, tensorboard=False, device="cpu"
+        )
+        result = fit(
+            CameraTask(run, total_steps=4),
+            data,
+            tmp_path / out,
+            config,
+            collate_fn=collate_keyframes,
+        )
+        assert result.model is not None
+        return result.model.state_dict()
+
+    straight = train("a", 4, workers=0)  # 5 keyframes, batch 2: the run crosses an epoch
+    train("b", 2, workers=1)
+    resumed = train("b", 4, workers=1, resume=True)
+    assert straight.keys() == resumed.keys()
+    for name, value in straight.items():
+        assert torch.equal(value, resumed[name]), name
+
+
+def test_augmentation_is_drawn_per_seed_epoch_and_index(tmp_path_factory) -> None:
+    world = synthetic_world("one-scene-4s", tmp_path_factory)
+    reader = NuScenesReader(world.dataroot, SYNTH_VERSION)
+    run = camera_preset("tiny")
+    a = CameraKeyframes(reader, run, max_keyframes=2, augment=True, seed=1)
+    b = CameraKeyframes(reader, run, max_keyframes=2, augment=True, seed=1)
+    first = a[1]["input_from_image"]
+    assert np.array_equal(first, b[1]["input_from_image"])  # another instance, same draw
+    a.set_epoch(1)
+    assert not np.array_equal(first, a[1]["input_from_image"])  # another epoch, another draw
+    assert not np.array_equal(first, b[0]["input_from_image"])

@@ -55,7 +55,7 @@ def test_train_evaluate_and_preprocess_with_the_camera_model(
     validation = json.loads((run / "validation.json").read_text())
     assert validation["split"] == "all" and validation["steps"] == 2
     assert set(validation["bands"]) == {"0-20 m", "20-35 m", "35-50 m"}
-    # a resumed run continues at its step
+    # a resumed run continues at its step (here with a DataLoader worker)
     assert "to step 3" in _invoke(
         "lss",
         "train",
@@ -72,6 +72,8 @@ def test_train_evaluate_and_preprocess_with_the_camera_model(
         "--val-split",
         "none",
         "--resume",
+        "--workers",
+        1,
         "--no-tensorboard",
     )
     report = json.loads(

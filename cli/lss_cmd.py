@@ -162,14 +162,24 @@ def bench_lss_cmd(
     keyframes: int = typer.Option(3, "--keyframes", help="Timed single-keyframe inferences."),
     batch_size: int | None = typer.Option(None, "--batch-size", help="Training batch."),
     device: str = typer.Option("auto", "--device", help="auto, cpu or cuda[:i]."),
+    dataroot: Path | None = typer.Option(
+        None, "--dataroot", help="Also time the training data pipeline on this dataroot."
+    ),
+    version: str = typer.Option("", "--version", help="Table folder of --dataroot."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON list."),
 ) -> None:
-    """Training keyframes/s and inference ms per keyframe (six cameras) of each preset."""
+    """Training keyframes/s and inference ms per keyframe (six cameras) of each preset, and
+    with --dataroot the data pipeline's keyframes/s per process (the workers it takes)."""
     from dogm_pipeline.semantics.camera import PRESETS, camera_preset
     from dogm_pipeline.semantics.camera.bench import BenchLssConfig, bench_lss
 
     config = BenchLssConfig(
-        train_steps=steps, inference_keyframes=keyframes, batch_size=batch_size, device=device
+        train_steps=steps,
+        inference_keyframes=keyframes,
+        batch_size=batch_size,
+        device=device,
+        dataroot=dataroot,
+        version=version,
     )
     reports = [bench_lss(camera_preset(name), config) for name in (preset or list(PRESETS))]
     if as_json:
@@ -187,6 +197,14 @@ def bench_lss_cmd(
             f"peak RSS {r['peak_rss_mb']:.0f} MB",
             highlight=False,
         )
+        if r["data"] is not None:
+            d = r["data"]
+            console.print(
+                f"  data pipeline ({d['keyframes']} keyframes of {dataroot}, augmented, one "
+                f"process): {d['keyframes_per_s']:.1f} keyframes/s; --workers "
+                f"{d['workers_to_feed']} keep the training step fed",
+                highlight=False,
+            )
 
 
 def register(app: typer.Typer, bench_app: typer.Typer) -> None:

@@ -142,24 +142,18 @@ def test_train_evaluate_and_preprocess_with_the_camera_model(
     assert 0.0 <= sem.min() and sem.max() <= 1.0 and sem.std() > 0
 
 
-def test_bench_lss_prints_both_splats() -> None:
-    out = json.loads(
-        _invoke(
-            "bench",
-            "lss",
-            "--preset",
-            "tiny",
-            "--steps",
-            1,
-            "--keyframes",
-            1,
-            "--batch-size",
-            1,
-            "--device",
-            "cpu",
-            "--json",
-        )
-    )
+def test_bench_lss_prints_both_splats_and_the_data_pipeline(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> None:
+    world = synthetic_world("one-scene-4s", tmp_path_factory).dataroot
+    args = ("bench", "lss", "--preset", "tiny", "--steps", 1, "--keyframes", 1)
+    args += ("--batch-size", 1, "--device", "cpu")
+    out = json.loads(_invoke(*args, "--json"))
     (r,) = out
     assert r["preset"] == "tiny" and r["train_keyframes_per_s"] > 0
     assert r["inference_ms_per_keyframe"] > 0 and r["splat"]["index_add_ms"] > 0
+    assert r["data"] is None
+    text = " ".join(_invoke(*args, "--dataroot", world, "--version", SYNTH_VERSION).split())
+    assert "data pipeline (8 keyframes of" in text and "keep the training step fed" in text
+    no_version = runner.invoke(app, [str(a) for a in (*args, "--dataroot", world)])
+    assert no_version.exit_code != 0 and "--version" in no_version.output

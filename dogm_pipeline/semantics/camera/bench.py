@@ -1,17 +1,23 @@
 """``dogm bench lss``: training keyframes/s and inference ms per keyframe (six cameras) of
-each preset, and the two splats timed on the preset's frustum.
+each preset, the two splats timed on the preset's frustum, and, given a dataroot, the
+training data pipeline (read, decode, augment, targets) per process.
 
-Inputs are random images with the nuScenes rig's calibration (the synthetic rig's copy of
-it), so that the frustum lands where real keyframes put it; the model is what is timed.
+The model's inputs are random images with the nuScenes rig's calibration (the synthetic
+rig's copy of it), so that the frustum lands where real keyframes put it; the model is what
+is timed. The data pipeline is timed on the dataroot's keyframes, in process: one
+DataLoader worker delivers about that rate, so the model's rate over it is the number of
+``--workers`` that keeps the model fed.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import resource
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -19,7 +25,7 @@ import torch
 from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.semantics.camera.augment import eval_transform
 from dogm_pipeline.semantics.camera.config import CameraRunConfig
-from dogm_pipeline.semantics.camera.data import CameraBatch
+from dogm_pipeline.semantics.camera.data import CameraBatch, CameraKeyframes
 from dogm_pipeline.semantics.camera.geometry import ego_points
 from dogm_pipeline.semantics.camera.network import LiftSplatShoot
 from dogm_pipeline.semantics.camera.splat import cell_ranks, splat_cumsum, splat_index_add
@@ -36,6 +42,9 @@ class BenchLssConfig:
         inference_keyframes: timed single-keyframe inferences (after one warm-up).
         batch_size: training batch (None: the preset's).
         device: ``auto``, ``cpu`` or ``cuda[:i]``.
+        dataroot, version: time the training data pipeline on this dataroot too (None:
+            the model only).
+        data_keyframes: timed training samples of the data pipeline (after one warm-up).
     """
 
     train_steps: int = 3
@@ -43,10 +52,17 @@ class BenchLssConfig:
     inference_keyframes: int = 3
     batch_size: int | None = None
     device: str = "auto"
+    dataroot: Path | None = None
+    version: str = ""
+    data_keyframes: int = 8
 
     def __post_init__(self) -> None:
         if self.train_steps < 1 or self.inference_keyframes < 1 or self.warmup_steps < 0:
             raise ConfigError("train_steps and inference_keyframes must be >= 1, warm-up >= 0")
+        if self.data_keyframes < 1:
+            raise ConfigError(f"data_keyframes must be >= 1, got {self.data_keyframes}")
+        if self.dataroot is not None and not self.version:
+            raise ConfigError("timing the data pipeline of a dataroot needs its --version")
 
 
 def rig_batch(
@@ -115,12 +131,34 @@ def bench_splat(run: CameraRunConfig, device: torch.device, repeats: int = 3) ->
     return out
 
 
+def bench_data(run: CameraRunConfig, config: BenchLssConfig) -> dict[str, Any]:
+    """Training samples per second of the data pipeline (the dataroot's first keyframes,
+    augmented, with their targets), in this process, after one warm-up sample (which
+    reads the scene's records)."""
+    from dogm_pipeline.sensors import NuScenesReader
+
+    assert config.dataroot is not None
+    reader = NuScenesReader(config.dataroot, config.version)
+    data = CameraKeyframes(reader, run, augment=True, max_keyframes=config.data_keyframes + 1)
+    if len(data) < 2:
+        raise ConfigError(f"{config.dataroot} has {len(data)} keyframes; timing needs >= 2")
+    data[0]
+    t0 = time.perf_counter()
+    for i in range(1, len(data)):
+        data[i]
+    elapsed = time.perf_counter() - t0
+    return {"keyframes": len(data) - 1, "keyframes_per_s": (len(data) - 1) / elapsed}
+
+
 def bench_lss(run: CameraRunConfig, config: BenchLssConfig) -> dict[str, Any]:
-    """Time training steps and single-keyframe inference of ``run``.
+    """Time training steps and single-keyframe inference of ``run`` (and its data
+    pipeline with ``config.dataroot``).
 
     Returns:
         preset, device, batch_size, parameters, train_keyframes_per_s, train_s_per_step,
-        inference_ms_per_keyframe, splat timings, peak memory, torch threads.
+        inference_ms_per_keyframe, splat timings, peak memory, torch threads; ``data``:
+        None, or keyframes, keyframes_per_s of the data pipeline and workers_to_feed (the
+        DataLoader workers whose rate reaches the training step's).
     """
     device = resolve_device(config.device)
     if config.batch_size is not None:
@@ -163,6 +201,12 @@ def bench_lss(run: CameraRunConfig, config: BenchLssConfig) -> dict[str, Any]:
             _sync(device)
             times.append(time.perf_counter() - t0)
     infer = sorted(times[1:])[len(times[1:]) // 2]
+    data = None
+    if config.dataroot is not None:
+        data = bench_data(run, config)
+        data["workers_to_feed"] = math.ceil(
+            run.optim.batch_size / train_s / data["keyframes_per_s"]
+        )
     return {
         "preset": run.preset,
         "device": str(device) if device.type == "cpu" else torch.cuda.get_device_name(device),
@@ -177,4 +221,5 @@ def bench_lss(run: CameraRunConfig, config: BenchLssConfig) -> dict[str, Any]:
         "peak_rss_mb": _peak_rss_mb(),
         "peak_cuda_mb": torch.cuda.max_memory_allocated(device) / 2**20 if use_amp else None,
         "bf16_autocast": use_amp,
+        "data": data,
     }

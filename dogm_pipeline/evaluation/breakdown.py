@@ -17,6 +17,11 @@ Situations (not exclusive, so shares may sum past 1):
     ``near_object_2m`` (within 2 m of a truth object's box), ``not_measured`` (occupied in
     the output but not in this sweep's measurement, z_occ < 0.5: remembered occupancy; only
     when the measurement is known).
+Movers are also counted by the previous state of their footprint: the previous state (as
+above) that holds most of the mover's occupied footprint cells, i.e. what it moved into. A
+mover that enters believed-free space (``free``) shows its motion where it enters; one
+that moves into cells it or another object hid (``occupied``, ``unknown``: a car driving
+away from the sensor, a car in a queue) leaves free space behind it only.
 Missed-mover causes (exclusive, the first that applies):
     ``little_support`` (an occupied footprint area below ``LITTLE_SUPPORT_M2``: few points
     on it), ``first_seconds`` (in view for less than 2 s), ``slow`` (< 2 m/s), ``far``
@@ -102,6 +107,9 @@ class Breakdown:
     movers_by_support: dict[str, list[int]] = field(
         default_factory=lambda: _table(MOVER_SUPPORT_BANDS)
     )
+    movers_by_previous: dict[str, list[int]] = field(
+        default_factory=lambda: _table(PREVIOUS_STATES)
+    )
     missed_by_cause: dict[str, int] = field(default_factory=lambda: dict.fromkeys(MISSED_CAUSES, 0))
 
     def add_static(
@@ -111,6 +119,7 @@ class Breakdown:
         previous: DogmFrame | None,
         near_objects: NDArray[np.bool_],
         measured: NDArray[np.bool_] | None,
+        previous_masks: dict[str, NDArray[np.bool_]] | None = None,
     ) -> None:
         """Add one frame's static cells ``static`` (H, W) bool (occupied static-world cells).
 
@@ -119,6 +128,8 @@ class Breakdown:
             previous: the previous keyframe's frame of the same scene (None: the first).
             near_objects: (H, W) bool, cells within NEAR_OBJECT_M of a truth object's box.
             measured: (H, W) bool, occupied in this sweep's measurement (None: unknown).
+            previous_masks: :func:`previous_state_masks` of (frame, previous) when the
+                caller has them (None: computed here).
         """
         st = frame.states
         dyn = static & (st[2] > st[1])
@@ -128,7 +139,9 @@ class Breakdown:
         for i, label in enumerate(STATIC_RANGE_BANDS):
             self.static_by_range[label][0] += int((labels == i).sum())
             self.static_by_range[label][1] += int((bad == i).sum())
-        for label, mask in previous_state_masks(frame, previous).items():
+        if previous_masks is None:
+            previous_masks = previous_state_masks(frame, previous)
+        for label, mask in previous_masks.items():
             self.static_by_previous[label][0] += int((static & mask).sum())
             self.static_by_previous[label][1] += int((dyn & mask).sum())
         situations = {
@@ -143,10 +156,18 @@ class Breakdown:
             self.static_by_situation[label][1] += int((dyn & mask).sum())
 
     def add_mover(
-        self, *, detected: bool, range_m: float, speed_mps: float, area_m2: float, in_view_s: float
+        self,
+        *,
+        detected: bool,
+        range_m: float,
+        speed_mps: float,
+        area_m2: float,
+        in_view_s: float,
+        previous_state: str,
     ) -> None:
         """Add one observed moving-vehicle keyframe (``area_m2``: its occupied footprint
-        area; ``in_view_s``: time since it came into view, NaN when unknown)."""
+        area; ``in_view_s``: time since it came into view, NaN when unknown;
+        ``previous_state``: one of PREVIOUS_STATES, see :func:`mover_previous_state`)."""
         missed = int(not detected)
         for table, value, edges, labels in (
             (self.movers_by_range, range_m, MOVER_RANGE_EDGES_M, MOVER_RANGE_BANDS),
@@ -156,6 +177,9 @@ class Breakdown:
             row = table[band_of(value, edges, labels)]
             row[0] += 1
             row[1] += missed
+        row = self.movers_by_previous[previous_state]
+        row[0] += 1
+        row[1] += missed
         if missed:
             self.missed_by_cause[missed_cause(area_m2, in_view_s, speed_mps, range_m)] += 1
 
@@ -172,6 +196,7 @@ class Breakdown:
             "moving_missed_by_range": _rates(self.movers_by_range, "missed", missed),
             "moving_missed_by_speed": _rates(self.movers_by_speed, "missed", missed),
             "moving_missed_by_support": _rates(self.movers_by_support, "missed", missed),
+            "moving_missed_by_previous_state": _rates(self.movers_by_previous, "missed", missed),
             "moving_missed_by_cause": dict(self.missed_by_cause),
         }
 
@@ -201,6 +226,15 @@ def missed_cause(area_m2: float, in_view_s: float, speed_mps: float, range_m: fl
     if range_m > FAR_M:
         return "far"
     return "other"
+
+
+def mover_previous_state(
+    footprint: NDArray[np.bool_], previous_masks: dict[str, NDArray[np.bool_]]
+) -> str:
+    """The one of PREVIOUS_STATES that holds most cells of ``footprint`` (H, W) bool (a
+    mover's occupied footprint cells); ties go to the earlier state of PREVIOUS_STATES."""
+    counts = [int((footprint & previous_masks[s]).sum()) for s in PREVIOUS_STATES]
+    return PREVIOUS_STATES[int(np.argmax(counts))]
 
 
 def ego_distance_m(frame: DogmFrame) -> NDArray[np.float64]:

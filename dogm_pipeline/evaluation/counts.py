@@ -40,8 +40,10 @@ the box edge):
         dynamic ones per band of range from the ego, per state of the same place at the
         previous keyframe and per situation (:mod:`.breakdown`), each row
         ``{"total", "dynamic", "rate", "share"}`` (share: of all false-dynamic cells);
-    moving_missed_by_{range,speed,support}: the observed moving-vehicle keyframes and the
-        missed ones per band, each row ``{"total", "missed", "rate", "share"}``;
+    moving_missed_by_{range,speed,support,previous_state}: the observed moving-vehicle
+        keyframes and the missed ones per band (previous_state: what most of the occupied
+        footprint was at the previous keyframe), each row ``{"total", "missed", "rate",
+        "share"}``;
         moving_missed_by_cause: the missed ones per first cause that applies.
 """
 

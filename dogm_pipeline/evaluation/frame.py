@@ -13,7 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from dogm_pipeline.evaluation.breakdown import NEAR_OBJECT_M
+from dogm_pipeline.evaluation.breakdown import (
+    NEAR_OBJECT_M,
+    mover_previous_state,
+    previous_state_masks,
+)
 from dogm_pipeline.evaluation.counts import EvalCounts
 from dogm_pipeline.evaluation.pictures import KeyframePictures
 from dogm_pipeline.filter.frames import DogmFrame
@@ -129,6 +133,8 @@ def score_frame(
     counts.keyframes += 1
     half = 0.5 * grid.length_m
     missed: list[TruthObject] = []
+    #: what the previous keyframe said at each cell's world place (computed when needed)
+    previous_masks: dict[str, NDArray[np.bool_]] | None = None
     for ob in objects:
         if ob.kind == "other":
             continue
@@ -146,12 +152,15 @@ def score_frame(
             share = st[2][m].sum() / max(float((st[1] + st[2])[m].sum()), 1e-12)
             detected = bool(share >= 0.5)
             counts.moving_detected += int(detected)
+            if previous_masks is None:
+                previous_masks = previous_state_masks(frame, ctx.previous)
             counts.breakdown.add_mover(
                 detected=detected,
                 range_m=float(np.hypot(ob.box[0] - center[0], ob.box[1] - center[1])),
                 speed_mps=float(np.hypot(*ob.velocity)),
                 area_m2=float(m.sum()) * grid.resolution_m**2,
                 in_view_s=ob.in_view_s,
+                previous_state=mover_previous_state(m, previous_masks),
             )
             if not detected:
                 missed.append(ob)
@@ -187,7 +196,9 @@ def score_frame(
         counts.static_cells += int(static.sum())
         counts.static_dynamic += int((static & dyn).sum())
         near = box_mask(grid, center, grown_boxes(object_boxes, NEAR_OBJECT_M))
-        counts.breakdown.add_static(frame, static, ctx.previous, near, ctx.measured)
+        counts.breakdown.add_static(
+            frame, static, ctx.previous, near, ctx.measured, previous_masks=previous_masks
+        )
     if pictures is not None:
         false_dynamic = static & dyn if static is not None else np.zeros(grid.shape, bool)
         pictures.offer(ctx.scene, frame, objects, missed, false_dynamic)

@@ -18,6 +18,7 @@ from dogm_pipeline.evaluation.breakdown import (
     band_labels,
     band_of,
     missed_cause,
+    mover_previous_state,
     previous_state_masks,
 )
 from dogm_pipeline.evaluation.frame import FrameContext, TruthObject, score_frame
@@ -110,9 +111,19 @@ def test_missed_movers_by_band_and_first_cause():
         (1.0, 5.0, 8.0, 35.0), (1.0, 5.0, 8.0, 10.0), (1.0, math.nan, 8.0, 10.0),
     ]] == ["little_support", "first_seconds", "slow", "far", "other", "other"]  # fmt: skip
     b = Breakdown()
-    b.add_mover(detected=True, range_m=12.0, speed_mps=6.0, area_m2=3.0, in_view_s=4.0)
-    b.add_mover(detected=False, range_m=25.0, speed_mps=1.0, area_m2=1.0, in_view_s=4.0)
+    b.add_mover(
+        detected=True, range_m=12.0, speed_mps=6.0, area_m2=3.0, in_view_s=4.0,
+        previous_state="free",
+    )  # fmt: skip
+    b.add_mover(
+        detected=False, range_m=25.0, speed_mps=1.0, area_m2=1.0, in_view_s=4.0,
+        previous_state="unknown",
+    )  # fmt: skip
     rep = b.report()
+    by_previous = rep["moving_missed_by_previous_state"]
+    assert set(by_previous) == set(PREVIOUS_STATES)
+    assert by_previous["free"] == {"total": 1, "missed": 0, "rate": 0.0, "share": 0.0}
+    assert by_previous["unknown"] == {"total": 1, "missed": 1, "rate": 1.0, "share": 1.0}
     assert rep["moving_missed_by_range"]["10-20 m"] == {
         "total": 1, "missed": 0, "rate": 0.0, "share": 0.0,
     }  # fmt: skip
@@ -150,6 +161,9 @@ def test_score_frame_fills_the_breakdown_and_offers_the_worst_frames(tmp_path):
     assert rep["static_false_dynamic_rate"] == pytest.approx(1 / 3)
     assert rep["static_false_dynamic_by_range"]["5-10 m"]["dynamic"] == n_wall
     assert rep["moving_missed_by_cause"]["other"] == 3
+    # the first keyframe has no previous state; then the car stands in its own old cells
+    by_previous = rep["moving_missed_by_previous_state"]
+    assert by_previous["first_keyframe"]["missed"] == 1 and by_previous["occupied"]["missed"] == 2
     assert set(rep["static_false_dynamic_by_range"]) == set(STATIC_RANGE_BANDS)
     paths = pictures.write(tmp_path / "pics")
     assert len(paths) == 1 and paths[0].is_file() and paths[0].stat().st_size > 1000
@@ -161,3 +175,21 @@ def test_score_frame_fills_the_breakdown_and_offers_the_worst_frames(tmp_path):
             "false_dynamic_static_cells": n_wall, "missed_movers": 1,
         }
     ]  # fmt: skip
+
+
+def test_a_mover_is_counted_under_what_most_of_its_footprint_moved_into():
+    shape = (4, 4)
+    free = np.zeros(shape, bool)
+    free[:, :2] = True
+    unknown = ~free
+    masks = {st: np.zeros(shape, bool) for st in PREVIOUS_STATES}
+    masks["free"], masks["unknown"] = free, unknown
+    footprint = np.zeros(shape, bool)
+    footprint[0, 1:4] = True  # one cell in believed-free space, two in unseen space
+    assert mover_previous_state(footprint, masks) == "unknown"
+    footprint[1, 0:2] = True  # now three and two
+    assert mover_previous_state(footprint, masks) == "free"
+    footprint[0, 3] = False
+    footprint[1, 3] = True
+    footprint[1, 1] = False  # two and two: the tie goes to the earlier state, "unknown"
+    assert mover_previous_state(footprint, masks) == "unknown"

@@ -179,7 +179,9 @@ def fit(
 
     Args:
         task: model, optimiser, loss and logging of the stage.
-        dataset: map-style Dataset of samples.
+        dataset: map-style Dataset of samples; one with a ``set_epoch(epoch)`` method is
+            told each epoch before its loader starts (per-epoch augmentation that does not
+            depend on the worker or on a resume).
         out_dir: run directory (created); holds run.json, checkpoint.pt, tensorboard/.
         config: steps/epochs, seed, checkpointing, device.
         collate_fn: samples -> batch.

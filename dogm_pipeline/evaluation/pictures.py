@@ -115,7 +115,9 @@ class KeyframePictures:
                 )  # fmt: skip
             for kind, detected, corners in k.boxes:
                 colour = (
-                    "#ff2020" if kind == "moving" and not detected else colours.get(kind, "#909090")
+                    "#ff2020"
+                    if kind == "moving" and not detected
+                    else colours.get(kind, colours["other"])
                 )
                 loop = np.vstack([corners, corners[:1]])
                 ax.plot(loop[:, 0], loop[:, 1], color=colour, lw=1.2 if kind != "other" else 0.6)

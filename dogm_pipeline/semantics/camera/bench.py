@@ -12,6 +12,7 @@ DataLoader worker delivers about that rate, so the model's rate over it is the n
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import resource
 import sys
@@ -30,6 +31,7 @@ from dogm_pipeline.semantics.camera.geometry import ego_points
 from dogm_pipeline.semantics.camera.network import LiftSplatShoot
 from dogm_pipeline.semantics.camera.splat import cell_ranks, splat_cumsum, splat_index_add
 from dogm_pipeline.semantics.camera.training import CameraTask
+from dogm_pipeline.sensors import NuScenesReader
 from predictor.engine import resolve_device
 
 
@@ -131,14 +133,19 @@ def bench_splat(run: CameraRunConfig, device: torch.device, repeats: int = 3) ->
     return out
 
 
+@functools.lru_cache(maxsize=1)
+def _reader(dataroot: Path, version: str) -> NuScenesReader:
+    """The dataroot's reader, opened once for every preset timed (the devkit loads all the
+    tables of a version: tens of seconds on trainval)."""
+    return NuScenesReader(dataroot, version)
+
+
 def bench_data(run: CameraRunConfig, config: BenchLssConfig) -> dict[str, Any]:
     """Training samples per second of the data pipeline (the dataroot's first keyframes,
     augmented, with their targets), in this process, after one warm-up sample (which
     reads the scene's records)."""
-    from dogm_pipeline.sensors import NuScenesReader
-
     assert config.dataroot is not None
-    reader = NuScenesReader(config.dataroot, config.version)
+    reader = _reader(config.dataroot, config.version)
     data = CameraKeyframes(reader, run, augment=True, max_keyframes=config.data_keyframes + 1)
     if len(data) < 2:
         raise ConfigError(f"{config.dataroot} has {len(data)} keyframes; timing needs >= 2")

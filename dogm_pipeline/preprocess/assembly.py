@@ -38,30 +38,6 @@ def _object(values: Sequence[str]) -> NDArray[np.object_]:
     return out
 
 
-def stack_as(arrays: Sequence[NDArray[Any]], dtype: type[np.generic]) -> NDArray[Any]:
-    """(N, ...) ``arrays`` stacked and cast to ``dtype`` frame by frame: the values of
-    ``np.stack(arrays).astype(dtype)`` without the full-size intermediate of the source dtype.
-
-    float32 -> float16 goes through torch's cast (vectorised; numpy 1.x converts element by
-    element in software, an order of magnitude slower): both round to nearest even, so the
-    bits are the same (tests/preprocess/test_assembly_cast.py).
-    """
-    if not arrays:
-        return np.stack(arrays).astype(dtype)
-    out = np.empty((len(arrays), *np.shape(arrays[0])), dtype)
-    half = out.dtype == np.float16
-    if half:
-        import torch  # the camera stage imports it anyway; once per process
-    for i, a in enumerate(arrays):
-        if np.shape(a) != out.shape[1:]:
-            raise ValueError(f"frame {i} has shape {np.shape(a)}, frame 0 {out.shape[1:]}")
-        if half and a.dtype == np.float32:
-            torch.from_numpy(out[i]).copy_(torch.from_numpy(np.ascontiguousarray(a)))
-        else:
-            out[i] = a
-    return out
-
-
 def window_truth(
     scene: SceneRecord, window_in_scene: int, config: GroundTruthConfig
 ) -> WindowTruth:
@@ -134,12 +110,13 @@ def scene_frame_truth(
 
 def scene_truth_arrays(
     scene: SceneRecord, grids: Sequence[tuple[GridSpec, FlatPose]], config: GroundTruthConfig
-) -> dict[str, NDArray[Any]]:
-    """The ground truth of a scene on its filter grids by its ``scenes/<name>/`` array names."""
+) -> dict[str, Any]:
+    """The ground truth of a scene on its filter grids by its ``scenes/<name>/`` array names
+    (``vehicle`` and ``instance`` as lists of their keyframes' arrays)."""
     tokens, truths = scene_frame_truth(scene, grids, config)
     return {
-        "vehicle": stack_as([t.vehicle for t in truths], np.float16),
-        "instance": np.stack([t.instance for t in truths]),
+        "vehicle": [t.vehicle for t in truths],
+        "instance": [t.instance for t in truths],
         "instance_token": _object(tokens),
     }
 
@@ -147,16 +124,17 @@ def scene_truth_arrays(
 def build_scene_arrays(
     scene: SceneRecord, frames: Sequence[Any], config: PreprocessConfig
 ) -> SceneArrays:
-    """Full-resolution per-keyframe arrays of a scene in the filter's frame."""
+    """Full-resolution per-keyframe arrays of a scene in the filter's frame, the grids as
+    lists of their keyframes' arrays (the store writes them keyframe by keyframe)."""
     with stage("ground_truth"):
         grids = [(f.grid, f.grid_pose) for f in frames]
         truth = scene_truth_arrays(scene, grids, config.ground_truth)
     grid = frames[0].grid if frames else config.filter.grid
     return SceneArrays(
-        states=stack_as([f.states for f in frames], np.float16),
-        velocity=stack_as([f.velocity for f in frames], np.float16),
-        velocity_cov=stack_as([f.velocity_cov for f in frames], np.float16),
-        velocity_valid=np.stack([f.velocity_valid for f in frames]),
+        states=[f.states for f in frames],
+        velocity=[f.velocity for f in frames],
+        velocity_cov=[f.velocity_cov for f in frames],
+        velocity_valid=[f.velocity_valid for f in frames],
         **truth,
         grid_pose=np.array([_pose_array(f.grid_pose) for f in frames], np.float64).reshape(
             -1, len(v1.POSE_FIELDS)

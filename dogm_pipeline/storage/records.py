@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -13,6 +14,11 @@ from numpy.typing import NDArray
 @dataclass(frozen=True, kw_only=True)
 class SceneArrays:
     """Per-keyframe arrays of one scene in the filter's frame (K keyframes, H x W filter grid).
+
+    An array with a keyframe axis is a (K, ...) numpy array or the list of its K keyframes'
+    arrays (any float dtype for the float ones), which the store writes one keyframe at a
+    time, cast to the stored dtype, so that the (K, ...) array is never made: for a 20 s
+    scene the four filter grids are 0.5 GB (docs/throughput.md).
 
     Attributes:
         states: (K, 4, H, W) float probabilities free, static, dynamic, unknown.
@@ -29,12 +35,12 @@ class SceneArrays:
         attributes: extra scene attributes (grid size, resolution, lidar rate, sweeps).
     """
 
-    states: NDArray[Any]
-    velocity: NDArray[Any]
-    velocity_cov: NDArray[Any]
-    velocity_valid: NDArray[np.bool_]
-    vehicle: NDArray[Any]
-    instance: NDArray[np.int32]
+    states: NDArray[Any] | Sequence[NDArray[Any]]
+    velocity: NDArray[Any] | Sequence[NDArray[Any]]
+    velocity_cov: NDArray[Any] | Sequence[NDArray[Any]]
+    velocity_valid: NDArray[np.bool_] | Sequence[NDArray[np.bool_]]
+    vehicle: NDArray[Any] | Sequence[NDArray[Any]]
+    instance: NDArray[np.int32] | Sequence[NDArray[np.int32]]
     instance_token: NDArray[np.object_]
     grid_pose: NDArray[np.float64]
     ego_pose: NDArray[np.float64]
@@ -42,7 +48,7 @@ class SceneArrays:
     sample_token: NDArray[np.object_]
     attributes: dict[str, Any]
 
-    def fields(self) -> dict[str, NDArray[Any]]:
+    def fields(self) -> dict[str, NDArray[Any] | Sequence[NDArray[Any]]]:
         """The arrays by their ``scenes/<name>/`` array name."""
         return {
             f.name: getattr(self, f.name)

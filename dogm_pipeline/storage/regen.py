@@ -34,6 +34,7 @@ from dogm_pipeline.storage.zarr_store import (
     create_array,
     update_root_attributes,
     writable_array,
+    write_scene_array,
 )
 
 #: The window arrays that regen-flow recomputes.
@@ -119,11 +120,7 @@ def stage_scene(path: Path, scene: str, values: Mapping[str, Any]) -> None:
     """Stage a scene's recomputed ``vehicle``, ``instance`` and ``instance_token``."""
     group = zarr.open_group(str(path / STAGING / v1.SCENES_GROUP / scene), mode="w", zarr_format=3)
     for name in SCENE_GROUND_TRUTH_ARRAYS:
-        spec = v1.scene_array(name)
-        data = as_stored(spec, values[name])
-        arr = create_array(group, spec, tuple(data.shape))
-        if data.size:
-            arr[...] = data
+        write_scene_array(group, v1.scene_array(name), values[name])
 
 
 def _staged_arrays(path: Path) -> list[str]:

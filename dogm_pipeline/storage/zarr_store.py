@@ -81,11 +81,66 @@ def writable_array(group: zarr.Group, name: str) -> zarr.Array:
 
 
 def as_stored(spec: v1.ArraySpec, value: Any) -> NDArray[Any]:
-    """``value`` in the dtype the schema declares for ``spec`` (strings as an object array)."""
+    """``value`` in the dtype the schema declares for ``spec`` (strings as an object array);
+    no copy when it has that dtype already."""
     if spec.dtype == "string":
         return np.asarray(value, dtype=object)
-    # no copy when the value already has the stored dtype (the scene arrays: hundreds of MB)
-    return np.asarray(value).astype(spec.dtype, copy=False)
+    a = np.asarray(value)
+    if a.dtype == np.dtype(spec.dtype):
+        return a
+    out = np.empty(a.shape, spec.dtype)
+    _cast_into(a, out)
+    return out
+
+
+def _cast_into(a: NDArray[Any], out: NDArray[Any]) -> None:
+    """``out[...] = a`` (the same shape). float32 -> float16 goes through torch's cast
+    (vectorised; numpy 1.x converts element by element in software, an order of magnitude
+    slower): both round to nearest even, so the bits are numpy's
+    (tests/storage/test_stored_cast.py)."""
+    if out.dtype == np.float16 and a.dtype == np.float32 and a.size:
+        import torch  # a dependency of the package; imported once per process
+
+        torch.from_numpy(out).copy_(torch.from_numpy(np.ascontiguousarray(a)))
+    else:
+        out[...] = a
+
+
+#: Bytes of stored keyframes that :func:`write_scene_array` hands to zarr at a time: a few
+#: chunks, which zarr compresses in parallel, in a buffer small enough to be reused
+_KEYFRAME_BATCH_BYTES = 16 * 2**20
+
+
+def write_scene_array(
+    group: zarr.Group, spec: v1.ArraySpec, value: NDArray[Any] | Sequence[NDArray[Any]]
+) -> None:
+    """Create the scene array of ``spec`` in ``group`` and write ``value``: a numpy array, or
+    the list of its keyframes' arrays, cast into the stored dtype a few keyframes (chunks) at
+    a time, so that the (K, ...) array is never made (see :class:`SceneArrays`)."""
+    if isinstance(value, np.ndarray) or spec.dtype == "string":
+        data = as_stored(spec, value)
+        arr = create_array(group, spec, tuple(data.shape))
+        if data.size:
+            arr[...] = data
+        return
+    if not len(value):
+        raise ValueError(f"scene array {spec.name}: a list of keyframes needs at least one")
+    first = np.shape(value[0])
+    for k, frame in enumerate(value):
+        if np.shape(frame) != first:
+            raise ValueError(
+                f"scene array {spec.name}: keyframe {k} has shape {np.shape(frame)}, "
+                f"keyframe 0 {first}"
+            )
+    arr = create_array(group, spec, (len(value), *first))
+    frame_bytes = max(1, int(np.prod(first)) * np.dtype(spec.dtype).itemsize)
+    per_batch = min(len(value), max(1, _KEYFRAME_BATCH_BYTES // frame_bytes))
+    batch = np.empty((per_batch, *first), spec.dtype)
+    for start in range(0, len(value), per_batch):
+        frames = value[start : start + per_batch]
+        for i, frame in enumerate(frames):
+            _cast_into(np.asarray(frame), batch[i])
+        arr[start : start + len(frames)] = batch[: len(frames)]
 
 
 def _object(values: Sequence[str]) -> NDArray[np.object_]:
@@ -319,10 +374,7 @@ def commit_scene(path: Path, plan: v1.SceneEntry, scene: SceneArrays) -> None:
     group = zarr.open_group(str(staging), mode="w", zarr_format=3)
     values = scene.fields()
     for spec in v1.SCENE_ARRAYS:
-        data = as_stored(spec, values[spec.name])
-        arr = create_array(group, spec, tuple(data.shape))
-        if data.size:
-            arr[...] = data
+        write_scene_array(group, spec, values[spec.name])
     try:
         checksums = v1.scene_record(path, plan, staging)
     except FileNotFoundError as exc:

@@ -195,3 +195,45 @@ def test_creation_is_atomic_and_stray_temporaries_are_cleaned(tmp_path: Path) ->
         "scene-0000.partial",
         "zarr.json.0123abcd.partial",
     ]
+
+
+def test_a_scene_written_keyframe_by_keyframe_is_the_stacked_scene(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import dataclasses
+
+    import zarr
+
+    from data_schemas import v1
+    from dogm_pipeline.storage import zarr_store
+
+    # batches of 1 (states, instance), 3 (vehicle) and 6 (velocity_valid) of the 8 keyframes
+    monkeypatch.setattr(zarr_store, "_KEYFRAME_BATCH_BYTES", 7000)
+    rng = np.random.default_rng(3)
+    stacked = make_scene(8)
+    stacked = dataclasses.replace(
+        stacked,
+        states=rng.random(stacked.states.shape, dtype=np.float32),
+        velocity_valid=rng.random(stacked.velocity_valid.shape) < 0.5,
+        instance=rng.integers(0, 3, stacked.instance.shape, dtype=np.int32),
+    )
+    names = ("states", "velocity", "velocity_cov", "velocity_valid", "vehicle", "instance")
+    by_keyframe = dataclasses.replace(stacked, **{n: list(getattr(stacked, n)) for n in names})
+    records = []
+    for name, scene in (("a.zarr", stacked), ("b.zarr", by_keyframe)):
+        path = tmp_path / name
+        ps = plans(8)
+        create_store(path, ps, ATTRS)
+        begin_scene(path, ps[0])
+        for w in range(ps[0].num_windows):
+            write_window(open_windows(path), w, make_window(w))
+        commit_scene(path, ps[0], scene)
+        assert not validate_store(path)
+        group = zarr.open_group(str(path / v1.SCENES_GROUP / ps[0].name), mode="r")
+        records.append((group.attrs[v1.CHECKSUM_ATTRIBUTE], {n: group[n][...] for n in names}))
+    assert records[0][0] == records[1][0]  # the same chunk files, CRC for CRC
+    for n in names:
+        np.testing.assert_array_equal(records[0][1][n], records[1][1][n], err_msg=n)
+    torn = dataclasses.replace(by_keyframe, vehicle=[np.zeros((32, 32))] * 7 + [np.zeros((3, 3))])
+    with pytest.raises(ValueError, match="vehicle: keyframe 7 has shape"):
+        commit_scene(tmp_path / "b.zarr", plans(8)[0], torn)

@@ -1,11 +1,11 @@
-"""The frame-by-frame float16 cast of the scene arrays equals numpy's astype bit for bit."""
+"""The float16 cast of the stored arrays equals numpy's astype bit for bit."""
 
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from dogm_pipeline.preprocess.assembly import stack_as
+from data_schemas import v1
+from dogm_pipeline.storage.zarr_store import as_stored
 
 
 def _awkward_float32(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -23,17 +23,22 @@ def _awkward_float32(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def test_float16_cast_is_numpys_bit_for_bit() -> None:
+    spec = v1.scene_array("states")
+    assert spec.dtype == "float16"
     values = _awkward_float32(np.random.default_rng(0), 600_000)
-    frames = list(values[: values.size // 6 * 6].reshape(3, 2, -1))  # 3 frames of (2, M)
+    frame = values[: values.size // 2 * 2].reshape(2, -1)[:, ::-1]  # not contiguous either
     with np.errstate(over="ignore"):  # beyond float16's range: inf, in both
-        got = stack_as(frames, np.float16)
-        want = np.stack(frames).astype(np.float16)
-    assert got.dtype == np.float16
+        got = as_stored(spec, frame)
+        want = frame.astype(np.float16)
+    assert got.dtype == np.float16 and got.shape == want.shape
     np.testing.assert_array_equal(got.view(np.uint16), want.view(np.uint16))
 
 
-def test_other_casts_and_shapes() -> None:
-    frames = [np.arange(6, dtype=np.int64).reshape(2, 3) + k for k in range(2)]
-    np.testing.assert_array_equal(stack_as(frames, np.int32), np.stack(frames).astype(np.int32))
-    with pytest.raises(ValueError, match="frame 1 has shape"):
-        stack_as([np.zeros((2, 3), np.float32), np.zeros((1, 3), np.float32)], np.float16)
+def test_other_casts_copy_only_when_needed() -> None:
+    instance = v1.scene_array("instance")
+    ids = np.arange(6, dtype=np.int64).reshape(2, 3)
+    np.testing.assert_array_equal(as_stored(instance, ids), ids.astype(np.int32))
+    assert as_stored(instance, ids).dtype == np.int32
+    same = np.zeros((2, 3), np.int32)
+    assert as_stored(instance, same) is same
+    assert as_stored(v1.scene_array("states"), np.zeros((0, 4), np.float32)).dtype == np.float16

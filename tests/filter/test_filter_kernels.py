@@ -306,7 +306,11 @@ def test_dempster_combination_properties(pred, meas):
     mo2, mf2 = K.ds_combine(meas[0], meas[1], pred[0], pred[1])
     if 1.0 - (pred[0] * meas[1] + pred[1] * meas[0]) > 1e-6:
         assert math.isclose(mo, mo2, abs_tol=1e-9) and math.isclose(mf, mf2, abs_tol=1e-9)
-    assert -1e-12 <= mo <= 1 + 1e-12 and -1e-12 <= mf <= 1 + 1e-12 and mo + mf <= 1 + 1e-9
+    # near total conflict the rounding of 1 - m_O - m_F (~1e-16) is divided by the small
+    # normaliser: pred (1.19e-7, 1 - 1.19e-7) with meas (1, 0) gives m_O = 1 + 4e-10
+    norm = 1.0 - (pred[0] * meas[1] + pred[1] * meas[0])
+    tol = 1e-12 + (1e-15 / norm if norm > 1e-12 else 0.0)
+    assert -tol <= mo <= 1 + tol and -tol <= mf <= 1 + tol and mo + mf <= 1 + max(tol, 1e-9)
     vo, vf = K.ds_combine(pred[0], pred[1], 0.0, 0.0)
     assert vo == pred[0] and vf == pred[1]
     r = R.ds_combine_reference(

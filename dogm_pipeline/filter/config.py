@@ -247,6 +247,15 @@ class FilterConfig:
     #: shift misses only a few of them, a moved object's most, and still about half when
     #: it moves along a long visible side, which slides along itself (docs/filter.md)
     refutation_tolerance_cells: int = 1
+    #: where the tolerance applies, the regions up to 2 * refutation_bridge_cells coarse
+    #: cells apart are also matched as one group (labelled after a dilation by that many
+    #: cells), and a region that did not move alone moves with its group when the group
+    #: moved and the region's own best shift passes every test but the gain fraction. A
+    #: vehicle's returns break where glass, dark paint or the beam spacing leave a gap; a
+    #: piece shows a fraction of the motion, less than its share of the cells when it is a
+    #: side sliding along itself (scene-0916's bus at 2 Hz). A parked car keeps its own
+    #: best shift, zero, and stays (docs/filter.md). 0: off
+    refutation_bridge_cells: int = 1
     refutation_min_gain_fraction: float = 0.4
     #: where the tolerance applies (2 Hz keyframes): a region that moved left the place it
     #: came from, so the mismatch of a shift other than zero also counts, times this
@@ -355,6 +364,7 @@ class FilterConfig:
             ("refutation_min_gain_cells", 1, 2**30),
             ("refutation_min_entered_cells", 0, 2**30),
             ("refutation_tolerance_cells", 0, 1),
+            ("refutation_bridge_cells", 0, 4),
         ):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:

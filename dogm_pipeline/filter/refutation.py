@@ -44,6 +44,8 @@ With 2 Hz keyframes the reference is the previous keyframe; the search radius of
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numba import njit, prange
@@ -604,6 +606,20 @@ def manoeuvre_noise_kernel(  # type: ignore[no-untyped-def]
             vy[k] = np.float32(nvy)
 
 
+def bridged_regions(cur: NDArray[np.uint8], bridge_cells: int) -> tuple[NDArray[np.int32], int]:
+    """Labels (int32, 0: background) of the occupied cells of ``cur`` (h, w) uint8, 8-connected
+    after a dilation by ``bridge_cells`` (cells up to 2 x bridge_cells apart join one region;
+    the labels stay on the occupied cells), and their number."""
+    if bridge_cells <= 0:
+        return label_regions(cur)
+    grown = cur
+    for _ in range(bridge_cells):
+        grown = _dilate3(grown)
+    labels, n = label_regions(grown)
+    labels *= cur.astype(bool)
+    return labels, n
+
+
 def coarse_factor(resolution_m: float, cell_m: float) -> int:
     """Fine cells per coarse cell side: round(cell_m / resolution_m), at least 1."""
     return max(1, int(round(cell_m / resolution_m)))
@@ -660,6 +676,44 @@ class StaticRefuter:
         if best is None and self.history:
             best = 0
         return best
+
+    def _adopt_moved_groups(
+        self,
+        cur: NDArray[np.uint8],
+        motion: Callable[[NDArray[np.int32], int], tuple[NDArray[Any], ...]],
+        min_shift: float,
+    ) -> None:
+        """Where the gain fraction applies: the regions bridged into groups
+        (refutation_bridge_cells) are tested as groups too, and a region that did not move
+        alone moves with its group when the group moved and the region's own best shift
+        passes every test but the fraction (not zero, fast enough, the gain and the ratio).
+        A vehicle broken into pieces shows its motion as a whole; a piece shows a fraction
+        of it, less than its share of the cells when it is a side sliding along itself. A
+        parked car beside a mover keeps its own best shift, zero, and stays."""
+        cfg = self.config
+        groups, n_groups = bridged_regions(cur, cfg.refutation_bridge_cells)
+        moved_g, shift_g, _, ambiguous_g = motion(groups, n_groups)
+        if not moved_g.any():
+            return
+        occupied = cur.reshape(-1) > 0
+        group_of = np.zeros(self.regions + 1, np.int64)
+        group_of[self.labels.reshape(-1)[occupied]] = groups.reshape(-1)[occupied]
+        own = self.best_shift
+        m0, mb = self.mismatch[:, 0], self.mismatch[:, 1]
+        adopt = (
+            ~self.moved_regions
+            & moved_g[group_of]
+            & ((own != 0).any(axis=1))
+            & ((own * own).sum(axis=1) >= min_shift * min_shift)
+            & (m0 - mb >= cfg.refutation_min_gain_cells)
+            & (mb <= cfg.refutation_max_ratio * m0)
+        )
+        adopt[0] = False
+        if adopt.any():
+            g = group_of[adopt]
+            self.moved_regions = self.moved_regions | adopt
+            self.best_shift[adopt] = shift_g[g]
+            self.ambiguous[adopt] = ambiguous_g[g]
 
     def find(
         self,
@@ -719,14 +773,22 @@ class StaticRefuter:
                 else 0
             )
             self.tolerance = tol
-            self.moved_regions, self.best_shift, self.mismatch, self.ambiguous = region_motion_kernel(
-                self.labels, self.regions, ref, self.entered, shift, border,
-                cfg.refutation_min_cells, cfg.refutation_max_cells, cfg.refutation_min_gain_cells,
-                float(cfg.refutation_max_ratio), cfg.refutation_min_entered_cells,
-                float(min_shift * min_shift), tol,
-                float(cfg.refutation_min_gain_fraction) if tol else 0.0,
-                float(cfg.refutation_source_weight),
-            )  # fmt: skip
+
+            def motion(labels: NDArray[np.int32], n: int) -> tuple[NDArray[Any], ...]:
+                return region_motion_kernel(  # type: ignore[no-any-return]
+                    labels, n, ref, self.entered, shift, border,
+                    cfg.refutation_min_cells, cfg.refutation_max_cells,
+                    cfg.refutation_min_gain_cells, float(cfg.refutation_max_ratio),
+                    cfg.refutation_min_entered_cells, float(min_shift * min_shift), tol,
+                    float(cfg.refutation_min_gain_fraction) if tol else 0.0,
+                    float(cfg.refutation_source_weight),
+                )  # fmt: skip
+
+            self.moved_regions, self.best_shift, self.mismatch, self.ambiguous = motion(
+                self.labels, self.regions
+            )
+            if tol and cfg.refutation_bridge_cells > 0:
+                self._adopt_moved_groups(cur, motion, min_shift)
             self.moved = int(self.moved_regions.sum())
             if self.moved:
                 self.cells = moved_cells_kernel(self.labels, self.moved_regions, size, f)

@@ -625,3 +625,44 @@ def test_velocity_gate_only_where_the_shift_resolves_the_slowest_speed(dt_s, gat
         zo, _ = perfect_measurement(cfg.grid, (0.0, 0.0), box)
         off.find(zo.reshape(-1), free, int(round(t * 1e6)), 0, 0)
     assert off.moved and off.gate_mps == 0.0
+
+
+def _outline(shift: int, parked: bool) -> np.ndarray:
+    """(400 x 400 flat) occupied mass of FilterConfig.small(): a vehicle's rear face across
+    its motion and its side along it, one cell apart, moved ``shift`` columns; with
+    ``parked`` a parked car one cell beside the side."""
+    g = np.zeros((400, 400), np.float32)
+    g[200:214, 100 + shift : 102 + shift] = 1.0
+    g[200:202, 103 + shift : 143 + shift] = 1.0
+    if parked:
+        g[203:207, 120:141] = 1.0
+    return g.reshape(-1)
+
+
+@pytest.mark.parametrize("parked", [False, True])
+def test_a_side_moves_with_the_face_it_is_bridged_to_and_a_parked_car_stays(parked):
+    # at 2 Hz (tolerance 1, gain fraction 0.4) the side, sliding along itself by 12 cells,
+    # lowers its mismatch by 22 of its 80 cells (< 0.4): alone it does not move. Bridged
+    # to the rear face (which moves alone), the group moves, and the side with it. A parked
+    # car bridged into the group keeps its own best shift (zero) and never moves
+    found = {}
+    for bridge in (0, 1):
+        cfg = FilterConfig.small(refutation_bridge_cells=bridge)
+        ref = R.StaticRefuter(cfg)
+        free = np.full(cfg.num_cells, 0.8, np.float32)  # every occupied cell entered
+        ref.find(_outline(0, parked), free, 0, 0, 0)
+        ref.find(_outline(12, parked), free, 500_000, 0, 0)
+        assert ref.tolerance == 1
+        face, side = ref.labels[205, 112], ref.labels[200, 130]
+        assert face != side and ref.moved_regions[face]
+        assert tuple(ref.best_shift[side]) == (0, 12) and tuple(ref.mismatch[side]) == (22, 0)
+        found[bridge] = bool(ref.moved_regions[side])
+        if parked:
+            car = ref.labels[204, 121]
+            assert car not in (0, face, side) and not ref.moved_regions[car]
+            assert not np.isin(
+                ref.cells, np.flatnonzero(_outline(0, True) > _outline(0, False))
+            ).any()
+    assert not found[0]
+    # with the parked car in the group the group does not move, and the side stays as alone
+    assert found[1] == (not parked)

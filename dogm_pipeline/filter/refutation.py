@@ -24,8 +24,13 @@ Each cycle, on a coarse grid (``refutation_cell_m``, OR-pooled occupied measurem
 4. a tested region *moved* when its best shift is not zero, implies a speed of at least
    ``refutation_min_speed_mps`` (shift x cell / age: at 2 Hz one 0.2 m cell is 0.4 m/s, too
    slow to refute a 0.5 m/s threshold), lowers the zero shift's mismatch by at least
-   ``refutation_min_gain_cells`` and to at most ``refutation_max_ratio`` of it;
-5. in the fine cells of moved regions, the persistent and the new-born particles slower
+   ``refutation_min_gain_cells`` and to at most ``refutation_max_ratio`` of it (and, with
+   the tolerance, by ``refutation_min_gain_fraction`` of its cells);
+5. where the tolerance applies (2 Hz keyframes), regions up to ``2 x refutation_bridge_cells``
+   coarse cells apart are matched again as one group, and a region that did not move alone
+   moves with its group when the group moved and its own best shift passes every test of
+   step 4 but the gain fraction (a vehicle seen in pieces; ``_adopt_moved_groups``);
+6. in the fine cells of moved regions, the persistent and the new-born particles slower
    than ``dynamic_speed_mps`` (and, with ``refutation_velocity_gate`` and a reference old
    enough that the shift's resolution is finer than ``refutation_min_speed_mps``, those
    farther from the region's velocity, its best shift / age, than that resolution plus

@@ -696,24 +696,29 @@ class StaticRefuter:
         of it, less than its share of the cells when it is a side sliding along itself. A
         parked car beside a mover keeps its own best shift, zero, and stays."""
         cfg = self.config
-        groups, n_groups = bridged_regions(cur, cfg.refutation_bridge_cells)
-        moved_g, shift_g, _, ambiguous_g = motion(groups, n_groups)
-        if not moved_g.any():
-            return
-        occupied = cur.reshape(-1) > 0
-        group_of = np.zeros(self.regions + 1, np.int64)
-        group_of[self.labels.reshape(-1)[occupied]] = groups.reshape(-1)[occupied]
         own = self.best_shift
         m0, mb = self.mismatch[:, 0], self.mismatch[:, 1]
-        adopt = (
+        candidate = (
             ~self.moved_regions
-            & moved_g[group_of]
             & ((own != 0).any(axis=1))
             & ((own * own).sum(axis=1) >= min_shift * min_shift)
             & (m0 - mb >= cfg.refutation_min_gain_cells)
             & (mb <= cfg.refutation_max_ratio * m0)
         )
-        adopt[0] = False
+        candidate[0] = False
+        if not candidate.any():
+            return
+        groups, n_groups = bridged_regions(cur, cfg.refutation_bridge_cells)
+        occupied = cur.reshape(-1) > 0
+        group_of = np.zeros(self.regions + 1, np.int64)
+        group_of[self.labels.reshape(-1)[occupied]] = groups.reshape(-1)[occupied]
+        # a group of one region is that region: same cells, same test, same failure
+        members = np.bincount(group_of[1:], minlength=n_groups + 1)
+        candidate &= members[group_of] >= 2
+        if not candidate.any():
+            return
+        moved_g, shift_g, _, ambiguous_g = motion(groups, n_groups)
+        adopt = candidate & moved_g[group_of]
         if adopt.any():
             g = group_of[adopt]
             self.moved_regions = self.moved_regions | adopt

@@ -572,6 +572,9 @@ def test_refutation_removes_static_weight_from_a_moving_box_and_keeps_cell_masse
         ("refutation_max_cells", True),
         ("manoeuvre_accel_noise_mps2", -1.0),
         ("refutation_source_weight", -0.5),
+        ("refutation_bridge_cells", 5),
+        ("refutation_bridge_cells", -1),
+        ("refutation_bridge_cells", 1.5),
     ],
 )
 def test_config_rejects_bad_refutation_parameters(field, value):

@@ -157,3 +157,22 @@ def test_box_mask_window_matches_whole_grid():
         box_mask(grid, center, boxes), box_mask_reference(grid, center, boxes)
     )
     assert box_mask(grid, center, boxes).any()
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8, np.bool_])
+def test_shift_grid_is_the_cellwise_definition_and_writes_every_cell(dtype) -> None:
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        h, w = (int(v) for v in rng.integers(1, 12, 2))
+        g = (rng.random((h, w)) * 10).astype(dtype)
+        dkx, dky = (int(v) for v in rng.integers(-14, 15, 2))  # some beyond the grid
+        want = np.zeros_like(g)
+        for r in range(h):
+            for c in range(w):
+                if 0 <= r - dkx < h and 0 <= c - dky < w:
+                    want[r, c] = g[r - dkx, c - dky]
+        out = np.ones_like(g)  # garbage to be overwritten everywhere
+        np.testing.assert_array_equal(shift_grid(g, dkx, dky, out), want)
+        np.testing.assert_array_equal(out, want)
+    strided = (rng.random((6, 8)) * 10).astype(dtype)[:, ::2]
+    np.testing.assert_array_equal(shift_grid(strided, 0, 0), strided)

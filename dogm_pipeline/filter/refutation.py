@@ -468,16 +468,38 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
         best_shift[lab, 1] = bdc
         mism[lab, 0] = m0
         mism[lab, 1] = mb
-        # a moved region's shift must also imply a speed that refutes the slow particles
-        if (
-            (bdr != 0 or bdc != 0)
-            and bdr * bdr + bdc * bdc >= min_shift2
-            and m0 - mb >= max(min_gain, min_gain_fraction * n)
-            and mb <= max_ratio * m0
+        if _shows_motion(
+            bdr, bdc, m0, mb, min_shift2, max(min_gain, min_gain_fraction * n), max_ratio
         ):
             moved[lab] = True
             ambiguous[lab] = amb
     return moved, best_shift, mism, ambiguous
+
+
+@njit(cache=True, inline="always")
+def _shows_motion(dr, dc, m0, mb, min_shift2, min_gain, max_ratio):  # type: ignore[no-untyped-def]
+    """Step 4's test of a region's best shift (dr, dc) with mismatches m0 at zero and mb at
+    the shift: not zero, a speed that refutes the slow particles (squared length >=
+    min_shift2), a gain m0 - mb >= min_gain and mb <= max_ratio x m0."""
+    return (
+        (dr != 0 or dc != 0)
+        and dr * dr + dc * dc >= min_shift2
+        and m0 - mb >= min_gain
+        and mb <= max_ratio * m0
+    )
+
+
+@njit(cache=True)
+def shows_motion_each(shift, mism, min_shift2, min_gain, max_ratio):  # type: ignore[no-untyped-def]
+    """:func:`_shows_motion` of every region ((n + 1, 2) best shifts and mismatches at zero /
+    at the best, as region_motion_kernel returns them): (n + 1,) bool, index 0 False."""
+    out = np.zeros(shift.shape[0], np.bool_)
+    for lab in range(1, shift.shape[0]):
+        out[lab] = _shows_motion(
+            shift[lab, 0], shift[lab, 1], mism[lab, 0], mism[lab, 1], min_shift2, min_gain,
+            max_ratio,
+        )  # fmt: skip
+    return out
 
 
 @njit(cache=True, inline="always")
@@ -696,16 +718,11 @@ class StaticRefuter:
         of it, less than its share of the cells when it is a side sliding along itself. A
         parked car beside a mover keeps its own best shift, zero, and stays."""
         cfg = self.config
-        own = self.best_shift
-        m0, mb = self.mismatch[:, 0], self.mismatch[:, 1]
-        candidate = (
-            ~self.moved_regions
-            & ((own != 0).any(axis=1))
-            & ((own * own).sum(axis=1) >= min_shift * min_shift)
-            & (m0 - mb >= cfg.refutation_min_gain_cells)
-            & (mb <= cfg.refutation_max_ratio * m0)
-        )
-        candidate[0] = False
+        # every test but the fraction (the kernel's own test with the fraction's term dropped)
+        candidate = ~self.moved_regions & shows_motion_each(
+            self.best_shift, self.mismatch, float(min_shift * min_shift),
+            float(cfg.refutation_min_gain_cells), float(cfg.refutation_max_ratio),
+        )  # fmt: skip
         if not candidate.any():
             return
         groups, n_groups = bridged_regions(cur, cfg.refutation_bridge_cells)

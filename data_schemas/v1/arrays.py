@@ -25,7 +25,7 @@ from data_schemas.v1.codecs import (
     BLOSC_ZSTD1,
     BLOSC_ZSTD3,
     CHUNK_KEY_SEPARATOR,
-    WRITER_LEVELS,
+    WRITER_CHOICES,
     CodecSpec,
 )
 from data_schemas.v1.layout import (
@@ -534,7 +534,7 @@ def schema_as_dict() -> dict[str, Any]:
         "covariance_fields": list(COVARIANCE_FIELDS),
         "chunk_key_separator": CHUNK_KEY_SEPARATOR,
         "writer_choice_compressor_settings": {
-            k: [r.start, r.stop - 1] for k, r in WRITER_LEVELS.items()
+            k: [r.start, r.stop - 1] for k, r in WRITER_CHOICES.items()
         },
         "window_dimensions": [asdict(d) for d in WINDOW_DIMENSIONS],
         "scene_dimensions": [asdict(d) for d in SCENE_DIMENSIONS],

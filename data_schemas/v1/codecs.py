@@ -49,6 +49,12 @@ class CodecSpec:
         return {"name": self.name, "configuration": conf}
 
 
+#: Bytes per blosc block of the zstd compressors: blosc's automatic choice for zstd at level
+#: 1 splits an 800 x 800 float16 grid into small blocks; whole-MiB blocks encode the scene
+#: grids 1.6x faster and decode them 1.7x faster, 2-8 % smaller, and halve the decode of the
+#: windows' ground truth (docs/storage.md). Chunks smaller than a block are one block.
+ZSTD_BLOCKSIZE = 1 << 20
+
 #: The compressor of ``inputs``, read on every training step: fast to decode.
 BLOSC_LZ4 = CodecSpec(
     name="blosc",
@@ -57,22 +63,28 @@ BLOSC_LZ4 = CodecSpec(
 #: The compressor of every other array: small.
 BLOSC_ZSTD3 = CodecSpec(
     name="blosc",
-    configuration=(("cname", "zstd"), ("clevel", 3), ("shuffle", "shuffle"), ("blocksize", 0)),
-)
+    configuration=(
+        ("cname", "zstd"), ("clevel", 3), ("shuffle", "shuffle"), ("blocksize", ZSTD_BLOCKSIZE),
+    ),
+)  # fmt: skip
 #: The compressor of the four filter-resolution grids of a scene (states, velocity,
 #: velocity_cov, velocity_valid; 800 x 800 per keyframe, most of what preprocessing writes):
 #: level 1 instead of 3 made scene-0916's scene groups 0.12 % larger and cut the CPU of
 #: preprocessing's write stage by about 30 % (docs/storage.md).
 BLOSC_ZSTD1 = CodecSpec(
     name="blosc",
-    configuration=(("cname", "zstd"), ("clevel", 1), ("shuffle", "shuffle"), ("blocksize", 0)),
-)
+    configuration=(
+        ("cname", "zstd"), ("clevel", 1), ("shuffle", "shuffle"), ("blocksize", ZSTD_BLOCKSIZE),
+    ),
+)  # fmt: skip
 
 #: Compressor settings that are the writer's choice: a chunk's blosc header says how to
-#: decode it whatever the level, so validation accepts any level blosc knows (1-9), and the
-#: level declared above is what this writer uses. (Stores written before 2026-12-18 have
-#: level 3 on the scene grids; they validate and read the same.)
-WRITER_LEVELS = {"clevel": range(1, 10)}
+#: decode it whatever the level and the block size, so validation accepts any level blosc
+#: knows (1-9) and any block size (0: blosc's automatic one), and the values declared above
+#: are what this writer uses. (Stores written before 2026-12-18 have level 3 on the scene
+#: grids, and before 2026-12-18's fifth session automatic blocks everywhere; they validate
+#: and read the same.)
+WRITER_CHOICES = {"clevel": range(1, 10), "blocksize": range(0, 2**31)}
 
 
 def itemsize(dtype: str) -> int:
@@ -116,8 +128,8 @@ def codec_problems(
         conf = found.get("configuration") or {}
         for key, value in want["configuration"].items():
             got = conf.get(key)
-            if key in WRITER_LEVELS:
-                allowed = WRITER_LEVELS[key]
+            if key in WRITER_CHOICES:
+                allowed = WRITER_CHOICES[key]
                 if type(got) is not int or got not in allowed:
                     problems.append(
                         f"compressor {want['name']} {key} = {got!r}, expected an integer "

@@ -187,6 +187,32 @@ def test_a_compression_level_blosc_does_not_know_is_named(level: object) -> None
     assert "clevel" in str(problems[0]) and "1..9" in str(problems[0])
 
 
+@pytest.mark.parametrize("blocksize", [0, 65536, 1 << 20, 1 << 24])
+def test_the_block_size_is_the_writers_choice(blocksize: int) -> None:
+    """A blosc chunk's header records its block size, so any size validates (stores of
+    before 2026-12-18's fifth session have blosc's automatic blocks, 0; the writer now 1 MiB
+    for zstd)."""
+    nodes = _metadata_for(2)
+    for name in ("scenes/s/states", "windows/inputs", "windows/flow"):
+        nodes[name]["codecs"][1]["configuration"]["blocksize"] = blocksize
+    assert v1.validate_metadata(json.loads(json.dumps(nodes))) == []
+
+
+@pytest.mark.parametrize("blocksize", [-1, 2**31, "0", 1048576.0, True, None])
+def test_a_block_size_blosc_does_not_take_is_named(blocksize: object) -> None:
+    nodes = _metadata_for(2)
+    nodes["windows/flow"]["codecs"][1]["configuration"]["blocksize"] = blocksize
+    problems = v1.validate_metadata(json.loads(json.dumps(nodes)))
+    assert [p.location for p in problems] == ["windows/flow"], problems
+    assert "blocksize" in str(problems[0]) and "0..2147483647" in str(problems[0])
+
+
+def test_the_zstd_compressors_write_whole_mib_blocks() -> None:
+    for spec in (v1.BLOSC_ZSTD1, v1.BLOSC_ZSTD3):
+        assert spec.config["blocksize"] == 1 << 20
+    assert v1.BLOSC_LZ4.config["blocksize"] == 0  # lz4 gains nothing from larger blocks
+
+
 def test_the_scene_grids_are_written_at_level_1_the_rest_at_their_declared_level() -> None:
     levels = {a.name: a.compressor.config["clevel"] for a in v1.SCENE_ARRAYS}
     assert {n for n, lv in levels.items() if lv == 1} == {

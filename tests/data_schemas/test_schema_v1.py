@@ -178,13 +178,21 @@ def test_the_compression_level_is_the_writers_choice(level: int) -> None:
     assert v1.validate_metadata(json.loads(json.dumps(nodes))) == []
 
 
-@pytest.mark.parametrize("level", [0, 10, "3", 3.0, True, None])
-def test_a_compression_level_blosc_does_not_know_is_named(level: object) -> None:
+@pytest.mark.parametrize(
+    ("array", "key", "value", "allowed"),
+    [("scenes/s/velocity", "clevel", v, "1..9") for v in (0, 10, "3", 3.0, True, None)]
+    + [
+        ("windows/flow", "blocksize", v, "0..2147483647") for v in (-1, 2**31, "0", 1.0, True, None)
+    ],
+)
+def test_a_writer_setting_blosc_does_not_take_is_named(
+    array: str, key: str, value: object, allowed: str
+) -> None:
     nodes = _metadata_for(2)
-    nodes["scenes/s/velocity"]["codecs"][1]["configuration"]["clevel"] = level
+    nodes[array]["codecs"][1]["configuration"][key] = value
     problems = v1.validate_metadata(json.loads(json.dumps(nodes)))
-    assert [p.location for p in problems] == ["scenes/s/velocity"], problems
-    assert "clevel" in str(problems[0]) and "1..9" in str(problems[0])
+    assert [p.location for p in problems] == [array], problems
+    assert key in str(problems[0]) and allowed in str(problems[0])
 
 
 @pytest.mark.parametrize("blocksize", [0, 65536, 1 << 20, 1 << 24])
@@ -196,15 +204,6 @@ def test_the_block_size_is_the_writers_choice(blocksize: int) -> None:
     for name in ("scenes/s/states", "windows/inputs", "windows/flow"):
         nodes[name]["codecs"][1]["configuration"]["blocksize"] = blocksize
     assert v1.validate_metadata(json.loads(json.dumps(nodes))) == []
-
-
-@pytest.mark.parametrize("blocksize", [-1, 2**31, "0", 1048576.0, True, None])
-def test_a_block_size_blosc_does_not_take_is_named(blocksize: object) -> None:
-    nodes = _metadata_for(2)
-    nodes["windows/flow"]["codecs"][1]["configuration"]["blocksize"] = blocksize
-    problems = v1.validate_metadata(json.loads(json.dumps(nodes)))
-    assert [p.location for p in problems] == ["windows/flow"], problems
-    assert "blocksize" in str(problems[0]) and "0..2147483647" in str(problems[0])
 
 
 def test_the_zstd_compressors_write_whole_mib_blocks() -> None:

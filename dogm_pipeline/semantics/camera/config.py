@@ -227,6 +227,10 @@ class CameraOptimConfig:
         depth_weight: weight of the cross entropy between the lift's depth softmax and the
             LiDAR depth bins of the feature pixels, added to the BCE (0: LSS, no depth
             supervision; see :mod:`~dogm_pipeline.semantics.camera.depth_target`).
+        dice_weight: weight of a soft-Dice loss (1 - soft Dice of sigmoid(logits) against
+            the targets over the batch) added to the BCE (0: LSS, BCE only). Dice pulls the
+            operating point at logit 0 towards the IoU's optimum: `tiny` with weight 1
+            scored 0.357 against 0.325 on the benchmark world (docs/semantics.md).
     """
 
     learning_rate: float = 1e-3
@@ -237,6 +241,7 @@ class CameraOptimConfig:
     lr_schedule: LrSchedule = "constant"
     warmup_steps: int = 0
     depth_weight: float = 0.0
+    dice_weight: float = 0.0
 
     def __post_init__(self) -> None:
         if self.learning_rate <= 0:
@@ -259,6 +264,8 @@ class CameraOptimConfig:
             raise ConfigError(f"optim.warmup_steps must be >= 0, got {self.warmup_steps}")
         if not self.depth_weight >= 0:
             raise ConfigError(f"optim.depth_weight must be >= 0, got {self.depth_weight}")
+        if not self.dice_weight >= 0:
+            raise ConfigError(f"optim.dice_weight must be >= 0, got {self.dice_weight}")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -45,18 +45,30 @@ class CameraOutput:
 @dataclass(frozen=True)
 class CameraLoss:
     """BCE with logits and LSS's positive weight, plus ``depth_weight`` times the depth cross
-    entropy when that is on; the batch IoU for the logs."""
+    entropy and ``dice_weight`` times the soft-Dice loss when those are on; the batch IoU
+    for the logs."""
 
     total: torch.Tensor
     bce: torch.Tensor
     depth: torch.Tensor | None
     iou: float
+    dice: torch.Tensor | None = None
 
     def scalars(self) -> dict[str, float]:
         out = {"bce": float(self.bce.detach()), "batch_iou": self.iou}
         if self.depth is not None:
             out["depth_ce"] = float(self.depth.detach())
+        if self.dice is not None:
+            out["dice"] = float(self.dice.detach())
         return out
+
+
+def soft_dice_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """1 - the soft Dice coefficient of sigmoid(``logits``) and the {0, 1} ``target``, summed
+    over the whole batch (smoothed by 1, so an empty target and prediction score 0)."""
+    p = torch.sigmoid(logits.float())
+    t = target.float()
+    return 1.0 - (2.0 * (p * t).sum() + 1.0) / (p.sum() + t.sum() + 1.0)
 
 
 def depth_cross_entropy(depth: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -128,8 +140,16 @@ class CameraTask(RunConfigTask):
         )
         depth = None if output.depth is None else depth_cross_entropy(output.depth, batch.depth)
         total = bce if depth is None else bce + self.run.optim.depth_weight * depth
+        dice = None
+        if self.run.optim.dice_weight > 0:
+            dice = soft_dice_loss(logits, batch.target)
+            total = total + self.run.optim.dice_weight * dice
         return CameraLoss(
-            total=total, bce=bce, depth=depth, iou=IouCounter.batch_iou(logits, batch.target)
+            total=total,
+            bce=bce,
+            depth=depth,
+            iou=IouCounter.batch_iou(logits, batch.target),
+            dice=dice,
         )
 
     def log_scalars(

@@ -78,7 +78,9 @@ def test_run_steps_is_the_engine_horizon() -> None:
 
 
 @pytest.mark.parametrize(
-    "kwargs", [{"lr_schedule": "step"}, {"warmup_steps": -1}], ids=["schedule", "warmup"]
+    "kwargs",
+    [{"lr_schedule": "step"}, {"warmup_steps": -1}, {"dice_weight": -0.5}],
+    ids=["schedule", "warmup", "dice"],
 )
 def test_optim_config_rejects_bad_schedules(kwargs: dict[str, object]) -> None:
     with pytest.raises(ConfigError, match="optim\\."):

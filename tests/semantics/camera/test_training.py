@@ -12,7 +12,11 @@ import torch
 from dogm_pipeline.semantics.camera.data import CameraKeyframes, collate_keyframes
 from dogm_pipeline.semantics.camera.evaluation import EvalConfig, evaluate_camera
 from dogm_pipeline.semantics.camera.presets import camera_preset
-from dogm_pipeline.semantics.camera.training import CameraTask
+from dogm_pipeline.semantics.camera.training import (
+    CameraOutput,
+    CameraTask,
+    soft_dice_loss,
+)
 from dogm_pipeline.sensors import NuScenesReader
 from dogm_pipeline.synthetic import VERSION as SYNTH_VERSION
 from predictor.engine import TrainConfig, fit
@@ -92,3 +96,21 @@ def test_augmentation_is_drawn_per_seed_epoch_and_index(tmp_path_factory) -> Non
     a.set_epoch(1)
     assert not np.array_equal(first, a[1]["input_from_image"])  # another epoch, another draw
     assert not np.array_equal(first, b[0]["input_from_image"])
+
+
+def test_soft_dice_loss_and_its_weight_in_the_camera_loss() -> None:
+    target = torch.zeros(2, 1, 8, 8)
+    target[:, :, 2:5, 3:6] = 1.0
+    right = torch.where(target > 0, 20.0, -20.0)
+    assert float(soft_dice_loss(right, target)) < 1e-6  # the targets themselves
+    assert float(soft_dice_loss(-right, target)) > 0.97  # everything wrong
+    assert float(soft_dice_loss(torch.full_like(target, -30.0), torch.zeros_like(target))) == 0
+    logits = torch.randn(2, 1, 8, 8, generator=torch.Generator().manual_seed(0))
+    batch = dataclasses.make_dataclass("B", ["target", "depth"])(target, None)
+    run = camera_preset("tiny")
+    plain = CameraTask(run=run).loss(CameraOutput(logits), batch)
+    weighted = dataclasses.replace(run, optim=dataclasses.replace(run.optim, dice_weight=0.5))
+    terms = CameraTask(run=weighted).loss(CameraOutput(logits), batch)
+    assert plain.dice is None and "dice" not in plain.scalars()
+    torch.testing.assert_close(terms.total, plain.total + 0.5 * soft_dice_loss(logits, target))
+    assert terms.scalars()["dice"] == pytest.approx(float(soft_dice_loss(logits, target)))

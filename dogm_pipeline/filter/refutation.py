@@ -342,6 +342,19 @@ def _best_shift(
     return bdr, bdc, mb, eb, far
 
 
+@njit(cache=True, inline="always")
+def _shows_motion(dr, dc, m0, mb, min_shift2, min_gain, max_ratio):  # type: ignore[no-untyped-def]
+    """Step 4's test of a region's best shift (dr, dc) with mismatches m0 at zero and mb at
+    the shift: not zero, a speed that refutes the slow particles (squared length >=
+    min_shift2), a gain m0 - mb >= min_gain and mb <= max_ratio x m0."""
+    return (
+        (dr != 0 or dc != 0)
+        and dr * dr + dc * dc >= min_shift2
+        and m0 - mb >= min_gain
+        and mb <= max_ratio * m0
+    )
+
+
 @njit(parallel=True, cache=True)
 def region_motion_kernel(  # type: ignore[no-untyped-def]
     labels, nlab, ref, entered, max_shift, border, min_cells, max_cells, min_gain, max_ratio,
@@ -474,19 +487,6 @@ def region_motion_kernel(  # type: ignore[no-untyped-def]
             moved[lab] = True
             ambiguous[lab] = amb
     return moved, best_shift, mism, ambiguous
-
-
-@njit(cache=True, inline="always")
-def _shows_motion(dr, dc, m0, mb, min_shift2, min_gain, max_ratio):  # type: ignore[no-untyped-def]
-    """Step 4's test of a region's best shift (dr, dc) with mismatches m0 at zero and mb at
-    the shift: not zero, a speed that refutes the slow particles (squared length >=
-    min_shift2), a gain m0 - mb >= min_gain and mb <= max_ratio x m0."""
-    return (
-        (dr != 0 or dc != 0)
-        and dr * dr + dc * dc >= min_shift2
-        and m0 - mb >= min_gain
-        and mb <= max_ratio * m0
-    )
 
 
 @njit(cache=True)

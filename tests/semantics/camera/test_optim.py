@@ -82,7 +82,7 @@ def test_run_steps_is_the_engine_horizon() -> None:
     [{"lr_schedule": "step"}, {"warmup_steps": -1}, {"dice_weight": -0.5}],
     ids=["schedule", "warmup", "dice"],
 )
-def test_optim_config_rejects_bad_schedules(kwargs: dict[str, object]) -> None:
+def test_optim_config_rejects_bad_schedules_and_weights(kwargs: dict[str, object]) -> None:
     with pytest.raises(ConfigError, match="optim\\."):
         CameraOptimConfig(**kwargs)  # type: ignore[arg-type]
 

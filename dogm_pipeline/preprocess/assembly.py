@@ -3,7 +3,7 @@ allo-centric frame, and its per-keyframe arrays in the filter's frame."""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -25,7 +25,7 @@ from dogm_pipeline.preprocess.clock import stage
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.semantics import SemanticsSource
 from dogm_pipeline.sensors.records import SceneRecord
-from dogm_pipeline.storage import SceneArrays, WindowArrays
+from dogm_pipeline.storage import WindowArrays
 
 
 def _pose_array(p: FlatPose) -> list[float]:
@@ -60,12 +60,13 @@ def window_truth_arrays(truth: WindowTruth) -> dict[str, NDArray[Any]]:
 
 def build_window(
     scene: SceneRecord,
-    frames: Sequence[DogmGrid],
+    frames: Mapping[int, DogmGrid] | Sequence[DogmGrid],
     window_in_scene: int,
     config: PreprocessConfig,
     semantics: SemanticsSource,
 ) -> WindowArrays:
-    """Arrays of window ``window_in_scene`` of a scene from its DOGM frames (one per keyframe)."""
+    """Arrays of window ``window_in_scene`` of a scene from its DOGM frames, by keyframe index
+    (only its input keyframes t-2..t are read)."""
     indices = v1.window_keyframes(window_in_scene)
     kf = [scene.keyframes[i] for i in indices]
     present = ego_flat_pose(kf[v1.PRESENT_INDEX])
@@ -95,12 +96,19 @@ def scene_instance_tokens(scene: SceneRecord, config: GroundTruthConfig) -> list
     return tokens
 
 
+def scene_instance_ids(
+    scene: SceneRecord, config: GroundTruthConfig
+) -> tuple[list[str], dict[str, int]]:
+    """The scene's vehicle instance tokens and their 1-based ids."""
+    tokens = scene_instance_tokens(scene, config)
+    return tokens, {t: i + 1 for i, t in enumerate(tokens)}
+
+
 def scene_frame_truth(
     scene: SceneRecord, grids: Sequence[tuple[GridSpec, FlatPose]], config: GroundTruthConfig
 ) -> tuple[list[str], list[FrameTruth]]:
     """Scene instance tokens and each keyframe's ground truth on its filter grid."""
-    tokens = scene_instance_tokens(scene, config)
-    ids = {t: i + 1 for i, t in enumerate(tokens)}
+    tokens, ids = scene_instance_ids(scene, config)
     truths = [
         frame_ground_truth(k, g, pose, ids, config)
         for k, (g, pose) in zip(scene.keyframes, grids, strict=True)
@@ -121,33 +129,39 @@ def scene_truth_arrays(
     }
 
 
-def build_scene_arrays(
-    scene: SceneRecord, frames: Sequence[Any], config: PreprocessConfig
-) -> SceneArrays:
-    """Full-resolution per-keyframe arrays of a scene in the filter's frame, the grids as
-    lists of their keyframes' arrays (the store writes them keyframe by keyframe)."""
-    with stage("ground_truth"):
-        grids = [(f.grid, f.grid_pose) for f in frames]
-        truth = scene_truth_arrays(scene, grids, config.ground_truth)
-    grid = frames[0].grid if frames else config.filter.grid
-    return SceneArrays(
-        states=[f.states for f in frames],
-        velocity=[f.velocity for f in frames],
-        velocity_cov=[f.velocity_cov for f in frames],
-        velocity_valid=[f.velocity_valid for f in frames],
-        **truth,
-        grid_pose=np.array([_pose_array(f.grid_pose) for f in frames], np.float64).reshape(
+def keyframe_scene_arrays(frame: Any, truth: FrameTruth) -> dict[str, NDArray[Any]]:
+    """One keyframe's share of the ``scenes/<name>/`` arrays with a keyframe axis: its DOGM
+    (a :class:`~dogm_pipeline.filter.DogmFrame`) and its ground truth on the filter grid."""
+    return {
+        "states": frame.states,
+        "velocity": frame.velocity,
+        "velocity_cov": frame.velocity_cov,
+        "velocity_valid": frame.velocity_valid,
+        "vehicle": truth.vehicle,
+        "instance": truth.instance,
+    }
+
+
+def scene_whole_arrays(
+    scene: SceneRecord, grid_poses: Sequence[FlatPose], tokens: Sequence[str], grid: GridSpec
+) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+    """The ``scenes/<name>/`` arrays without grids (poses, stamps, tokens) and the scene's
+    attributes, once its keyframes' grid poses are known."""
+    arrays = {
+        "instance_token": _object(tokens),
+        "grid_pose": np.array([_pose_array(p) for p in grid_poses], np.float64).reshape(
             -1, len(v1.POSE_FIELDS)
         ),
-        ego_pose=np.array(
+        "ego_pose": np.array(
             [_pose_array(ego_flat_pose(k)) for k in scene.keyframes], np.float64
         ).reshape(-1, len(v1.POSE_FIELDS)),
-        timestamp_us=np.array([k.timestamp_us for k in scene.keyframes], np.int64),
-        sample_token=_object([k.sample_token for k in scene.keyframes]),
-        attributes={
-            "grid_size_cells": grid.size_cells,
-            "grid_resolution_m": grid.resolution_m,
-            "lidar_rate": scene.lidar_rate,
-            "num_lidar_sweeps": len(scene.lidar),
-        },
-    )
+        "timestamp_us": np.array([k.timestamp_us for k in scene.keyframes], np.int64),
+        "sample_token": _object([k.sample_token for k in scene.keyframes]),
+    }
+    attributes = {
+        "grid_size_cells": grid.size_cells,
+        "grid_resolution_m": grid.resolution_m,
+        "lidar_rate": scene.lidar_rate,
+        "num_lidar_sweeps": len(scene.lidar),
+    }
+    return arrays, attributes

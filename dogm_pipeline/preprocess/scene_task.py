@@ -18,16 +18,23 @@ from typing import Any, Literal
 
 from data_schemas import v1
 from dogm_pipeline.errors import DogmFlowError, PreprocessError
-from dogm_pipeline.filter import run_scene
-from dogm_pipeline.preprocess.assembly import build_scene_arrays, build_window
+from dogm_pipeline.filter import DogmFrame, iter_scene
+from dogm_pipeline.ground_truth import frame_ground_truth
+from dogm_pipeline.preprocess.assembly import (
+    build_window,
+    keyframe_scene_arrays,
+    scene_instance_ids,
+    scene_whole_arrays,
+)
 from dogm_pipeline.preprocess.clock import stage, timed
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.semantics import SemanticsContext, make_semantics_source
 from dogm_pipeline.sensors import NuScenesReader, load_lidar_points
+from dogm_pipeline.sensors.records import SceneRecord
 from dogm_pipeline.storage import (
+    SceneWriter,
     WindowWriter,
     begin_scene,
-    commit_scene,
     open_windows,
     os_error_text,
     scene_is_finished,
@@ -116,6 +123,77 @@ def process_scene(task: SceneTask) -> SceneResult:
         return _process_scene(task)
 
 
+def _stream_scene(task: SceneTask, scene: SceneRecord, store: Path) -> None:
+    """Filter the scene and write it keyframe by keyframe: each keyframe's grids and ground
+    truth go to the staged scene group as the filter makes them, and a window as soon as its
+    input keyframes t-2..t exist, so a scene holds three keyframes' DOGMs at a time, not
+    all of them (docs/throughput.md). Nothing is committed before the last keyframe."""
+    config, plan, name = task.config, task.plan, task.plan.name
+    if len(scene.keyframes) != plan.keyframes:
+        raise PreprocessError(
+            f"scene {name} has {len(scene.keyframes)} keyframes, the store planned {plan.keyframes}; "
+            "the tables changed since the store was made: pass --overwrite"
+        )
+    semantics = make_semantics_source(
+        config.semantics,
+        SemanticsContext(
+            dataroot=Path(task.dataroot),
+            version=task.version,
+            ground_truth=config.ground_truth,
+            model=config.semantics_model,
+            device=task.semantics_device,
+            batch_size=task.semantics_batch_size,
+        ),
+    )
+    with stage("ground_truth"):
+        tokens, ids = scene_instance_ids(scene, config.ground_truth)
+    with stage("write"):
+        begin_scene(store, plan)
+        windows = WindowWriter(open_windows(store))
+        staged = SceneWriter(store, plan)
+    try:
+        frames = iter_scene(
+            scene,
+            config.filter,
+            load_points=timed("read", load_lidar_points),
+            on_sweep=lambda i, n: _emit(task, "sweep", name, i + 1, n),
+        )
+        recent: dict[int, DogmFrame] = {}
+        grid_poses = []
+        for k in range(plan.keyframes):
+            with stage("filter_cycle"):
+                frame = next(frames, None)
+            if frame is None:
+                raise PreprocessError(
+                    f"scene {name}: the filter made {k} keyframe frames, the scene has "
+                    f"{plan.keyframes}; its LiDAR keyframes do not match its samples"
+                )
+            recent[k] = frame
+            grid_poses.append(frame.grid_pose)
+            with stage("ground_truth"):
+                truth = frame_ground_truth(
+                    scene.keyframes[k], frame.grid, frame.grid_pose, ids, config.ground_truth
+                )
+            with stage("write"):
+                staged.add_keyframe(keyframe_scene_arrays(frame, truth))
+            w = k - v1.PRESENT_INDEX  # the window whose present keyframe is k
+            if 0 <= w < plan.num_windows:
+                window = build_window(scene, recent, w, config, semantics)
+                with stage("write"):
+                    windows.write(plan.window_start + w, window)
+                _emit(task, "window", name, w + 1, plan.num_windows)
+            recent.pop(k - v1.PRESENT_INDEX, None)  # no later window reads it
+        frames.close()  # the sweeps after the last keyframe make no output
+        whole, attributes = scene_whole_arrays(scene, grid_poses, tokens, config.filter.grid)
+        with stage("write"):
+            for array, value in whole.items():
+                staged.write(array, value)
+            staged.commit(attributes)
+    except BaseException:
+        staged.abort()
+        raise
+
+
 def _process_scene(task: SceneTask) -> SceneResult:
     t0 = time.perf_counter()
     name = task.plan.name
@@ -135,40 +213,8 @@ def _process_scene(task: SceneTask) -> SceneResult:
         with stage("read"):
             reader = cached_reader(task.dataroot, task.version)
             scene = reader.scene(name, lidar_rate=config.lidar_rate)
-        if len(scene.keyframes) != task.plan.keyframes:
-            raise PreprocessError(
-                f"scene {name} has {len(scene.keyframes)} keyframes, the store planned {task.plan.keyframes}; "
-                "the tables changed since the store was made: pass --overwrite"
-            )
         _emit(task, "start", name, len(scene.lidar))
-        with stage("filter_cycle"):
-            frames = run_scene(
-                scene,
-                config.filter,
-                load_points=timed("read", load_lidar_points),
-                on_sweep=lambda i, n: _emit(task, "sweep", name, i + 1, n),
-            )
-        semantics = make_semantics_source(
-            config.semantics,
-            SemanticsContext(
-                dataroot=Path(task.dataroot),
-                version=task.version,
-                ground_truth=config.ground_truth,
-                model=config.semantics_model,
-                device=task.semantics_device,
-                batch_size=task.semantics_batch_size,
-            ),
-        )
-        with stage("write"):
-            begin_scene(store, task.plan)
-            writer = WindowWriter(open_windows(store))
-        for w in range(task.plan.num_windows):
-            window = build_window(scene, frames, w, config, semantics)
-            with stage("write"):
-                writer.write(task.plan.window_start + w, window)
-            _emit(task, "window", name, w + 1, task.plan.num_windows)
-        with stage("write"):
-            commit_scene(store, task.plan, build_scene_arrays(scene, frames, config))
+        _stream_scene(task, scene, store)
         duration = (
             (scene.keyframes[-1].timestamp_us - scene.keyframes[0].timestamp_us) * 1e-6
             if scene.keyframes

@@ -11,6 +11,7 @@ from dogm_pipeline.storage.records import SceneArrays, WindowArrays
 from dogm_pipeline.storage.summary import summarize_store
 from dogm_pipeline.storage.validation import integrity_problems, validate_store
 from dogm_pipeline.storage.zarr_store import (
+    SceneWriter,
     WindowWriter,
     begin_scene,
     check_compatible,
@@ -32,6 +33,7 @@ from dogm_pipeline.storage.zarr_store import (
 
 __all__ = [
     "SceneArrays",
+    "SceneWriter",
     "WindowArrays",
     "WindowWriter",
     "begin_scene",

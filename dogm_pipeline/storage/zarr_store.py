@@ -7,7 +7,8 @@ Commit protocol of a scene (each scene writes only its own chunks, so scenes may
 parallel processes):
     1. clear ``window_complete`` of its windows and remove any earlier copy of the scene;
     2. write its window chunks;
-    3. write ``scenes/<name>.partial/`` (arrays and attributes, ``complete`` = true);
+    3. write ``scenes/<name>.partial/`` (arrays and attributes, ``complete`` = true; the
+       pipeline stages it keyframe by keyframe while the scene is filtered, :class:`SceneWriter`);
     4. rename ``scenes/<name>.partial`` to ``scenes/<name>`` (atomic on a local filesystem);
     5. set ``window_complete`` of its windows.
 A scene is finished when its group exists and all its windows are complete; anything else is
@@ -111,6 +112,49 @@ def _cast_into(a: NDArray[Any], out: NDArray[Any]) -> None:
 _KEYFRAME_BATCH_BYTES = 16 * 2**20
 
 
+class _KeyframeStream:
+    """One scene array written keyframe by keyframe, in order: each keyframe is cast into a
+    buffer of a few keyframes (about :data:`_KEYFRAME_BATCH_BYTES`, at least two), which goes
+    to zarr when full or when the last keyframe is in (zarr compresses those chunks in
+    parallel). The (K, ...) array is never made."""
+
+    def __init__(
+        self, group: zarr.Group, spec: v1.ArraySpec, keyframes: int, first: NDArray[Any]
+    ) -> None:
+        self.spec = spec
+        self.keyframes = keyframes
+        self.shape = tuple(np.shape(first))
+        self._arr = create_array(group, spec, (keyframes, *self.shape))
+        frame_bytes = max(1, int(np.prod(self.shape)) * np.dtype(spec.dtype).itemsize)
+        per_batch = min(keyframes, max(2, _KEYFRAME_BATCH_BYTES // frame_bytes))
+        self._buf = np.empty((per_batch, *self.shape), spec.dtype)
+        self._written = 0
+        self._pending = 0
+
+    @property
+    def added(self) -> int:
+        """Keyframes added so far."""
+        return self._written + self._pending
+
+    def add(self, frame: NDArray[Any]) -> None:
+        """Add the next keyframe (written once its batch is full or it is the last)."""
+        k = self.added
+        if k >= self.keyframes:
+            raise ValueError(f"scene array {self.spec.name}: more than {self.keyframes} keyframes")
+        if np.shape(frame) != self.shape:
+            raise ValueError(
+                f"scene array {self.spec.name}: keyframe {k} has shape {np.shape(frame)}, "
+                f"keyframe 0 {self.shape}"
+            )
+        _cast_into(np.asarray(frame), self._buf[self._pending])
+        self._pending += 1
+        if self._pending == len(self._buf) or self.added == self.keyframes:
+            start = self._written
+            self._arr[start : start + self._pending] = self._buf[: self._pending]
+            self._written += self._pending
+            self._pending = 0
+
+
 def write_scene_array(
     group: zarr.Group, spec: v1.ArraySpec, value: NDArray[Any] | Sequence[NDArray[Any]]
 ) -> None:
@@ -125,22 +169,9 @@ def write_scene_array(
         return
     if not len(value):
         raise ValueError(f"scene array {spec.name}: a list of keyframes needs at least one")
-    first = np.shape(value[0])
-    for k, frame in enumerate(value):
-        if np.shape(frame) != first:
-            raise ValueError(
-                f"scene array {spec.name}: keyframe {k} has shape {np.shape(frame)}, "
-                f"keyframe 0 {first}"
-            )
-    arr = create_array(group, spec, (len(value), *first))
-    frame_bytes = max(1, int(np.prod(first)) * np.dtype(spec.dtype).itemsize)
-    per_batch = min(len(value), max(1, _KEYFRAME_BATCH_BYTES // frame_bytes))
-    batch = np.empty((per_batch, *first), spec.dtype)
-    for start in range(0, len(value), per_batch):
-        frames = value[start : start + per_batch]
-        for i, frame in enumerate(frames):
-            _cast_into(np.asarray(frame), batch[i])
-        arr[start : start + len(frames)] = batch[: len(frames)]
+    stream = _KeyframeStream(group, spec, len(value), value[0])
+    for frame in value:
+        stream.add(frame)
 
 
 def _object(values: Sequence[str]) -> NDArray[np.object_]:
@@ -366,34 +397,89 @@ def write_window(
     WindowWriter(group).write(index, window, fields)
 
 
-def commit_scene(path: Path, plan: v1.SceneEntry, scene: SceneArrays) -> None:
-    """Steps 3-5: stage the scene group, rename it into place, mark its windows complete."""
-    staging = _partial_dir(path, plan.name)
-    if staging.exists():
-        shutil.rmtree(staging)
-    group = zarr.open_group(str(staging), mode="w", zarr_format=3)
-    values = scene.fields()
-    for spec in v1.SCENE_ARRAYS:
-        write_scene_array(group, spec, values[spec.name])
-    try:
-        checksums = v1.scene_record(path, plan, staging)
-    except FileNotFoundError as exc:
-        raise StoreError(f"{exc}; the store {path} is damaged, write it again") from None
-    group.attrs.update(
-        _jsonable(
-            {
-                **scene.attributes,
-                "complete": True,
-                "window_start": plan.window_start,
-                "window_stop": plan.window_stop,
-                v1.CHECKSUM_ATTRIBUTE: checksums,
-            }
+class SceneWriter:
+    """Steps 3-5 of a scene, its keyframes written as they are made: the scene group is
+    staged in ``scenes/<name>.partial/`` from the start, :meth:`commit` renames it into place
+    (a failed or killed scene leaves only the staged folder, which :meth:`abort`, the next
+    :func:`begin_scene` or :func:`remove_stale_partials` removes).
+
+    The arrays with a keyframe axis go in keyframe by keyframe (:meth:`add_keyframe`), so a
+    scene holds a few keyframes' grids at a time, not all of them; the others whole
+    (:meth:`write`)."""
+
+    def __init__(self, path: Path, plan: v1.SceneEntry) -> None:
+        self._path = path
+        self._plan = plan
+        self._staging = _partial_dir(path, plan.name)
+        if self._staging.exists():
+            shutil.rmtree(self._staging)
+        self._group = zarr.open_group(str(self._staging), mode="w", zarr_format=3)
+        self._streams: dict[str, _KeyframeStream] = {}
+        self._whole: set[str] = set()
+
+    def add_keyframe(self, values: Mapping[str, NDArray[Any]]) -> None:
+        """The next keyframe's arrays of the keyframe-axis scene arrays, by name."""
+        for name, frame in values.items():
+            stream = self._streams.get(name)
+            if stream is None:
+                spec = v1.scene_array(name)
+                stream = self._streams[name] = _KeyframeStream(
+                    self._group, spec, self._plan.keyframes, frame
+                )
+            stream.add(frame)
+
+    def write(self, name: str, value: NDArray[Any] | Sequence[NDArray[Any]]) -> None:
+        """A whole scene array (or the list of its keyframes' arrays)."""
+        write_scene_array(self._group, v1.scene_array(name), value)
+        self._whole.add(name)
+
+    def commit(self, attributes: Mapping[str, Any]) -> None:
+        """Record the chunks' CRC32, rename the group into place, mark its windows complete.
+
+        Raises:
+            StoreError: an array was not written, or not for every planned keyframe.
+        """
+        for spec in v1.SCENE_ARRAYS:
+            stream = self._streams.get(spec.name)
+            if stream is None and spec.name not in self._whole:
+                raise StoreError(f"scene {self._plan.name}: array {spec.name} was not written")
+            if stream is not None and stream.added != self._plan.keyframes:
+                raise StoreError(
+                    f"scene {self._plan.name}: {stream.added} keyframes of {spec.name} "
+                    f"written, the store planned {self._plan.keyframes}"
+                )
+        path, plan = self._path, self._plan
+        try:
+            checksums = v1.scene_record(path, plan, self._staging)
+        except FileNotFoundError as exc:
+            raise StoreError(f"{exc}; the store {path} is damaged, write it again") from None
+        self._group.attrs.update(
+            _jsonable(
+                {
+                    **attributes,
+                    "complete": True,
+                    "window_start": plan.window_start,
+                    "window_stop": plan.window_stop,
+                    v1.CHECKSUM_ATTRIBUTE: checksums,
+                }
+            )
         )
-    )
-    os.replace(staging, _scene_dir(path, plan.name))
-    if plan.num_windows:
-        flags = zarr.open_array(str(path / v1.WINDOWS_GROUP / "window_complete"), mode="r+")
-        flags[plan.window_start : plan.window_stop] = True
+        os.replace(self._staging, _scene_dir(path, plan.name))
+        if plan.num_windows:
+            flags = zarr.open_array(str(path / v1.WINDOWS_GROUP / "window_complete"), mode="r+")
+            flags[plan.window_start : plan.window_stop] = True
+
+    def abort(self) -> None:
+        """Remove the staged group (the scene failed; nothing of it is committed)."""
+        shutil.rmtree(self._staging, ignore_errors=True)
+
+
+def commit_scene(path: Path, plan: v1.SceneEntry, scene: SceneArrays) -> None:
+    """Steps 3-5 for a scene whose arrays are all made: stage, rename, mark complete."""
+    writer = SceneWriter(path, plan)
+    for name, value in scene.fields().items():
+        writer.write(name, value)
+    writer.commit(scene.attributes)
 
 
 def update_root_attributes(path: Path, values: Mapping[str, Any]) -> None:

@@ -200,14 +200,15 @@ def test_creation_is_atomic_and_stray_temporaries_are_cleaned(tmp_path: Path) ->
 def test_a_scene_written_keyframe_by_keyframe_is_the_stacked_scene(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
+    """Stacked, keyframe-listed and streamed (SceneWriter) scenes: the same chunk files."""
     import dataclasses
 
     import zarr
 
     from data_schemas import v1
-    from dogm_pipeline.storage import zarr_store
+    from dogm_pipeline.storage import SceneWriter, zarr_store
 
-    # batches of 1 (states, instance), 3 (vehicle) and 6 (velocity_valid) of the 8 keyframes
+    # batches of 2 (states, instance), 3 (vehicle) and 6 (velocity_valid) of the 8 keyframes
     monkeypatch.setattr(zarr_store, "_KEYFRAME_BATCH_BYTES", 7000)
     rng = np.random.default_rng(3)
     stacked = make_scene(8)
@@ -219,21 +220,59 @@ def test_a_scene_written_keyframe_by_keyframe_is_the_stacked_scene(
     )
     names = ("states", "velocity", "velocity_cov", "velocity_valid", "vehicle", "instance")
     by_keyframe = dataclasses.replace(stacked, **{n: list(getattr(stacked, n)) for n in names})
+
+    def streamed(path: Path, plan) -> None:  # type: ignore[no-untyped-def]
+        writer = SceneWriter(path, plan)
+        for k in range(plan.keyframes):
+            writer.add_keyframe({n: getattr(stacked, n)[k] for n in names})
+        for n, value in stacked.fields().items():
+            if n not in names:
+                writer.write(n, value)
+        writer.commit(stacked.attributes)
+
     records = []
-    for name, scene in (("a.zarr", stacked), ("b.zarr", by_keyframe)):
+    for name, scene in (("a.zarr", stacked), ("b.zarr", by_keyframe), ("c.zarr", None)):
         path = tmp_path / name
         ps = plans(8)
         create_store(path, ps, ATTRS)
         begin_scene(path, ps[0])
         for w in range(ps[0].num_windows):
             write_window(open_windows(path), w, make_window(w))
-        commit_scene(path, ps[0], scene)
+        if scene is None:
+            streamed(path, ps[0])
+        else:
+            commit_scene(path, ps[0], scene)
         assert not validate_store(path)
         group = zarr.open_group(str(path / v1.SCENES_GROUP / ps[0].name), mode="r")
         records.append((group.attrs[v1.CHECKSUM_ATTRIBUTE], {n: group[n][...] for n in names}))
-    assert records[0][0] == records[1][0]  # the same chunk files, CRC for CRC
-    for n in names:
-        np.testing.assert_array_equal(records[0][1][n], records[1][1][n], err_msg=n)
+    for other in records[1:]:
+        assert other[0] == records[0][0]  # the same chunk files, CRC for CRC
+        for n in names:
+            np.testing.assert_array_equal(other[1][n], records[0][1][n], err_msg=n)
     torn = dataclasses.replace(by_keyframe, vehicle=[np.zeros((32, 32))] * 7 + [np.zeros((3, 3))])
     with pytest.raises(ValueError, match="vehicle: keyframe 7 has shape"):
         commit_scene(tmp_path / "b.zarr", plans(8)[0], torn)
+
+
+def test_a_streamed_scene_short_of_keyframes_is_not_committed(tmp_path: Path) -> None:
+    """A scene whose keyframes stop early (a failed filter) refuses to commit; abort leaves
+    neither the scene nor its staged folder, and its windows stay incomplete."""
+    from dogm_pipeline.storage import SceneWriter
+
+    path = tmp_path / "s.zarr"
+    ps = plans(8)
+    create_store(path, ps, ATTRS)
+    begin_scene(path, ps[0])
+    scene = make_scene(8)
+    writer = SceneWriter(path, ps[0])
+    for k in range(5):
+        writer.add_keyframe({"states": scene.states[k], "vehicle": scene.vehicle[k]})
+    for n, value in scene.fields().items():
+        if n not in ("states", "vehicle"):
+            writer.write(n, value)
+    with pytest.raises(StoreError, match="5 keyframes of states written, the store planned 8"):
+        writer.commit(scene.attributes)
+    writer.abort()
+    assert [p.name for p in (path / "scenes").iterdir()] == ["zarr.json"]  # the group's own
+    assert not window_flags(path).any()
+    assert not scene_is_finished(path, ps[0])

@@ -6,7 +6,8 @@
 - ``tiny``: the same lift, splat and depth bins with a stride-8 CNN trunk on 64 x 176 images,
   C = 16, the ground-depth prior of the depth head, and a two-stage BEV encoder on a
   100 m x 100 m grid of 1 m cells; Adam 3e-3 with a 50-step warm-up and a cosine decay over
-  the run, BCE pos_weight 4 (docs/semantics.md says why): trains on two CPU cores.
+  the run, BCE pos_weight 4 plus a soft-Dice term of weight 1 (docs/semantics.md says why):
+  trains on two CPU cores.
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ PRESETS: dict[str, CameraRunConfig] = {
             lr_schedule="cosine",
             warmup_steps=50,
             pos_weight=4.0,
+            dice_weight=1.0,
         ),
     ),
 }

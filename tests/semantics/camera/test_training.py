@@ -108,6 +108,8 @@ def test_soft_dice_loss_and_its_weight_in_the_camera_loss() -> None:
     logits = torch.randn(2, 1, 8, 8, generator=torch.Generator().manual_seed(0))
     batch = dataclasses.make_dataclass("B", ["target", "depth"])(target, None)
     run = camera_preset("tiny")
+    assert run.optim.dice_weight == 1.0 and camera_preset("lss").optim.dice_weight == 0.0
+    run = dataclasses.replace(run, optim=dataclasses.replace(run.optim, dice_weight=0.0))
     plain = CameraTask(run=run).loss(CameraOutput(logits), batch)
     weighted = dataclasses.replace(run, optim=dataclasses.replace(run.optim, dice_weight=0.5))
     terms = CameraTask(run=weighted).loss(CameraOutput(logits), batch)

@@ -48,6 +48,12 @@ def train_cmd(
     workers: int = typer.Option(
         0, "--workers", help="DataLoader worker processes decoding the images (0: in process)."
     ),
+    min_visibility: int | None = typer.Option(
+        None,
+        "--min-visibility",
+        help="Lowest nuScenes visibility level (1-4) of a box in the targets: 1 every box "
+        "(LSS, the presets'), 2 FIERY's filter (boxes under 40 % visible are background).",
+    ),
     no_tensorboard: bool = typer.Option(False, "--no-tensorboard", help="Write no event files."),
 ) -> None:
     """Train the camera model on a split (DDP when launched with torchrun)."""
@@ -59,6 +65,8 @@ def train_cmd(
         run = run.with_batch_size(batch_size)
     if backbone_weights is not None:
         run = dataclasses.replace(run, backbone_weights=str(backbone_weights.resolve()))
+    if min_visibility is not None:
+        run = dataclasses.replace(run, min_visibility=min_visibility)
     config = TrainConfig(
         steps=steps,
         epochs=epochs,
@@ -121,6 +129,12 @@ def evaluate_cmd(
     pictures_dir: Path | None = typer.Option(
         None, "--pictures-dir", help="Where the pictures go (default RUN/pictures-SPLIT)."
     ),
+    min_visibility: int | None = typer.Option(
+        None,
+        "--min-visibility",
+        help="Score against targets of this visibility convention (1 LSS, 2 FIERY) instead "
+        "of the run's own.",
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the results as one JSON object."),
     out: Path | None = typer.Option(None, "--out", help="Also write the JSON results here."),
 ) -> None:
@@ -130,7 +144,11 @@ def evaluate_cmd(
     from predictor.engine.checkpoint import atomic_write_text
 
     config = EvalConfig(
-        batch_size=batch_size, device=device, max_keyframes=max_keyframes, pictures=pictures
+        batch_size=batch_size,
+        device=device,
+        max_keyframes=max_keyframes,
+        pictures=pictures,
+        min_visibility=min_visibility,
     )
     folder = pictures_dir if pictures_dir is not None else run / f"pictures-{split}"
     report = evaluate_on_dataroot(

@@ -27,3 +27,6 @@ CAMERA_CHANNELS: tuple[str, ...] = (
     "CAM_FRONT_LEFT",
 )
 LIDAR_CHANNEL = "LIDAR_TOP"
+#: nuScenes' visibility levels (the ``level`` of the visibility table): the share of the
+#: object visible over the six camera images, 1 = 0-40 % ... 4 = 80-100 %.
+VISIBILITY_LEVELS: dict[str, int] = {"v0-40": 1, "v40-60": 2, "v60-80": 3, "v80-100": 4}

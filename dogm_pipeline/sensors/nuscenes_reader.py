@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from pyquaternion import Quaternion
 
 from dogm_pipeline.errors import DataRootError
-from dogm_pipeline.sensors.layout import CAMERA_CHANNELS, LIDAR_CHANNEL, TABLES
+from dogm_pipeline.sensors.layout import CAMERA_CHANNELS, LIDAR_CHANNEL, TABLES, VISIBILITY_LEVELS
 from dogm_pipeline.sensors.records import (
     BoxAnnotation,
     CameraFrame,
@@ -334,7 +334,21 @@ class NuScenesReader:
             attribute_names=tuple(
                 self._get("attribute", t)["name"] for t in ann["attribute_tokens"]
             ),
+            visibility_level=self._visibility_level(ann),
         )
+
+    def _visibility_level(self, ann: dict[str, Any]) -> int:
+        """The annotation's visibility level 1-4 from its ``visibility`` record (0: none)."""
+        token = ann.get("visibility_token")
+        if not token:
+            return 0
+        level = str(self._get("visibility", token).get("level", ""))
+        if level not in VISIBILITY_LEVELS:
+            raise DataRootError(
+                f"visibility {token}: level {level!r} is none of nuScenes' "
+                f"{sorted(VISIBILITY_LEVELS)}; fix the record in visibility.json"
+            )
+        return VISIBILITY_LEVELS[level]
 
     def _keyframe(self, sample_token: str) -> Keyframe:
         sample = self._get("sample", sample_token)

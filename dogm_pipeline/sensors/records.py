@@ -47,6 +47,9 @@ class BoxAnnotation:
     velocity_world_mps: NDArray[np.float64] = field(repr=False)
     num_lidar_pts: int
     attribute_names: tuple[str, ...]
+    #: nuScenes visibility level of the whole object over the six cameras: 1 (0-40 %
+    #: visible), 2 (40-60 %), 3 (60-80 %), 4 (80-100 %); 0 where the record has none
+    visibility_level: int = 0
 
 
 @dataclass(frozen=True, kw_only=True)

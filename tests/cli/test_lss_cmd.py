@@ -95,6 +95,27 @@ def test_train_evaluate_and_preprocess_with_the_camera_model(
     assert report["keyframes"] == 2 and report["steps"] == 3 and report["preset"] == "tiny"
     assert 0 <= report["intersection"] <= report["union"]
     assert len(report["pictures"]) == 1 and Path(report["pictures"][0]).is_file()
+    assert "LSS convention" in report["visibility"]
+    fiery = json.loads(
+        _invoke(
+            "lss",
+            "evaluate",
+            run,
+            world,
+            *common,
+            "--split",
+            "all",
+            "--max-keyframes",
+            2,
+            "--pictures",
+            0,
+            "--min-visibility",
+            2,
+            "--json",
+        )
+    )
+    assert "FIERY" in fiery["visibility"] and fiery["eval_config"]["min_visibility"] == 2
+    assert fiery["union"] <= report["union"]  # fewer target cells, the same predictions
 
     store = tmp_path / "lss.zarr"
     config = small_config_file(tmp_path)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,9 @@ def test_real_scene_keyframes_only(real_reader: NuScenesReader, caplog) -> None:
         if "vehicle.moving" in b.attribute_names and np.isfinite(b.velocity_world_mps).all()
     ]
     assert moving and max(np.linalg.norm(b.velocity_world_mps) for b in moving) > 1.0
+    # the visibility levels of the scene's 2424 annotations, as its table counts them
+    levels = Counter(b.visibility_level for kf in scene.keyframes for b in kf.boxes)
+    assert levels == {1: 806, 2: 424, 3: 562, 4: 632}
 
 
 def test_real_points_match_devkit(real_reader: NuScenesReader) -> None:

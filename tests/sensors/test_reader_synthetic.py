@@ -49,6 +49,17 @@ def test_keyframes_mode_and_box_velocity(reader: NuScenesReader) -> None:
     assert speeds and max(speeds) > 2.0
 
 
+def test_boxes_carry_the_visibility_level_of_their_token(reader: NuScenesReader) -> None:
+    import json
+
+    anns = json.loads((reader.dataroot / SYNTH_VERSION / "sample_annotation.json").read_text())
+    token_of = {a["token"]: a["visibility_token"] for a in anns}
+    scene = reader.scene(reader.scene_names()[0], lidar_rate="keyframes")
+    boxes = [b for kf in scene.keyframes for b in kf.boxes]
+    assert boxes and all(b.visibility_level == int(token_of[b.token]) for b in boxes)
+    assert {b.visibility_level for b in boxes} >= {1, 4}  # occluded ones and clear ones
+
+
 def test_sweeps_mode_stops_at_first_missing_sweep(synth_dataroot: Path, tmp_path: Path) -> None:
     import shutil
 

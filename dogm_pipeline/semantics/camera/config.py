@@ -268,6 +268,15 @@ class CameraOptimConfig:
             raise ConfigError(f"optim.dice_weight must be >= 0, got {self.dice_weight}")
 
 
+#: The visibility conventions of the targets by their lowest visibility level.
+VISIBILITY_CONVENTIONS: dict[int, str] = {
+    1: "every vehicle box (LSS convention, no visibility filter)",
+    2: "vehicle boxes at least 40 % visible (FIERY's filter: visibility level >= 2)",
+    3: "vehicle boxes at least 60 % visible (visibility level >= 3)",
+    4: "vehicle boxes at least 80 % visible (visibility level 4)",
+}
+
+
 @dataclass(frozen=True, kw_only=True)
 class CameraRunConfig:
     """Everything that defines a trained camera model (written into its checkpoint).
@@ -277,9 +286,12 @@ class CameraRunConfig:
         model: the network.
         augment: training augmentation.
         optim: optimiser and loss weight.
-        ground_truth: the vehicle classes and positive coverage of the targets. Visibility:
-            every vehicle box counts, seen by a camera or not (the LSS convention; FIERY masks
-            boxes no camera sees and scores 3-4 IoU points higher).
+        ground_truth: the vehicle classes and positive coverage of the targets.
+        min_visibility: the lowest nuScenes visibility level (1-4) of a box drawn into the
+            targets of training and evaluation. 1 (the default): every vehicle box counts,
+            seen by a camera or not, the LSS convention; 2: boxes less than 40 % visible over
+            the six cameras are left out (background), FIERY's filter, which scores 3-4 IoU
+            points higher on nuScenes. A box whose record has no visibility always counts.
         backbone_weights: the local trunk weights file the run started from ('' for none).
     """
 
@@ -288,11 +300,21 @@ class CameraRunConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)
     optim: CameraOptimConfig = field(default_factory=CameraOptimConfig)
     ground_truth: GroundTruthConfig = field(default_factory=GroundTruthConfig)
+    min_visibility: int = 1
     backbone_weights: str = ""
 
     def __post_init__(self) -> None:
         if not self.preset:
             raise ConfigError("preset must be a non-empty name")
+        if self.min_visibility not in VISIBILITY_CONVENTIONS:
+            raise ConfigError(
+                f"min_visibility must be one of nuScenes' visibility levels 1-4, got "
+                f"{self.min_visibility!r} (1: every box, LSS; 2: FIERY's filter)"
+            )
+
+    def visibility_convention(self) -> str:
+        """The targets' visibility convention in words (reports, ``dogm lss evaluate``)."""
+        return VISIBILITY_CONVENTIONS[self.min_visibility]
 
     def with_batch_size(self, batch_size: int) -> CameraRunConfig:
         return dataclasses.replace(
@@ -322,6 +344,7 @@ class CameraRunConfig:
             augment=AugmentConfig(**_tuplify(data.get("augment", {}))),
             optim=CameraOptimConfig(**data.get("optim", {})),
             ground_truth=GroundTruthConfig.from_dict(data.get("ground_truth", {})),
+            min_visibility=int(data.get("min_visibility", 1)),
             backbone_weights=str(data.get("backbone_weights", "")),
         )
 

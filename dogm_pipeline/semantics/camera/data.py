@@ -8,6 +8,7 @@ is a positive). Visibility: every vehicle box counts, seen or not (LSS's convent
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -98,8 +99,18 @@ def camera_inputs(
 
 def keyframe_target(keyframe: Keyframe, run: CameraRunConfig) -> NDArray[np.float32]:
     """(cells, cells) float32 in {0, 1}: cells whose vehicle coverage reaches the positive
-    coverage, on the BEV grid centred on the keyframe's flat ego pose."""
+    coverage, on the BEV grid centred on the keyframe's flat ego pose, of the boxes the
+    run's ``min_visibility`` keeps."""
     gt = run.ground_truth
+    if run.min_visibility > 1:  # FIERY's convention: boxes seen too little are background
+        keyframe = dataclasses.replace(
+            keyframe,
+            boxes=tuple(
+                b
+                for b in keyframe.boxes
+                if b.visibility_level == 0 or b.visibility_level >= run.min_visibility
+            ),
+        )
     coverage = vehicle_coverage(keyframe, run.model.bev.grid, ego_flat_pose(keyframe), gt)
     return (coverage >= gt.positive_coverage).astype(np.float32)
 

@@ -4,6 +4,7 @@ the predicted and the true BEV)."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -16,7 +17,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from dogm_pipeline.errors import ConfigError
-from dogm_pipeline.semantics.camera.config import CameraRunConfig
+from dogm_pipeline.semantics.camera.config import VISIBILITY_CONVENTIONS, CameraRunConfig
 from dogm_pipeline.semantics.camera.data import (
     IMAGE_MEAN,
     IMAGE_STD,
@@ -44,16 +45,24 @@ class EvalConfig:
         device: ``auto``, ``cpu`` or ``cuda[:i]``.
         max_keyframes: evaluate only the first N keyframes of the split.
         pictures: keyframes drawn as pictures (the first ones of the split).
+        min_visibility: score against targets of this visibility convention
+            (``CameraRunConfig.min_visibility``) instead of the run's own (None).
     """
 
     batch_size: int = 4
     device: str = "auto"
     max_keyframes: int | None = None
     pictures: int = 0
+    min_visibility: int | None = None
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:
             raise ConfigError(f"batch_size must be >= 1, got {self.batch_size}")
+        if self.min_visibility is not None and self.min_visibility not in VISIBILITY_CONVENTIONS:
+            raise ConfigError(
+                f"min_visibility must be one of nuScenes' visibility levels 1-4, got "
+                f"{self.min_visibility!r}"
+            )
         if self.max_keyframes is not None and self.max_keyframes < 1:
             raise ConfigError(f"max_keyframes must be >= 1, got {self.max_keyframes}")
         if self.pictures < 0:
@@ -142,7 +151,7 @@ def evaluate_camera(
     return {
         **counter.result(),
         "split": split,
-        "visibility": "every vehicle box (LSS convention, no visibility filter)",
+        "visibility": run.visibility_convention(),
         "two_wheelers_as_vehicles": run.ground_truth.include_two_wheelers,
         "pictures": pictures,
     }
@@ -158,6 +167,8 @@ def evaluate_run(
 ) -> dict[str, Any]:
     """:func:`evaluate_camera` of a run directory on one split of a dataroot (None: all)."""
     run, model, state = load_camera_run(run_dir)
+    if config.min_visibility is not None:
+        run = dataclasses.replace(run, min_visibility=config.min_visibility)
     dataset = CameraKeyframes(reader, run, splits=None if split is None else [split])
     report = evaluate_camera(model, run, dataset, config, split=split, pictures_dir=pictures_dir)
     return {

@@ -29,3 +29,37 @@ def test_a_box_lands_in_the_cells_the_conventions_give() -> None:
     assert sorted(set(rows.tolist())) == [36, 37, 38, 39]
     assert sorted(set(cols.tolist())) == [55, 56]
     assert target.sum() == 8
+
+
+def test_fiery_visibility_leaves_out_the_boxes_seen_too_little() -> None:
+    """min_visibility 2 (FIERY) draws the boxes of level >= 2 and those without a level;
+    1 (LSS) draws every box."""
+    import dataclasses
+
+    import pytest
+
+    from dogm_pipeline.errors import ConfigError
+
+    lss = camera_preset("tiny")
+    fiery = dataclasses.replace(lss, min_visibility=2)
+    ego = FlatPose(x_m=0.0, y_m=0.0, yaw_rad=0.0)
+    boxes = [
+        ToyBox(instance="hidden", x_m=10.0, y_m=0.0, visibility_level=1),
+        ToyBox(instance="half", x_m=-10.0, y_m=0.0, visibility_level=2),
+        ToyBox(instance="unknown", x_m=0.0, y_m=10.0),
+    ]
+    every = keyframe_target(toy_keyframe("s", 0, ego, boxes), lss)
+    seen = keyframe_target(toy_keyframe("s", 0, ego, boxes), fiery)
+    alone = keyframe_target(toy_keyframe("s", 0, ego, boxes[1:]), lss)
+    assert every.sum() > seen.sum() > 0
+    np.testing.assert_array_equal(seen, alone)  # exactly the level-1 box is gone
+    assert "FIERY" in fiery.visibility_convention() and "LSS" in lss.visibility_convention()
+    assert (
+        type(lss).from_dict({k: v for k, v in lss.to_dict().items() if k != "min_visibility"})
+        == lss
+    )
+    assert type(lss).from_json(fiery.to_json()) == fiery
+    with pytest.raises(
+        ConfigError, match="min_visibility must be one of nuScenes' visibility levels"
+    ):
+        dataclasses.replace(lss, min_visibility=0)

@@ -10,6 +10,7 @@ earlier attempt and commits nothing.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import traceback
 from dataclasses import dataclass
@@ -123,6 +124,14 @@ def process_scene(task: SceneTask) -> SceneResult:
         return _process_scene(task)
 
 
+def _through_last_keyframe(scene: SceneRecord) -> SceneRecord:
+    """The scene without the LiDAR records after its last keyframe: they make no output."""
+    last = max((i for i, s in enumerate(scene.lidar) if s.is_key_frame), default=None)
+    if last is None or last == len(scene.lidar) - 1:
+        return scene
+    return dataclasses.replace(scene, lidar=scene.lidar[: last + 1])
+
+
 def _stream_scene(task: SceneTask, scene: SceneRecord, store: Path) -> None:
     """Filter the scene and write it keyframe by keyframe: each keyframe's grids and ground
     truth go to the staged scene group as the filter makes them, and a window as soon as its
@@ -183,7 +192,6 @@ def _stream_scene(task: SceneTask, scene: SceneRecord, store: Path) -> None:
                     windows.write(plan.window_start + w, window)
                 _emit(task, "window", name, w + 1, plan.num_windows)
             recent.pop(k - v1.PRESENT_INDEX, None)  # no later window reads it
-        frames.close()  # the sweeps after the last keyframe make no output
         whole, attributes = scene_whole_arrays(scene, grid_poses, tokens, config.filter.grid)
         with stage("write"):
             for array, value in whole.items():
@@ -213,6 +221,7 @@ def _process_scene(task: SceneTask) -> SceneResult:
         with stage("read"):
             reader = cached_reader(task.dataroot, task.version)
             scene = reader.scene(name, lidar_rate=config.lidar_rate)
+        scene = _through_last_keyframe(scene)
         _emit(task, "start", name, len(scene.lidar))
         _stream_scene(task, scene, store)
         duration = (

@@ -215,3 +215,17 @@ def test_regen_flow_keeps_the_stored_filter_config(
     assert {k: v for k, v in after.items() if k not in ("filter", "ground_truth")} == {
         k: v for k, v in config.items() if k not in ("filter", "ground_truth")
     }
+
+
+def test_the_sweeps_after_the_last_keyframe_are_not_filtered(synth_dataroot: Path) -> None:
+    """They make no output (nuScenes' sweeps go on after a scene's last sample)."""
+    import dataclasses
+
+    from dogm_pipeline.preprocess.scene_task import _through_last_keyframe
+    from dogm_pipeline.sensors import NuScenesReader
+
+    scene = NuScenesReader(synth_dataroot, SYNTH_VERSION).scene("synth-0001")
+    assert scene.lidar[-1].is_key_frame and _through_last_keyframe(scene) is scene
+    cut = [i for i, s in enumerate(scene.lidar) if s.is_key_frame][-2]
+    tail = dataclasses.replace(scene, lidar=scene.lidar[: cut + 4])
+    assert _through_last_keyframe(tail).lidar == scene.lidar[: cut + 1]

@@ -138,11 +138,6 @@ def _stream_scene(task: SceneTask, scene: SceneRecord, store: Path) -> None:
     input keyframes t-2..t exist, so a scene holds three keyframes' DOGMs at a time, not
     all of them (docs/throughput.md). Nothing is committed before the last keyframe."""
     config, plan, name = task.config, task.plan, task.plan.name
-    if len(scene.keyframes) != plan.keyframes:
-        raise PreprocessError(
-            f"scene {name} has {len(scene.keyframes)} keyframes, the store planned {plan.keyframes}; "
-            "the tables changed since the store was made: pass --overwrite"
-        )
     semantics = make_semantics_source(
         config.semantics,
         SemanticsContext(
@@ -221,6 +216,11 @@ def _process_scene(task: SceneTask) -> SceneResult:
         with stage("read"):
             reader = cached_reader(task.dataroot, task.version)
             scene = reader.scene(name, lidar_rate=config.lidar_rate)
+        if len(scene.keyframes) != task.plan.keyframes:
+            raise PreprocessError(
+                f"scene {name} has {len(scene.keyframes)} keyframes, the store planned "
+                f"{task.plan.keyframes}; the tables changed since the store was made: pass --overwrite"
+            )
         scene = _through_last_keyframe(scene)
         _emit(task, "start", name, len(scene.lidar))
         _stream_scene(task, scene, store)

@@ -76,44 +76,17 @@ def test_train_evaluate_and_preprocess_with_the_camera_model(
         1,
         "--no-tensorboard",
     )
-    report = json.loads(
-        _invoke(
-            "lss",
-            "evaluate",
-            run,
-            world,
-            *common,
-            "--split",
-            "all",
-            "--max-keyframes",
-            2,
-            "--pictures",
-            1,
-            "--json",
-        )
-    )
+
+    def evaluate(*extra: object) -> dict:
+        args = (run, world, *common, "--split", "all", "--max-keyframes", 2, *extra, "--json")
+        return json.loads(_invoke("lss", "evaluate", *args))
+
+    report = evaluate("--pictures", 1)
     assert report["keyframes"] == 2 and report["steps"] == 3 and report["preset"] == "tiny"
     assert 0 <= report["intersection"] <= report["union"]
     assert len(report["pictures"]) == 1 and Path(report["pictures"][0]).is_file()
     assert "LSS convention" in report["visibility"]
-    fiery = json.loads(
-        _invoke(
-            "lss",
-            "evaluate",
-            run,
-            world,
-            *common,
-            "--split",
-            "all",
-            "--max-keyframes",
-            2,
-            "--pictures",
-            0,
-            "--min-visibility",
-            2,
-            "--json",
-        )
-    )
+    fiery = evaluate("--pictures", 0, "--min-visibility", 2)
     assert "FIERY" in fiery["visibility"] and fiery["eval_config"]["min_visibility"] == 2
     assert fiery["union"] <= report["union"]  # fewer target cells, the same predictions
 

@@ -436,6 +436,8 @@ def bench_preprocess_cmd(
     console.print(table)
     first = report["first_run"]
     load = report["load_average"]["before"]
+    if report["peak_rss_mb"] is not None:
+        console.print(f"peak resident memory of the last run: {report['peak_rss_mb']:.0f} MB")
     console.print(
         f"first run in this process: {first['wall_s_per_scene_s']:.3f} s / scene s "
         f"({first['wall_s'] - tot['wall_s']:+.2f} s against the last); load average before "

@@ -69,6 +69,27 @@ def _filter_stages(cycle_ms: dict[str, list[float]]) -> Iterator[None]:
         ParticleFilter.step = step  # type: ignore[method-assign]
 
 
+def _reset_peak_rss() -> bool:
+    """Reset this process's peak resident set (Linux: ``clear_refs`` 5); False where that is
+    not possible, so the last run's peak cannot be told from the process's."""
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+    except OSError:
+        return False
+    return True
+
+
+def _peak_rss_mb() -> float | None:
+    """The process's peak resident set since the last reset (``VmHWM``), MB."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
+
+
 def _per_scene_second(clock: StageClock, scene_s: float) -> dict[str, dict[str, float | int]]:
     wall_total = sum(clock.wall_s.values())
     return {
@@ -105,8 +126,9 @@ def bench_preprocess(
         ``stages``: per stage wall and CPU seconds, both per second of scene, wall share and
         calls; ``total`` and ``first_run`` (the same sums of the first run, and its numba
         kernels: loaded from the cache or compiled, see :mod:`.numba_cache`); ``filter_stages_ms``:
-        the median per cycle of each stage of the filter's own cycle timing; the scene's
-        seconds, sweeps, keyframes and windows; the load average before and after.
+        the median per cycle of each stage of the filter's own cycle timing; ``peak_rss_mb``:
+        the peak resident memory of the last run (None where the OS cannot tell); the
+        scene's seconds, sweeps, keyframes and windows; the load average before and after.
     """
     if repeats < 1:
         raise ConfigError(f"repeats must be >= 1, got {repeats}")
@@ -127,7 +149,10 @@ def bench_preprocess(
         runs: list[tuple[StageClock, Any]] = []
         cycle_ms: dict[str, list[float]] = {}
         numba_first: dict[str, object] = {}
+        peak_reset = False
         for r in range(repeats):
+            if r == repeats - 1:
+                peak_reset = _reset_peak_rss()
             clock = StageClock()
             cycle_ms.clear()
             kernels_before = kernel_cache_counts()
@@ -141,6 +166,7 @@ def bench_preprocess(
             if result.status != "written":
                 raise ConfigError(f"scene {name} was not written: {result.reason}")
             runs.append((clock, result))
+    peak_mb = _peak_rss_mb() if peak_reset else None
     clock, result = runs[-1]
     first_clock, first = runs[0]
     scene_s = result.scene_seconds
@@ -172,6 +198,7 @@ def bench_preprocess(
             "numba": numba_first,
         },
         "filter_stages_ms": {k: float(np.median(v)) for k, v in cycle_ms.items() if v},
+        "peak_rss_mb": peak_mb,
         "cpu_count": os.cpu_count(),
         "load_average": {"before": list(load_before), "after": list(os.getloadavg())},
     }

@@ -131,11 +131,13 @@ def test_bench_preprocess_prints_every_stage(world: Path, config: Path) -> None:
         "cache_dirs",
     }
     assert numba["compiled"] == len(numba["compiled_kernels"]) or numba["compiled"] > 0
+    assert doc["peak_rss_mb"] is None or doc["peak_rss_mb"] > 50  # None where /proc is not Linux's
     table = run_cli(*args)
     assert table.exit_code == 0, table.output
     for name in STAGES:
         assert name in table.stdout
     assert "total" in table.stdout and "first run in this process" in table.stdout
     assert "numba in the first run:" in table.stdout
+    assert doc["peak_rss_mb"] is None or "peak resident memory of the last run" in table.stdout
     bad = run_cli("bench", "preprocess", "--dataroot", world)
     assert bad.exit_code == 1 and "give both --dataroot and --version" in bad.output

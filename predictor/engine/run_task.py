@@ -4,7 +4,8 @@ continues the same run. The predictor and the camera stage derive these the same
 
 from __future__ import annotations
 
-from typing import Protocol
+import json
+from typing import Any, Protocol
 
 
 class OptimSettings(Protocol):
@@ -51,11 +52,28 @@ class RunConfigTask:
         return self.run.to_json()
 
     def resume_mismatch(self, saved_config_json: str) -> str | None:
-        """None when the checkpoint's run config equals this run's, else what it was."""
+        """None when the checkpoint's run config equals this run's, else which fields differ."""
         saved = type(self.run).from_json(saved_config_json)
         if saved == self.run:
             return None
-        return (
-            f"preset {saved.preset!r}, batch {saved.optim.batch_size}; resume with the same "
-            "preset and batch size, or train into a new --out"
+        before, now = _flat(json.loads(saved.to_json())), _flat(json.loads(self.run.to_json()))
+        fields = [k for k in sorted(set(before) | set(now)) if before.get(k) != now.get(k)]
+        named = "; ".join(
+            f"{k} {before.get(k)!r} in the checkpoint, {now.get(k)!r} now" for k in fields[:3]
         )
+        more = f" and {len(fields) - 3} more" if len(fields) > 3 else ""
+        return (
+            f"{named or 'the run config differs'}{more}; resume with the options the run was "
+            "started with (the same preset and batch size), or train into a new --out"
+        )
+
+
+def _flat(data: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested JSON object as {"optim.batch_size": 4, ...}."""
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, dict):
+            out.update(_flat(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out

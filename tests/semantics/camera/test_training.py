@@ -116,3 +116,15 @@ def test_soft_dice_loss_and_its_weight_in_the_camera_loss() -> None:
     assert plain.dice is None and "dice" not in plain.scalars()
     torch.testing.assert_close(terms.total, plain.total + 0.5 * soft_dice_loss(logits, target))
     assert terms.scalars()["dice"] == pytest.approx(float(soft_dice_loss(logits, target)))
+
+
+def test_a_resume_with_other_options_names_what_differs() -> None:
+    run = camera_preset("tiny")
+    task = CameraTask(run=run)
+    assert task.resume_mismatch(run.to_json()) is None
+    old = dataclasses.replace(run, optim=dataclasses.replace(run.optim, dice_weight=0.0))
+    message = task.resume_mismatch(old.to_json())
+    assert message is not None
+    assert "optim.dice_weight 0.0 in the checkpoint, 1.0 now" in message and "new --out" in message
+    fiery = dataclasses.replace(old, min_visibility=2)
+    assert "min_visibility 2 in the checkpoint, 1 now" in str(task.resume_mismatch(fiery.to_json()))

@@ -9,7 +9,7 @@ FilterConfig.velocity_fusion is "rigid" (filter/fusion.py).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,7 +102,7 @@ def iter_scene(
     on_sweep: Callable[[int, int], None] | None = None,
     on_measure: Callable[[LidarSweep, NDArray[np.float32], NDArray[np.float32]], None]
     | None = None,
-) -> Generator[DogmFrame, None, None]:
+) -> Iterator[DogmFrame]:
     """Filter every LiDAR record of the scene in time order, yielding one DogmFrame per
     keyframe as soon as it is made (a caller that scores or writes frames one by one
     holds one keyframe's grids, not the scene's).

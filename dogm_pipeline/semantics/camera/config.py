@@ -277,6 +277,15 @@ VISIBILITY_CONVENTIONS: dict[int, str] = {
 }
 
 
+def check_min_visibility(value: object) -> None:
+    """Refuse a ``min_visibility`` that is no nuScenes visibility level (ConfigError)."""
+    if value not in VISIBILITY_CONVENTIONS:
+        raise ConfigError(
+            f"min_visibility must be one of nuScenes' visibility levels 1-4, got "
+            f"{value!r} (1: every box, LSS; 2: FIERY's filter)"
+        )
+
+
 @dataclass(frozen=True, kw_only=True)
 class CameraRunConfig:
     """Everything that defines a trained camera model (written into its checkpoint).
@@ -306,11 +315,7 @@ class CameraRunConfig:
     def __post_init__(self) -> None:
         if not self.preset:
             raise ConfigError("preset must be a non-empty name")
-        if self.min_visibility not in VISIBILITY_CONVENTIONS:
-            raise ConfigError(
-                f"min_visibility must be one of nuScenes' visibility levels 1-4, got "
-                f"{self.min_visibility!r} (1: every box, LSS; 2: FIERY's filter)"
-            )
+        check_min_visibility(self.min_visibility)
 
     def visibility_convention(self) -> str:
         """The targets' visibility convention in words (reports, ``dogm lss evaluate``)."""

@@ -17,7 +17,7 @@ from torch import nn
 from torch.utils.data import DataLoader
 
 from dogm_pipeline.errors import ConfigError
-from dogm_pipeline.semantics.camera.config import VISIBILITY_CONVENTIONS, CameraRunConfig
+from dogm_pipeline.semantics.camera.config import CameraRunConfig, check_min_visibility
 from dogm_pipeline.semantics.camera.data import (
     IMAGE_MEAN,
     IMAGE_STD,
@@ -58,11 +58,8 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.batch_size < 1:
             raise ConfigError(f"batch_size must be >= 1, got {self.batch_size}")
-        if self.min_visibility is not None and self.min_visibility not in VISIBILITY_CONVENTIONS:
-            raise ConfigError(
-                f"min_visibility must be one of nuScenes' visibility levels 1-4, got "
-                f"{self.min_visibility!r}"
-            )
+        if self.min_visibility is not None:
+            check_min_visibility(self.min_visibility)
         if self.max_keyframes is not None and self.max_keyframes < 1:
             raise ConfigError(f"max_keyframes must be >= 1, got {self.max_keyframes}")
         if self.pictures < 0:

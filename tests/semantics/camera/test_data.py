@@ -39,6 +39,8 @@ def test_fiery_visibility_leaves_out_the_boxes_seen_too_little() -> None:
     import pytest
 
     from dogm_pipeline.errors import ConfigError
+    from dogm_pipeline.semantics.camera import EvalConfig
+    from dogm_pipeline.semantics.camera.config import CameraRunConfig
 
     lss = camera_preset("tiny")
     fiery = dataclasses.replace(lss, min_visibility=2)
@@ -54,12 +56,11 @@ def test_fiery_visibility_leaves_out_the_boxes_seen_too_little() -> None:
     assert every.sum() > seen.sum() > 0
     np.testing.assert_array_equal(seen, alone)  # exactly the level-1 box is gone
     assert "FIERY" in fiery.visibility_convention() and "LSS" in lss.visibility_convention()
-    assert (
-        type(lss).from_dict({k: v for k, v in lss.to_dict().items() if k != "min_visibility"})
-        == lss
-    )
-    assert type(lss).from_json(fiery.to_json()) == fiery
-    with pytest.raises(
-        ConfigError, match="min_visibility must be one of nuScenes' visibility levels"
-    ):
+    old_run = {k: v for k, v in lss.to_dict().items() if k != "min_visibility"}
+    assert CameraRunConfig.from_dict(old_run) == lss  # a run made before the option
+    assert CameraRunConfig.from_json(fiery.to_json()) == fiery
+    refused = "min_visibility must be one of nuScenes' visibility levels"
+    with pytest.raises(ConfigError, match=refused):
         dataclasses.replace(lss, min_visibility=0)
+    with pytest.raises(ConfigError, match=refused):
+        EvalConfig(min_visibility=5)

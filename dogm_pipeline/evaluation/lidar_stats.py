@@ -10,6 +10,9 @@ come from them (docs/synthetic.md). Per keyframe sweep, pooled over the scene's 
     missing_run_beams: the mean length of those gaps, in beams (1: isolated dropouts);
     below_ground_fraction: returns more than ``BELOW_GROUND_M`` below the sensor model's
         ground (reflections: wet road, glass, car bodies);
+    below_ground_range_m_q10 / _q50 / _q90, below_ground_depth_m_q10 / _q50 / _q90: the
+        horizontal range from the sensor of those returns and their depth below the
+        ground, 10th, 50th and 90th percentiles;
     ground_spread_m: robust spread (1.4826 x the median absolute deviation) of the height
         of ground returns 4-15 m out about the median of their 1 m cell: range noise and
         roughness;
@@ -100,7 +103,8 @@ def sweep_stats(
     )  # fmt: skip
     h = rel[:, 2] - ground_at_reference(model.ground, sc.ground_cell_m, rel[:, 0], rel[:, 1])
     rh = np.hypot(rel[:, 0], rel[:, 1])
-    below = int((keep & (h < -BELOW_GROUND_M)).sum())
+    below_sel = keep & (h < -BELOW_GROUND_M)
+    below = int(below_sel.sum())
     # ground spread about the median of each 1 m cell
     gsel = (
         keep & (np.abs(h) < GROUND_HEIGHT_M) & (rh >= GROUND_RANGE_M[0]) & (rh < GROUND_RANGE_M[1])
@@ -135,10 +139,19 @@ def sweep_stats(
         "runs": runs,
         "returns": int(keep.sum()),
         "below": below,
+        "below_range": rh[below_sel],
+        "below_depth": -h[below_sel],
         "spread": spread,
         "pairs": pairs,
         "jumps": jumps,
     }
+
+
+def _quantiles(name: str, arrays: list[NDArray[np.float64]]) -> dict[str, float]:
+    """``{name}_q10``, ``_q50``, ``_q90`` of the pooled values (NaN when there are none)."""
+    values = np.concatenate(arrays) if arrays else np.zeros(0)
+    q = np.percentile(values, (10, 50, 90)) if values.size else np.full(3, math.nan)
+    return {f"{name}_q{p}": float(v) for p, v in zip((10, 50, 90), q, strict=True)}
 
 
 def scene_stats(
@@ -189,6 +202,8 @@ def scene_stats(
         "beams_missing_fraction": sum(p["missing"] for p in parts) / beams if beams else math.nan,
         "missing_run_beams": float(np.mean(runs)) if runs else math.nan,
         "below_ground_fraction": sum(p["below"] for p in parts) / returns if returns else math.nan,
+        **_quantiles("below_ground_range_m", [p["below_range"] for p in parts]),
+        **_quantiles("below_ground_depth_m", [p["below_depth"] for p in parts]),
         "ground_spread_m": float(np.median(spreads)) if spreads else math.nan,
         "obstacle_depth_jump_fraction": sum(p["jumps"] for p in parts) / pairs
         if pairs

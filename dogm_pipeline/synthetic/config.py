@@ -35,6 +35,10 @@ class SynthConfig:
             (multipath off wet road, glass, car bodies): their range grows by
             U(1, ``lidar_reflection_max_m``) m, so ground returns land below the ground.
         lidar_reflection_max_m: the longest detour, metres.
+        lidar_reflection_max_cos: only returns whose incidence cosine (ray against the
+            surface normal) is below this come back by a detour: a specular detour needs a
+            grazing ray (1: any return; 0.08: ground beyond ~23 m from the sensor, where
+            scene-0916's below-ground returns lie).
         vegetation_spacing_m: mean distance between hedges or trees along every sidewalk
             side (0: none); porous for the LiDAR (``vegetation_extinction_per_m``).
         vegetation_extinction_per_m: a ray that enters vegetation stops after an
@@ -63,6 +67,7 @@ class SynthConfig:
     lidar_dropout_run_beams: float = 1.0
     lidar_reflection_fraction: float = 0.0
     lidar_reflection_max_m: float = 12.0
+    lidar_reflection_max_cos: float = 1.0
     vegetation_spacing_m: float = 0.0
     vegetation_extinction_per_m: float = 1.5
     clutter_spacing_m: float = 0.0
@@ -132,6 +137,7 @@ class SynthConfig:
             ("lidar_dropout_run_beams", 1.0, 1000.0, "a mean run length in 1..1000 steps"),
             ("lidar_reflection_fraction", 0.0, 0.5, "a fraction in 0..0.5"),
             ("lidar_reflection_max_m", 1.0, 100.0, "a detour in 1..100 m"),
+            ("lidar_reflection_max_cos", 0.0, 1.0, "an incidence cosine in 0..1"),
             ("vegetation_extinction_per_m", 0.01, 100.0, "a rate in 0.01..100 per metre"),
         ):
             value = getattr(self, name)
@@ -210,7 +216,9 @@ class SynthConfig:
 REALISTIC_LIDAR: dict[str, Any] = {
     "lidar_dropout": 0.05,
     "lidar_dropout_run_beams": 3.5,
-    "lidar_reflection_fraction": 0.02,
+    "lidar_reflection_fraction": 0.15,
+    "lidar_reflection_max_m": 30.0,
+    "lidar_reflection_max_cos": 0.15,
     "vegetation_spacing_m": 12.0,
     "clutter_spacing_m": 15.0,
 }

@@ -195,6 +195,7 @@ def cast_sweep(
     dropout_run_beams: float = 1.0,
     reflection_fraction: float = 0.0,
     reflection_max_m: float = 12.0,
+    reflection_max_cos: float = 1.0,
 ) -> SweepReturns:
     """One motion-compensated sweep.
 
@@ -215,6 +216,8 @@ def cast_sweep(
         reflection_fraction: fraction of returns that come back by a detour (multipath off
             wet road, glass, car bodies): their range grows by U(1, reflection_max_m) m, so
             a ground return lands below the ground.
+        reflection_max_cos: only returns whose incidence cosine is below this come back
+            by a detour (a specular detour needs a grazing ray; 1: any return).
 
     The random draws keep their order (range noise, dropout, intensity, then the porous
     depths and the reflections only where those are on), so a sweep without the last
@@ -250,9 +253,10 @@ def cast_sweep(
     porous_u = np.zeros((0, 0))
     if (porosity > 0).any():
         porous_u = 1.0 - rng.uniform(size=shape)  # in (0, 1]
+    detour_m = np.zeros(0)
     if reflection_fraction > 0.0:
         detour = rng.uniform(size=shape) < reflection_fraction
-        noise = noise + np.where(detour, rng.uniform(1.0, reflection_max_m, size=shape), 0.0)
+        detour_m = np.where(detour, rng.uniform(1.0, reflection_max_m, size=shape), 0.0)
     if dropout_run_beams > 1.0 and dropout > 0.0:
         lost = np.empty(shape, dtype=bool)
         dropout_runs_kernel(keep_u, float(dropout), float(dropout_run_beams), lost)
@@ -273,6 +277,10 @@ def cast_sweep(
         porosity,
         porous_u,
     )
+    if detour_m.size:  # after the cast: the incidence of each return is known
+        if reflection_max_cos < 1.0:
+            detour_m = np.where(out_cos < reflection_max_cos, detour_m, 0.0)
+        noise = noise + detour_m
     visible = np.bincount(out_hit[out_hit >= 0].ravel(), minlength=len(boxes)).astype(np.int64)
     points_lidar = np.empty((num_steps * num_beams, 5), dtype=np.float32)
     points_world = np.empty((num_steps * num_beams, 3), dtype=np.float64)

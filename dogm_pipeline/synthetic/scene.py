@@ -163,6 +163,7 @@ def simulate_scene(
             dropout_run_beams=cfg.lidar_dropout_run_beams,
             reflection_fraction=cfg.lidar_reflection_fraction,
             reflection_max_m=cfg.lidar_reflection_max_m,
+            reflection_max_cos=cfg.lidar_reflection_max_cos,
         )
         points_per_sweep[i] = len(returns.points_lidar)
         folder = "samples" if is_key else "sweeps"

@@ -147,3 +147,15 @@ def test_vegetation_and_clutter_join_the_static_world_and_leave_the_traffic_alon
     pa = sorted((tmp_path / "base" / "samples" / "LIDAR_TOP").iterdir())[0].read_bytes()
     pb = sorted((tmp_path / "real" / "samples" / "LIDAR_TOP").iterdir())[0].read_bytes()
     assert pa != pb
+    # seen by `dogm lidar-stats`: the realistic sweeps hold the below-ground returns of
+    # scene-0916, far out (its median 38 m), where grazing rays meet the road
+    from dogm_pipeline.evaluation.lidar_stats import dataset_lidar_stats
+    from dogm_pipeline.filter import FilterConfig
+
+    sa, sb = (
+        dataset_lidar_stats(tmp_path / w, VERSION, FilterConfig())[names[0]]
+        for w in ("base", "real")
+    )
+    assert sb["below_ground_fraction"] > 2 * sa["below_ground_fraction"]
+    assert sb["below_ground_range_m_q50"] > 20.0 and sb["below_ground_range_m_q10"] > 12.0
+    assert sb["beams_missing_fraction"] > 2 * sa["beams_missing_fraction"]

@@ -287,3 +287,29 @@ def test_dropout_in_runs_and_reflections_below_the_ground() -> None:
     extra = r - r * 1.84 / -d[:, 2]  # the beam meets the ground at 1.84 / sin(-elevation)
     assert extra.min() > 1.0 - 1e-6 and extra.max() < 10.0 + 1e-6
     assert 4.0 < extra.mean() < 7.0
+
+
+def test_reflections_only_at_grazing_incidence() -> None:
+    """With ``reflection_max_cos`` a detour needs a grazing ray: on flat ground only the
+    beams that meet it at an incidence cosine (the sine of their depression) below the
+    limit come back below it, the far ground, at the asked fraction of those beams."""
+    empty = np.zeros((0, 10))
+    base = _cast_with(empty, dropout=0.0)
+    refl = _cast_with(
+        empty, dropout=0.0, reflection_fraction=0.2, reflection_max_m=10.0, reflection_max_cos=0.15
+    )
+    below = refl.points_world[:, 2] < -1e-6
+    d = refl.points_world - [0.0, 0.0, 1.84]
+    incidence_cos = -d[:, 2] / np.linalg.norm(d, axis=1)  # flat ground: the depression's sine
+    assert below.sum() > 100 and (incidence_cos[below] < 0.15).all()
+    grazing = (base.points_world[:, 2] > -1e-6) & (
+        -(base.points_world[:, 2] - 1.84) / np.linalg.norm(base.points_world - [0, 0, 1.84], axis=1)
+        < 0.15
+    )
+    assert abs(below.sum() / grazing.sum() - 0.2) < 0.04
+    # the default (1) keeps every return eligible: the same sweep as without the option
+    same = _cast_with(empty, dropout=0.0, reflection_fraction=0.05, reflection_max_m=10.0)
+    also = _cast_with(
+        empty, dropout=0.0, reflection_fraction=0.05, reflection_max_m=10.0, reflection_max_cos=1.0
+    )
+    np.testing.assert_array_equal(same.points_lidar, also.points_lidar)

@@ -37,8 +37,8 @@ class SynthConfig:
         lidar_reflection_max_m: the longest detour, metres.
         lidar_reflection_max_cos: only returns whose incidence cosine (ray against the
             surface normal) is below this come back by a detour: a specular detour needs a
-            grazing ray (1: any return; 0.08: ground beyond ~23 m from the sensor, where
-            scene-0916's below-ground returns lie).
+            grazing ray (1: any return; the realistic 0.15 takes flat road from ~12 m
+            out, which puts the below-ground returns where scene-0916's lie, 24-56 m).
         vegetation_spacing_m: mean distance between hedges or trees along every sidewalk
             side (0: none); porous for the LiDAR (``vegetation_extinction_per_m``).
         vegetation_extinction_per_m: a ray that enters vegetation stops after an

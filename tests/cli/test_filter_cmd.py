@@ -205,3 +205,38 @@ def test_eval_filter_on_the_real_scene(real_dataroot, tiny_config):
     )
     assert rep["occupied_agreement"] is None and rep["moving_vehicle_keyframes"] > 0
     assert 0.0 <= rep["static_false_dynamic_rate"] <= 1.0
+
+
+LIDAR_STATS_KEYS = (
+    "beams_missing_fraction",
+    "missing_run_beams",
+    "below_ground_fraction",
+    "below_ground_range_m_q50",
+    "below_ground_depth_m_q50",
+    "ground_spread_m",
+    "obstacle_depth_jump_fraction",
+    "measured_consistency",
+    "occupied_area_m2",
+)
+
+
+def test_lidar_stats_json_on_synthetic(synth_dataroot):
+    res = CliRunner().invoke(app, ["lidar-stats", str(synth_dataroot), "--version", SYNTH_VERSION, "--json"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    rep = json.loads(res.output.strip().splitlines()[-1])
+    (row,) = rep.values()
+    assert row["keyframes"] == 13 and all(key in row for key in LIDAR_STATS_KEYS)
+    assert 0.0 < row["beams_missing_fraction"] < 0.05 and 0.3 < row["measured_consistency"] <= 1
+    q = [row[f"below_ground_range_m_q{p}"] for p in (10, 50, 90)]
+    assert q == sorted(q) and q[0] > 0.0
+
+
+@pytest.mark.real
+def test_lidar_stats_on_the_real_scene_finds_its_far_below_ground_returns(real_dataroot):
+    """The figures the synthetic realism defaults were set from (docs/synthetic.md)."""
+    res = CliRunner().invoke(app, ["lidar-stats", str(real_dataroot), "--version", "v1.0-extract", "--json"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    (row,) = json.loads(res.output.strip().splitlines()[-1]).values()
+    assert row["keyframes"] == 41
+    assert 0.03 < row["beams_missing_fraction"] < 0.08 and 2.0 < row["missing_run_beams"] < 4.0
+    assert 0.01 < row["below_ground_fraction"] < 0.03 and row["below_ground_range_m_q50"] > 30.0

@@ -13,6 +13,10 @@ from dogm_pipeline.errors import ConfigError
 class SynthConfig:
     """What :func:`dogm_pipeline.synthetic.write_world` generates.
 
+    An option added later defaults to what the generator wrote before it existed (the same
+    files), so a world's recorded config without it reads as that default (the benchmark's
+    world stage relies on this).
+
     Attributes:
         num_scenes: number of scenes, each with its own ego route and agents, in one world.
         val_scenes: how many of them (the last) are held out for validation: they are named

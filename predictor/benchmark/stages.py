@@ -109,7 +109,7 @@ def build_world(
     Raises:
         BenchmarkError: the folder holds a world of another config.
     """
-    from dogm_pipeline.synthetic import TRUTH_DIR, write_world
+    from dogm_pipeline.synthetic import TRUTH_DIR, SynthConfig, write_world
     from dogm_pipeline.synthetic.writer import GENERATOR_VERSION
 
     cfg = synth_config(config)
@@ -119,6 +119,11 @@ def build_world(
     marker = layout.world / TRUTH_DIR / "config.json"
     if marker.is_file():
         found = json.loads(marker.read_text())
+        if isinstance(found, dict) and isinstance(found.get("config"), dict):
+            # an option added to SynthConfig after the world was written takes its default,
+            # which by the generator's rule writes what the world was written with
+            defaults = json.loads(json.dumps(SynthConfig().to_dict()))
+            found["config"] = {**defaults, **found["config"]}
         if found == expected:
             on_event("world", f"{layout.world} complete ({config.scenes} scenes)")
             return 0.0

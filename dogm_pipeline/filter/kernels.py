@@ -163,11 +163,25 @@ def predict_kernel(
             i0 = b * PARTICLE_BLOCK
             for k in range(min(PARTICLE_BLOCK, n - i0)):
                 i = np.uint64(i0 + k)
-                j = base + np.uint64(4 * k)
                 ovx = vx[i]
                 ovy = vy[i]
-                # a static hypothesis (exactly zero velocity) gets no process noise; a
-                # select, not a branch (static and moving particles share cells)
+                if keep_static and ovx == zero and ovy == zero and (not ca or acc[i] == 0):
+                    # a static hypothesis (v = 0, and a = 0 with "ca") only moves with the
+                    # grid: no noise, velocity and acceleration not stored. About half the
+                    # particles, in long runs (cells of static occupancy), so the branch
+                    # predicts well; the same values as the general case below (which may
+                    # turn a -0.0 velocity into +0.0, nothing else)
+                    pxf = x[i] - sx
+                    pyf = y[i] - sy
+                    x[i] = pxf
+                    y[i] = pyf
+                    c = _cell_of(float(pxf), float(pyf), half_m, inv_res, size)
+                    cell_out[i] = c
+                    if c >= 0:
+                        h[np.uint64(c)] += 1
+                    continue
+                j = base + np.uint64(4 * k)
+                # zero velocity with an acceleration ("ca") gets no process noise either
                 g = zero if keep_static and ovx == zero and ovy == zero else one
                 n0 = normals[j] * g
                 n1 = normals[j + np.uint64(1)] * g

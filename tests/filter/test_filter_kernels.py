@@ -111,6 +111,10 @@ def test_predict_kernel_constant_acceleration_matches_twin(normals, keep_static)
     a[0][1::7] = 30.0  # beyond max_accel: clamped
     for k in range(2):
         a[k][::3] = 0.0
+    # zero velocity but an acceleration: not a static hypothesis (predict's fast path for
+    # static particles must leave these to the general case)
+    p[2][1::9] = 0.0
+    p[3][1::9] = 0.0
     args = dict(shift_x_m=0.4, shift_y_m=-0.2, dt_s=0.05, vel_std=0.3,
                 pos_corr=0.01, pos_std=0.002, max_speed=12.0, keep_static=keep_static)  # fmt: skip
     acc = dict(accel_decay=0.97, accel_std=0.25, max_accel=4.0)
@@ -132,7 +136,8 @@ def test_predict_kernel_constant_acceleration_matches_twin(normals, keep_static)
         np.testing.assert_array_equal(got, want)
     wa = K.unpack_accel(wacc, 4.0)
     assert np.hypot(wa[0], wa[1]).max() <= 4.0 + 1e-3  # clamped (plus half a quantum)
-    static = (p[2] == 0) & (p[3] == 0)
+    static = (p[2] == 0) & (p[3] == 0) & (a[0] == 0) & (a[1] == 0)
+    assert np.hypot(work[2][1::9], work[3][1::9]).min() > 0.0  # accelerated out of v = 0
     if keep_static:  # a static hypothesis (v = 0, a = 0) stays exactly static
         for arr in (wa[0], wa[1], work[2], work[3]):
             assert not arr[static].any()

@@ -78,6 +78,18 @@ def _clamp_norm(a, b, limit2, limit):  # type: ignore[no-untyped-def]
     return a, b
 
 
+@njit(cache=True, inline="always")
+def _place(i, pxf, pyf, x, y, half_m, inv_res, size, cell_out, h):  # type: ignore[no-untyped-def]
+    """Predict's last step for particle ``i``: its new position, its new cell (-1 outside the
+    grid) and the cell's count in the chunk's histogram ``h``."""
+    x[i] = pxf
+    y[i] = pyf
+    c = _cell_of(float(pxf), float(pyf), half_m, inv_res, size)
+    cell_out[i] = c
+    if c >= 0:
+        h[np.uint64(c)] += 1
+
+
 #: accelerations are stored as two int16 fixed-point values in one uint32 per particle
 #: (ax in element 2i, ay in 2i + 1 of its int16 view): a = q * max_accel / ACCEL_QUANTA. One
 #: 4-byte array instead of two float32 ones halves what the acceleration adds to the sort
@@ -171,14 +183,7 @@ def predict_kernel(
                     # particles, in long runs (cells of static occupancy), so the branch
                     # predicts well; the same values as the general case below (which may
                     # turn a -0.0 velocity into +0.0, nothing else)
-                    pxf = x[i] - sx
-                    pyf = y[i] - sy
-                    x[i] = pxf
-                    y[i] = pyf
-                    c = _cell_of(float(pxf), float(pyf), half_m, inv_res, size)
-                    cell_out[i] = c
-                    if c >= 0:
-                        h[np.uint64(c)] += 1
+                    _place(i, x[i] - sx, y[i] - sy, x, y, half_m, inv_res, size, cell_out, h)
                     continue
                 j = base + np.uint64(4 * k)
                 # zero velocity with an acceleration ("ca") gets no process noise either
@@ -206,14 +211,9 @@ def predict_kernel(
                     a16[i2] = np.int16(np.rint(nax * ainv))
                     a16[i2 + np.uint64(1)] = np.int16(np.rint(nay * ainv))
                 nvx, nvy = _clamp_norm(nvx, nvy, vmax2, max_speed)
-                x[i] = pxf
-                y[i] = pyf
                 vx[i] = nvx
                 vy[i] = nvy
-                c = _cell_of(float(pxf), float(pyf), half_m, inv_res, size)
-                cell_out[i] = c
-                if c >= 0:
-                    h[np.uint64(c)] += 1
+                _place(i, pxf, pyf, x, y, half_m, inv_res, size, cell_out, h)
 
 
 @njit(parallel=True, cache=True)

@@ -189,13 +189,18 @@ def eval_filter(
     table.add_column("value", justify="right")
     breakdowns = {}
     for key, val in report.items():
-        if key in ("scenes", "truth", "lidar_rate"):
+        if key in ("scenes", "truth", "lidar_rate", "environment"):
             continue
         if isinstance(val, dict):
             breakdowns[key] = val
             continue
         table.add_row(key, _cell(val))
     console.print(table)
+    env = report["environment"]
+    console.print(
+        f"made by {env['code']} on {env['cpu']} ({env['simd']}), "
+        + ", ".join(f"{k} {v}" for k, v in env["packages"].items() if v is not None)
+    )
     for key, rows in breakdowns.items():  # one table per breakdown, one row per label
         sub = Table(title=key)
         sub.add_column("label")

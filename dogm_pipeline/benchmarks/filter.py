@@ -19,6 +19,7 @@ from dogm_pipeline.filter.config import FilterConfig
 from dogm_pipeline.filter.frames import frame_from_filter
 from dogm_pipeline.filter.particle_filter import STAGES, ParticleFilter
 from dogm_pipeline.filter.sensor_model import InverseSensorModel
+from dogm_pipeline.provenance import environment
 
 BYTES_PER_PARTICLE = 156
 BYTES_PER_CELL = 104
@@ -104,6 +105,7 @@ def bench_filter(
     floor_ms = (BYTES_PER_PARTICLE * particles + BYTES_PER_CELL * cfg.num_cells) / (bw * 1e9) * 1e3
     median = float(np.median(totals))
     return {
+        "environment": environment(),
         "median_ms": median,
         "p90_ms": float(np.percentile(totals, 90)),
         "particles": particles,

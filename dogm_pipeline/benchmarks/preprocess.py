@@ -21,6 +21,7 @@ from dogm_pipeline.errors import ConfigError
 from dogm_pipeline.preprocess import PreprocessConfig, preprocess
 from dogm_pipeline.preprocess.clock import STAGES, StageClock, measuring, stage
 from dogm_pipeline.preprocess.numba_cache import counts_since, kernel_cache_counts
+from dogm_pipeline.provenance import environment
 from dogm_pipeline.synthetic import VERSION, SynthConfig, write_world
 
 #: the world benchmarked when the user names no dataroot: one 8 s scene, 20 Hz LiDAR
@@ -173,6 +174,7 @@ def bench_preprocess(
     if scene_s <= 0:
         raise ConfigError(f"scene {name} lasts {scene_s} s; benchmark a scene of >= 2 keyframes")
     return {
+        "environment": environment(),
         "dataroot": str(dataroot),
         "version": str(version),
         "scene": name,

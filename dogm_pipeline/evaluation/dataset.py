@@ -16,6 +16,7 @@ from dogm_pipeline.evaluation.pictures import KeyframePictures
 from dogm_pipeline.evaluation.synthetic_truth import score_synthetic
 from dogm_pipeline.filter.config import FilterConfig
 from dogm_pipeline.filter.frames import iter_scene
+from dogm_pipeline.provenance import environment
 from dogm_pipeline.sensors.records import LidarSweep
 from dogm_pipeline.synthetic.truth import TRUTH_DIR
 
@@ -96,4 +97,6 @@ def evaluate_dataset(
     report = counts.report()
     report["truth"] = TRUTH_DIR if synthetic else "annotations"
     report["lidar_rate"] = scene.lidar_rate if names else ""
+    # the figures can move with the machine and the packages (docs/filter.md)
+    report["environment"] = environment()
     return report

@@ -20,13 +20,13 @@ from dogm_pipeline.errors import ConfigError, PreprocessError, StoreError
 from dogm_pipeline.preprocess.cluster import ClusterConfig, ClusterInfo, open_cluster
 from dogm_pipeline.preprocess.config import PreprocessConfig
 from dogm_pipeline.preprocess.execution import TaskOutcome, TaskRunner
-from dogm_pipeline.preprocess.provenance import code_version
 from dogm_pipeline.preprocess.scene_task import (
     SceneResult,
     SceneTask,
     cached_reader,
     process_scene,
 )
+from dogm_pipeline.provenance import code_version
 from dogm_pipeline.sensors import NuScenesReader
 from dogm_pipeline.storage import (
     check_compatible,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -158,6 +159,8 @@ def test_eval_filter_json_on_synthetic(synth_dataroot, tiny_config):
                 "static_false_dynamic_rate", "occupied_agreement", "free_agreement"):  # fmt: skip
         assert key in rep
     assert rep["truth"] == "synthetic_truth" and rep["keyframes"] >= 10
+    # the figures say where they were made (they can move with the machine and packages)
+    assert rep["environment"]["packages"]["numba"] == version("numba")
     for key in (
         "parked_false_dynamic_rate",
         "static_false_dynamic_rate",
@@ -188,6 +191,7 @@ def test_bench_filter_json_small():
         "resample",
     }
     assert rep["median_ms"] > 0 and rep["floor_ms"] > 0
+    assert rep["environment"]["cpu"]
     out = rep["keyframe_output"]
     assert out["velocity_fusion"] == "rigid" and 0 < out["median_ms"] <= out["p90_ms"]
 

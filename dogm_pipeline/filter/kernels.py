@@ -177,7 +177,8 @@ def predict_kernel(
                 i = np.uint64(i0 + k)
                 ovx = vx[i]
                 ovy = vy[i]
-                if keep_static and ovx == zero and ovy == zero and (not ca or acc[i] == 0):
+                still = keep_static and ovx == zero and ovy == zero
+                if still and (not ca or acc[i] == 0):
                     # a static hypothesis (v = 0, and a = 0 with "ca") only moves with the
                     # grid: no noise, velocity and acceleration not stored. About half the
                     # particles, in long runs (cells of static occupancy), so the branch
@@ -187,7 +188,7 @@ def predict_kernel(
                     continue
                 j = base + np.uint64(4 * k)
                 # zero velocity with an acceleration ("ca") gets no process noise either
-                g = zero if keep_static and ovx == zero and ovy == zero else one
+                g = zero if still else one
                 n0 = normals[j] * g
                 n1 = normals[j + np.uint64(1)] * g
                 n2 = normals[j + np.uint64(2)] * g
